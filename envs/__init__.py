@@ -1,8 +1,16 @@
-"""Gymnasium environments of mjmanip, registered under the ``mjmanip/`` namespace.
+"""Gymnasium environments of mjmanip (installed as ``mjmanip.envs``), registered under the
+``mjmanip/`` namespace when :mod:`mjmanip` is imported.
 
-``import mjmanip`` registers them (:func:`register_envs`), after which
-``gymnasium.make("mjmanip/Reach-v0")`` works; ``gymnasium.make("mjmanip:mjmanip/Reach-v0")``
-imports the package itself.
+Gymnasium 1.x's convention for third-party environments::
+
+    import gymnasium as gym
+    import mjmanip
+
+    gym.register_envs(mjmanip)  # a no-op that documents the import (and keeps linters quiet)
+    env = gym.make("mjmanip/VisualServo-v0")
+
+``gym.make("mjmanip:mjmanip/Reach-v0")`` imports the package itself. This module imports nothing
+but Gymnasium: the environment classes load when an environment is made.
 """
 from __future__ import annotations
 
@@ -11,9 +19,9 @@ import gymnasium as gym
 __all__ = ["register_envs", "ENV_IDS"]
 
 ENV_IDS = {
-    "mjmanip/Reach-v0": dict(entry_point="envs.reach:ReachEnv", max_episode_steps=300),
+    "mjmanip/Reach-v0": dict(entry_point="mjmanip.envs.reach:ReachEnv", max_episode_steps=300),
     # truncates itself after time_limit simulated seconds (default 30 s), whatever the control period
-    "mjmanip/VisualServo-v0": dict(entry_point="envs.visual_servo:VisualServoEnv"),
+    "mjmanip/VisualServo-v0": dict(entry_point="mjmanip.envs.visual_servo:VisualServoEnv"),
 }
 
 

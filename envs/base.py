@@ -2,8 +2,9 @@
 
 One compiled model and one ``MjData`` per environment; ``reset`` is a template (seed the
 generators, reset the physics to the ``home`` keyframe, let the subclass set up its task, then
-observe) and ``step`` runs ``frame_skip`` physics steps in one ``mj_step(..., nstep)`` call. The
-simulation never returns NaN silently: a non-finite state raises :class:`SimulationDiverged`.
+observe) and ``step`` runs ``frame_skip`` physics steps in one ``mj_step(..., nstep)`` call
+(:func:`mjmanip.servo.loop.step_physics`). The simulation never returns NaN silently: a non-finite
+state, or MuJoCo resetting an unstable simulation, raises :class:`SimulationDiverged`.
 """
 from __future__ import annotations
 
@@ -14,13 +15,9 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-import mjmanip  # noqa: F401  (selects the headless GL backend before anything renders)
+from mjmanip.servo.loop import SimulationDiverged, step_physics
 
 __all__ = ["MjManipEnv", "SimulationDiverged"]
-
-
-class SimulationDiverged(RuntimeError):
-    """The physics state became non-finite (NaN or inf)."""
 
 
 class MjManipEnv(gym.Env):
@@ -28,7 +25,8 @@ class MjManipEnv(gym.Env):
 
     Subclasses implement :meth:`_reset_task` (sample goals, set the start state; may read
     ``options``), :meth:`_apply_action`, :meth:`_observe` and :meth:`_evaluate`
-    (reward, terminated, info).
+    (reward, terminated, info); an environment whose physics runs through the servo loop overrides
+    :meth:`_simulate`.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -61,20 +59,18 @@ class MjManipEnv(gym.Env):
 
     def step(self, action):
         self._apply_action(np.asarray(action, dtype=float))
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_kinematics(self.model, self.data)  # positions of the new state, not the last step's
-        self._check_finite()
+        self._simulate()
         obs = self._observe()
         reward, terminated, info = self._evaluate()
-        return obs, reward, terminated, False, info
+        return obs, reward, terminated, self._truncated(), info
 
-    def _check_finite(self) -> None:
-        """Raise :class:`SimulationDiverged` on a non-finite state (one reduction per array: this
-        runs every step)."""
-        if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()):
-            raise SimulationDiverged(
-                f"non-finite state at t = {self.data.time:.4f} s (qpos={self.data.qpos}, qvel={self.data.qvel})"
-            )
+    def _simulate(self) -> None:
+        """``frame_skip`` physics steps; positions of the new state (not the last step's)."""
+        step_physics(self.model, self.data, self.frame_skip)
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def _truncated(self) -> bool:
+        return False
 
     def _check_action(self, action: np.ndarray) -> None:
         """A clear error for an action of the wrong shape or with NaN/inf."""

@@ -21,22 +21,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mjmanip import DHRobot, robots
-from mjmanip.compat import full_inertia
+from mjmanip.model import robots
+from mjmanip.model.dh import DHRobot
+from mjmanip.util.compat import full_inertia
 
 from .base import MjManipEnv
 
-__all__ = ["ReachEnv", "resolve_robot"]
-
-
-def resolve_robot(robot: str | DHRobot | None, default: str) -> DHRobot:
-    if robot is None:
-        robot = default
-    if isinstance(robot, str):
-        return robots.crs_a465("physical") if robot == "crs_a465_physical" else robots.get(robot)
-    if isinstance(robot, DHRobot):
-        return robot
-    raise TypeError(f"robot must be a predefined robot name or a mjmanip.DHRobot, got {type(robot).__name__}")
+__all__ = ["ReachEnv"]
 
 
 class ReachEnv(MjManipEnv):
@@ -44,8 +35,9 @@ class ReachEnv(MjManipEnv):
 
     Parameters
     ----------
-    robot : a :class:`~mjmanip.DHRobot` or a name of :data:`mjmanip.robots.ROBOTS`
-        (or ``"crs_a465_physical"``); default the CRS A465 at 9.81 m/s².
+    robot : a :class:`~mjmanip.DHRobot`, a predefined robot's name or a robot file
+        (:func:`mjmanip.model.robots.resolve`); default the CRS A465 at 9.81 m/s²
+        (``"crs_a465_physical"``).
     action : ``"torque"`` or ``"position"``.
     frame_skip : physics steps per environment step (default 20: 0.02 s, as Gymnasium's Reacher-v5).
     torque_limit : per-joint torque bound for unlimited actuators and position servos, N·m (default:
@@ -71,7 +63,7 @@ class ReachEnv(MjManipEnv):
             raise ValueError(f"action must be 'torque' or 'position', got {action!r}")
         if not (np.isfinite(goal_tolerance) and goal_tolerance > 0):
             raise ValueError(f"goal_tolerance must be a positive distance in m, got {goal_tolerance}")
-        self.robot = resolve_robot(robot, "crs_a465_physical")
+        self.robot = robots.resolve("crs_a465_physical" if robot is None else robot)
         model = self.robot.to_model(scene=False, marker=False, gravcomp=(action == "position"))
         super().__init__(model, frame_skip=frame_skip)
         m, n = self.model, self.robot.n

@@ -3,8 +3,11 @@ two fixed cameras, with motor voltages (the set-up of the vision thesis [V ch. 4
 
 Timing: the environment steps every ``control_period`` (the thesis' 0.05 s), the physics at the
 model's timestep; camera frames arrive every ``1 / camera_fps`` s (the thesis' 22 frames/s),
-on their own clock. The image coordinates in the observation change only when a frame arrives,
-and ``frame_age`` says how old the latest frame is.
+on their own clock. Both run on the servo loop (:class:`mjmanip.servo.loop.ServoLoop`, the agent's
+action held by an :class:`~mjmanip.servo.loop.ExternalControl`): one ``step`` advances it one
+control period, the physics in one ``mj_step(nstep)`` call between frames. The image coordinates
+in the observation change only when a frame arrives, and ``frame_age`` says how old the latest
+frame is.
 
 Observation (Dict; the keys are fixed):
 
@@ -22,25 +25,29 @@ Observation (Dict; the keys are fixed):
 Action: the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS A465), or in
 [−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, latest frame, the three thesis
 coordinates). ``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
-s (``info["termination"] = "goal_reached"``) or the marker has not been seen by both cameras for
-``lost_timeout`` s (``"marker_lost"``); ``truncated`` after ``time_limit`` simulated seconds
+s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
+rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
+its :class:`~mjmanip.servo.loop.StopRules` rule); ``truncated`` after ``time_limit`` simulated seconds
 (in seconds, so it does not depend on the control period).
 """
 from __future__ import annotations
 
 import math
 import os
+import weakref
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mjmanip import DHRobot
-from mjmanip.cameras import CameraRig, thesis_placement, write_pose
-from mjmanip.vision import RigSensor
+from mjmanip.model import robots
+from mjmanip.model.dh import DHRobot
+from mjmanip.servo.loop import ExternalControl, Goal, GoalSchedule, ServoLoop, StopRules
+from mjmanip.vision.cameras import CameraRig, write_pose
+from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
+from mjmanip.vision.thesis_model import thesis_placement
 
 from .base import MjManipEnv
-from .reach import resolve_robot
 
 __all__ = ["VisualServoEnv", "PRESETS"]
 
@@ -60,8 +67,9 @@ class VisualServoEnv(MjManipEnv):
 
     Parameters
     ----------
-    robot : a :class:`~mjmanip.DHRobot` or a predefined robot's name; default the CRS A465, thesis
-        variant (the plant the thesis' controller was tuned on).
+    robot : a :class:`~mjmanip.DHRobot`, a predefined robot's name or a robot file
+        (:func:`mjmanip.model.robots.resolve`); default the CRS A465, thesis variant (the plant
+        the thesis' controller was tuned on).
     rig : the :class:`~mjmanip.cameras.CameraRig` (two cameras: front, overhead). Default: the
         thesis rig for the CRS A465, else the thesis' placement rule for ``robot`` at its home.
     measurement : ``"rendered"`` (render and segment each frame; region-of-interest rendering
@@ -111,7 +119,7 @@ class VisualServoEnv(MjManipEnv):
         if int(image_width) != image_width or image_width < 8:
             raise ValueError(f"image_width must be an integer >= 8 px, got {image_width!r}")
 
-        self.robot = resolve_robot(robot, "crs_a465")
+        self.robot = robots.resolve("crs_a465" if robot is None else robot)
         if rig is None:
             rig = (CameraRig.thesis() if self.robot.name == "crs_a465"
                    else thesis_placement(self.robot, self.robot.qhome))
@@ -137,6 +145,8 @@ class VisualServoEnv(MjManipEnv):
         self._theta1_default = rig[0].roll
         self._scratch = mujoco.MjData(model)
         self._sensor = RigSensor(model, rig) if measurement == "rendered" or render_mode else None
+        self._control = ExternalControl(model.nu, self.frame_period, float(model.opt.timestep))
+        self._make_loop()
         self._pixel_renderers: list[mujoco.Renderer] = []
         if obs_mode != "state":
             W, H = rig[0].resolution
@@ -167,7 +177,39 @@ class VisualServoEnv(MjManipEnv):
         self._measurements: list = [None, None]
         self._trail: list[list] = [[], []]
 
-    # -- sensing ---------------------------------------------------------------------------------
+    # -- the loop -----------------------------------------------------------------------------------
+    def _make_loop(self) -> None:
+        """The servo loop on the current rig: its sensor (rendered with ROI windows placed by the
+        closed-form projection, or the projection itself) and the agent's held action."""
+        if self.measurement == "rendered":
+            sensor = RenderedSensor(self.model, self.rig, rig_sensor=self._sensor,
+                                    predict="projection" if self.roi else "none")
+        else:
+            sensor = ClosedFormSensor(self.model, self.rig)
+        env = weakref.ref(self)  # no env ↔ loop reference cycle: the env is freed as soon as it is dropped
+
+        def on_frame(loop: ServoLoop, y: np.ndarray, visible: np.ndarray) -> None:
+            e = env()
+            if e is not None:
+                e._on_frame(loop, y, visible)
+
+        self.loop = ServoLoop(self.model, self.data, self._control, sensor, None, log_every=0, latency_steps=0,
+                              stops=StopRules(max_lost_s=self.lost_timeout, max_saturated_s=None),
+                              on_frame=on_frame, rendering=self._sensor is not None)
+        self.goals = GoalSchedule([Goal(np.zeros(3))], tolerance_px=self.goal_tolerance_px, hold_s=self.hold_time,
+                                  advance=False)
+
+    def _on_frame(self, loop: ServoLoop, y: np.ndarray, visible: np.ndarray) -> None:
+        sensor = loop.sensor
+        uv, seen = sensor.frame_uv, sensor.frame_visible
+        for k in range(2):
+            if seen[k]:
+                self._coords[[0, 1] if k == 0 else [3, 2]] = uv[k]
+                self._trail[k].append(uv[k].copy())
+                del self._trail[k][:-300]
+        self._visible[:] = seen
+        self._measurements = sensor.last if sensor.last is not None else [None, None]
+
     def _positions(self, data: mujoco.MjData) -> None:
         """Body, geom, camera and light poses of ``data.qpos`` (all a render needs)."""
         mujoco.mj_kinematics(self.model, data)
@@ -179,24 +221,6 @@ class VisualServoEnv(MjManipEnv):
 
     def _in_view(self, uv: np.ndarray, margin: float) -> np.ndarray:
         return np.array([cam.in_image(p, margin=margin) for cam, p in zip(self.rig, uv)], dtype=bool)
-
-    def _take_frame(self) -> None:
-        uv = self._marker_uv(self.data)
-        if self.measurement == "rendered":
-            ms = self._sensor.measure(self.data, predicted=list(uv) if self.roi else None)
-            self._measurements = ms
-            seen = np.array([m.visible for m in ms])
-            uv = np.array([m.centroid for m in ms])
-        else:
-            seen = self._in_view(uv, margin=0.0)
-        for k in range(2):
-            if seen[k]:
-                self._coords[[0, 1] if k == 0 else [3, 2]] = uv[k]
-                self._trail[k].append(uv[k].copy())
-                del self._trail[k][:-300]
-        self._visible[:] = seen
-        self._frame_time = float(self.data.time)
-        self._last_seen_time = self._frame_time if seen.all() else self._last_seen_time
 
     # -- template hooks ----------------------------------------------------------------------------
     def _reset_task(self, options: dict) -> None:
@@ -213,6 +237,7 @@ class VisualServoEnv(MjManipEnv):
             if self._sensor is not None:
                 self._sensor.rig = self.rig
                 self._sensor.sensors[0].camera = self.rig[0]
+            self._make_loop()
         if "qpos" in options:
             q = np.asarray(options["qpos"], dtype=float)
             lim = self.robot.qlim
@@ -229,15 +254,15 @@ class VisualServoEnv(MjManipEnv):
             self.goal = g.copy()
         else:
             self.goal = self._sample_goal()
-        self._positions(self.data)
+        self.goals.goals[0] = Goal(self.goal.copy())
         self._coords[:] = np.nan
         self._trail = [[], []]
-        self._last_seen_time = 0.0
-        self._held_since: float | None = None
-        self._take_frame()
+        self._measurements = [None, None]
+        self._control.set_action(np.zeros(self.model.nu))
+        self.loop.start()  # the first frame, at the reset time
+        self.goals.begin(float(self.data.time))
         if not self._visible.all():
             self._coords[np.isnan(self._coords)] = 0.0
-        self._next_frame = self._frame_time + self.frame_period
 
     def _sample_goal(self) -> np.ndarray:
         """y_f of a random configuration whose marker is inside both images (with a margin)
@@ -264,31 +289,17 @@ class VisualServoEnv(MjManipEnv):
         self._check_action(action)
         if self.normalize_action:
             action = self._ctrl_lo + (np.clip(action, -1, 1) + 1) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
-        self.data.ctrl[:] = action
+        self._control.set_action(action)
+
+    def _simulate(self) -> None:
+        """One control period on the servo loop (frames on their clock, physics between them)."""
+        self.loop.advance(self.data.time + self.dt)
+
+    def _truncated(self) -> bool:
+        return bool(self.data.time >= self.time_limit - 0.5 * float(self.model.opt.timestep))
 
     def step(self, action):
-        self._apply_action(np.asarray(action, dtype=float))
-        t_end = self.data.time + self.dt
-        dt = float(self.model.opt.timestep)
-        while True:  # physics in chunks between camera frames
-            n_frame = max(0, math.ceil((self._next_frame - self.data.time) / dt - 1e-6))
-            n_end = int(round((t_end - self.data.time) / dt))
-            n = min(n_frame, n_end)
-            if n > 0:
-                mujoco.mj_step(self.model, self.data, nstep=n)
-            self._check_finite()
-            if n_frame <= n_end:
-                self._positions(self.data)
-                self._take_frame()
-                self._next_frame += self.frame_period
-                if n_frame == n_end:
-                    break
-            else:
-                break
-        self._positions(self.data)
-        obs = self._observe()
-        reward, terminated, info = self._evaluate()
-        truncated = self.data.time >= self.time_limit - 0.5 * dt
+        obs, reward, terminated, truncated, info = super().step(action)
         return obs, reward, terminated, bool(truncated and not terminated), info
 
     def _observe(self) -> dict:
@@ -297,7 +308,7 @@ class VisualServoEnv(MjManipEnv):
             "visible": self._visible.copy(),
             "qpos": self.data.qpos.copy(),
             "goal": self.goal.copy(),
-            "frame_age": np.array([max(0.0, self.data.time - self._frame_time)]),
+            "frame_age": np.array([max(0.0, self.data.time - self.loop.frame_time)]),
         }
         if self._pixel_renderers:
             frames = []
@@ -314,19 +325,16 @@ class VisualServoEnv(MjManipEnv):
         err = self._error()
         t = float(self.data.time)
         both = bool(self._visible.all())
-        if both and err <= self.goal_tolerance_px:
-            self._held_since = self._frame_time if self._held_since is None else self._held_since
-        else:
-            self._held_since = None
+        event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both)
         termination = None
-        if self._held_since is not None and t - self._held_since >= self.hold_time:
+        if event == "reached":
             termination = "goal_reached"
-        elif t - self._last_seen_time >= self.lost_timeout:
+        elif self.loop.stops.lost(self._control.lost_time):
             termination = "marker_lost"
         info = {
             "pixel_error": err,
             "visible": both,
-            "frame_age": t - self._frame_time,
+            "frame_age": t - self.loop.frame_time,
             "voltage": self.data.ctrl.copy(),
             "termination": termination,
             "is_success": termination == "goal_reached",
@@ -341,7 +349,7 @@ class VisualServoEnv(MjManipEnv):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from mjmanip.video import compose
+        from mjmanip.vision.video import compose
 
         frames = self._sensor.render(self.data)
         desired = [self.goal[:2], (self._coords[3], self.goal[2])]

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import mjmanip  # noqa: F401  (registers the environments)
-from mjmanip.policies import ThesisServo, env_kwargs
+from mjmanip.envs.policies import ThesisServo, env_kwargs
 
 
 def run(sampling: str, episodes: int, measurement: str) -> dict:

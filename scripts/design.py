@@ -5,7 +5,7 @@
                              [--workers N] [--no-render] --out DIR
     python scripts/design.py --task weld-line | tube-weld | FILE [...] --out DIR
 
-A thin wrapper: the logic is :mod:`mjmanip.case_studies` (also ``mjmanip design``), which
+A thin wrapper of ``mjmanip design`` (:mod:`mjmanip.cli.design`, :mod:`mjmanip.design.case_studies`), which
 documents the cases and the outputs (DIR/results.json, DIR/tables.md, figures, DIR/mjcf/).
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 
 import mjmanip  # noqa: F401  (selects the headless GL backend before mujoco loads)
-from mjmanip.case_studies import main
+from mjmanip.cli.design import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,15 +1,18 @@
 #!/usr/bin/env python
 """Regenerate assets/crs_a465.xml (thesis variant) and assets/crs_a465_physical.xml from
-:func:`mjmanip.crs_a465.crs_a465`. tests/test_crs_a465.py fails while they are stale."""
+:func:`mjmanip.model.crs_a465.crs_a465` (or into the folder given). tests/test_crs_a465.py fails
+while the repository's copies are stale.
+
+    python scripts/make_assets.py [DIR]
+"""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from mjmanip.crs_a465 import write_assets  # noqa: E402
+from mjmanip.model.crs_a465 import write_assets
 
 if __name__ == "__main__":
-    for path in write_assets(sys.argv[1] if len(sys.argv) > 1 else None):
+    target = sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "assets"
+    for path in write_assets(target):
         print(path)

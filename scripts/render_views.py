@@ -2,7 +2,7 @@
 
     python scripts/render_views.py --robot crs_a465 --out DIR [--theta1 22.5] [--no-video]
 
-A thin wrapper: the logic is :mod:`mjmanip.render_views` (also ``mjmanip render``). Writes
+A thin wrapper of ``mjmanip render`` (:mod:`mjmanip.cli.render`, :mod:`mjmanip.vision.views`). Writes
 DIR/views_home.png and DIR/views_motion.mp4; the CRS A465 gets the cameras of [V Table 4.3],
 other robots the placement rule of [V §3.2].
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 
 import mjmanip  # noqa: F401  (selects the GL backend before mujoco loads)
-from mjmanip.render_views import main
+from mjmanip.cli.render import main
 
 if __name__ == "__main__":
     sys.exit(main())

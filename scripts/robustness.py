@@ -30,7 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import mjmanip  # noqa: F401
-from mjmanip.experiments import ServoConfig, run_servo
+from mjmanip.servo.experiments import ServoConfig, run_servo
 
 STUDIES = ("angle", "roll2", "position", "noise", "drops", "view")
 

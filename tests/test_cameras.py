@@ -10,22 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip.cameras import (
-    THESIS_OC1,
-    THESIS_OC2,
-    Camera,
-    CameraRig,
-    ThesisCameraParams,
-    thesis_A,
-    thesis_B,
-    thesis_image_coords,
-    thesis_image_jacobian,
-    thesis_placement,
-    thesis_R,
-    thesis_y1_prime,
-    window_intrinsics,
-)
-from mjmanip.robots import crs_a465
+from mjmanip.vision.cameras import THESIS_OC1, THESIS_OC2, Camera, CameraRig, window_intrinsics
+from mjmanip.vision.thesis_model import (ThesisCameraParams, thesis_A, thesis_B, thesis_image_coords,
+                                        thesis_image_jacobian, thesis_placement, thesis_R, thesis_y1_prime)
+from mjmanip.model.robots import crs_a465
 
 RNG = np.random.default_rng(2452)
 THETAS = (0.0, math.radians(22.5))
@@ -195,7 +183,7 @@ def test_mujoco_cameras_match(robot):
 
 
 def test_add_to_existing_xml(robot):
-    from mjmanip.crs_a465 import asset_xml
+    from mjmanip.model.crs_a465 import asset_xml
 
     rig = CameraRig.thesis()
     model = mujoco.MjModel.from_xml_string(rig.add_to_xml(asset_xml()))

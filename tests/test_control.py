@@ -1,4 +1,5 @@
-"""The visual-servo controller (mjmanip.control) and the closed loop (mjmanip.experiments)."""
+"""The visual-servo controller (mjmanip.control) and the closed loop of the thesis' experiments
+(mjmanip.servo)."""
 from __future__ import annotations
 
 import math
@@ -7,16 +8,24 @@ import numpy as np
 import pytest
 
 from mjmanip.control import (SAMPLINGS, THESIS_GAINS, FramePredictor, Gains, ObserverPID, SampledServo,
-                             expm, make_sampling, rotation_assumed, velocity_field)
-from mjmanip.crs_a465 import Q_HOME, VOLT_TO_TORQUE, position_jacobian
-from mjmanip.experiments import ServoConfig, crs_jacobian, linearised_stability, run_servo
+                             expm, make_sampling, rotation_assumed, thesis_law, velocity_field)
+from mjmanip.model.crs_a465 import Q_HOME, VOLT_TO_TORQUE, position_jacobian
+from mjmanip.kinematics.site import SiteKinematics
+from mjmanip.model.robots import crs_a465
+from mjmanip.servo.experiments import ServoConfig, run_servo
+from mjmanip.servo.stability import linearised_stability
 
 Y0 = np.array([1226.0, 513.0, 513.0])
 YF = np.array([1850.0, 100.0, 200.0])
+KIN = SiteKinematics(crs_a465())  # the law's own model of the CRS A465
+
+
+def crs_jacobian(q):
+    return KIN.position_jacobian(q)
 
 
 def make(**kw) -> ObserverPID:
-    c = ObserverPID(crs_jacobian, **kw)
+    c = thesis_law(KIN, **kw)  # the CRS A465's motor constants, R_θ' with θ'1 = 0
     c.reset(Y0, YF)
     return c
 
@@ -33,11 +42,20 @@ def test_default_gains_are_tables_4_6_and_4_8():
     assert THESIS_GAINS.scaled(k_p=2).k_p == (0.05,) * 3
 
 
-@pytest.mark.parametrize("kw, name", [({"k_d": -1}, "k_d"), ({"k_p": (1, 2)}, "k_p"), ({"eps": math.nan}, "eps"),
-                                      ({"lambda_y": 0}, "lambda_y")])
+@pytest.mark.parametrize("kw, name", [({"k_d": -1}, "k_d"), ({"k_p": (1, -2)}, "k_p"), ({"k_p": ()}, "k_p"),
+                                      ({"eps": math.nan}, "eps"), ({"lambda_y": 0}, "lambda_y")])
 def test_bad_gains_name_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
         Gains(**kw)
+
+
+def test_gains_fit_a_law_of_any_size():
+    """A scalar gain is a uniform diagonal of any size; distinct entries must match the size."""
+    assert np.array_equal(THESIS_GAINS.diagonal("lambda_y", 6), np.full(6, 30.0))
+    g = Gains(k_p=(1.0, 2.0))
+    assert np.array_equal(g.diagonal("k_p", 2), [1.0, 2.0])
+    with pytest.raises(ValueError, match="k_p has 2 different diagonal entries"):
+        g.diagonal("k_p", 3)
 
 
 def test_expm_matches_eigendecomposition():
@@ -48,10 +66,17 @@ def test_expm_matches_eigendecomposition():
     assert np.allclose(expm(A), V @ np.diag(np.exp(w)) @ V.T, rtol=1e-11, atol=1e-11)
 
 
-def test_fast_jacobian_is_position_jacobian():
+def test_law_jacobian_is_the_thesis_closed_form():
+    """The law's J(q) (MuJoCo's mj_jacSite on its own model) is [V D.2]."""
     rng = np.random.default_rng(2)
     for q in rng.uniform(-3, 3, size=(20, 3)):
         assert np.allclose(crs_jacobian(q), position_jacobian(q), atol=1e-14)
+
+
+def test_thesis_law_takes_the_motor_constants_from_the_robot():
+    c = thesis_law(crs_a465())
+    assert np.allclose(c.volt_to_torque, VOLT_TO_TORQUE) and np.allclose(c.v_max, 70.0)
+    assert np.allclose(c.image_map, rotation_assumed(0.0))
 
 
 def test_rotation_assumed_is_orthogonal_and_thesis_3_2():
@@ -209,7 +234,7 @@ def test_predictor_learns_the_image_jacobian_uncalibrated():
     """A linear 'camera' y = M x: Broyden from M̂ = 0 predicts exactly along the motion, and with
     motion in all directions M̂ → M."""
     M = np.array([[-1900.0, 30.0, 5.0], [10.0, 40.0, -1950.0], [0.0, -2300.0, 20.0]])
-    pred = FramePredictor(lambda q: np.eye(3), min_step=0.0)
+    pred = FramePredictor(lambda q: q, min_step=0.0)  # the tool point is q itself
     q = np.zeros(3)
     pred.reset(q, M @ q)
     rng = np.random.default_rng(3)
@@ -281,7 +306,7 @@ def test_rendered_roi_mode_agrees_with_fast_mode():
     """2 s of test one in rendered (segmented ROI) mode: the loop sees the same image points as the
     closed-form projection to well under a pixel, so the runs agree."""
     pytest.importorskip("cv2")
-    from mjmanip import gl
+    from mjmanip.vision import gl
 
     try:
         gl.require_rendering()

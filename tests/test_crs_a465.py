@@ -7,9 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip import crs_a465 as crs
-from mjmanip.compat import full_inertia
-from mjmanip.mjcf import check_model, to_model
+from mjmanip.model import crs_a465 as crs
+from mjmanip.util.compat import full_inertia
+from mjmanip.model.mjcf import check_model, to_model
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 RNG = np.random.default_rng(20090)

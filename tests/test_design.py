@@ -10,11 +10,13 @@ import pytest
 
 import mjmanip  # noqa: F401  (GL backend before mujoco)
 from mjmanip import design as D
-from mjmanip import robots
-from mjmanip.ik import site_kinematics
-from mjmanip.indices import THESIS_INDICES, IndexEvaluator
-from mjmanip.mjcf import to_model
-from mjmanip.tasks import TUBE_WELD, WELD_LINE
+from mjmanip.design.fitness import _log_score as log_score
+from mjmanip.model import robots
+from mjmanip.kinematics.site import site_kinematics
+from mjmanip.kinematics.index_evaluator import IndexEvaluator
+from mjmanip.kinematics.indices import THESIS_INDICES
+from mjmanip.model.mjcf import to_model
+from mjmanip.model.tasks import TUBE_WELD, WELD_LINE
 
 PI = np.pi
 FREE3 = {"d?": (0, 3), "a?": (0, 3.5), "alpha?": (-PI, PI), "m[xyz]?": (-3, 3), "m?": (0.5, 3)}
@@ -181,7 +183,7 @@ def test_inplace_model_equals_fresh_compile(name, free, inertia):
                 d.qpos[:] = q
                 mujoco.mj_forward(m, d)
                 mujoco.mj_jacSite(m, d, J[:3], J[3:], 0)
-                mujoco.mj_fullM(m, d, M) if mjmanip.compat._FULLM_NEW else mujoco.mj_fullM(m, M, d.qM)
+                mujoco.mj_fullM(m, d, M) if mjmanip.util.compat._FULLM_NEW else mujoco.mj_fullM(m, M, d.qM)
             np.testing.assert_allclose(J1, J2, rtol=0, atol=1e-12)
             np.testing.assert_allclose(M1, M2, rtol=1e-12, atol=1e-12 * np.abs(M2).max())
             np.testing.assert_allclose(d1.site_xpos, d2.site_xpos, rtol=0, atol=1e-12)
@@ -237,8 +239,8 @@ def test_best_branch_scores_no_worse_than_first():
     r = robots.angular3()
     first = D.evaluate_robot(r, WELD_LINE, n_starts=16)
     best = D.evaluate_robot(r, WELD_LINE, branch="best", n_starts=16)
-    s_first = D._log_score(first.values[0], THESIS_INDICES, D.DEFAULT_WEIGHTS)
-    s_best = D._log_score(best.values[0], THESIS_INDICES, D.DEFAULT_WEIGHTS)
+    s_first = log_score(first.values[0], THESIS_INDICES, D.DEFAULT_WEIGHTS)
+    s_best = log_score(best.values[0], THESIS_INDICES, D.DEFAULT_WEIGHTS)
     assert np.all(s_best <= s_first + 1e-9)
 
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from mjmanip import DHRobot, Link
-from mjmanip.dh import check_inertia, repair_inertia, rod_inertia
-from mjmanip.transforms import rpy_from_matrix, rpy_to_matrix
+from mjmanip.model.dh import check_inertia, repair_inertia, rod_inertia
+from mjmanip.model.transforms import rpy_from_matrix, rpy_to_matrix
 
 
 # --- construction and defaults -----------------------------------------------------------------

@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mjmanip  # noqa: F401  (registers the environments)
-from mjmanip import robots
+from mjmanip.model import robots
 
 CASES = [dict(), dict(action="position"), dict(robot="scara"), dict(robot=robots.angular3(), action="position")]
 

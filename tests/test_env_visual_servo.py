@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mjmanip  # noqa: F401  (registers the environments)
-from mjmanip.cameras import CameraRig
+from mjmanip.vision.cameras import CameraRig
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*(normalized space|infinity|render_fps).*")
 
@@ -118,8 +118,8 @@ def test_time_limit_is_in_simulated_seconds():
 
 
 def test_custom_rig_and_robot():
-    from mjmanip import robots
-    from mjmanip.cameras import thesis_placement
+    from mjmanip.model import robots
+    from mjmanip.vision.thesis_model import thesis_placement
 
     robot = robots.angular3()
     robot = robot.replace(links=[l.with_(ctrlrange=(-500.0, 500.0)) for l in robot.links])
@@ -221,7 +221,7 @@ def test_bad_reset_options_and_actions():
 
 
 def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
-    import envs.visual_servo as vs
+    import mjmanip.envs.visual_servo as vs
 
     monkeypatch.setattr(vs, "_HAS_DISPLAY", False)
     with pytest.raises(ValueError, match="render_mode='human' needs a display"):

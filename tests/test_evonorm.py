@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from mjmanip.evonorm import EvoNorm, EvoNormResult, minimize
+from mjmanip.optim.evonorm import EvoNorm, EvoNormResult, minimize
 
 
 # --- standard test functions (batch form: (pop, dim) -> (pop,)) --------------------------------

@@ -13,7 +13,7 @@ def _run(code: str, **env) -> str:
 
 
 def test_auto_selects_a_headless_backend_and_reports_the_renderer():
-    out = _run("import os, mjmanip.gl as g; print(g.BACKEND, g.BACKEND_SOURCE, os.environ['MUJOCO_GL']);"
+    out = _run("import os, mjmanip.vision.gl as g; print(g.BACKEND, g.BACKEND_SOURCE, os.environ['MUJOCO_GL']);"
                "print(g.renderer_info())")
     first, second = out.splitlines()[:2]
     backend, source = first.split()[:2]
@@ -22,12 +22,12 @@ def test_auto_selects_a_headless_backend_and_reports_the_renderer():
 
 
 def test_user_choice_is_respected():
-    out = _run("import mjmanip.gl as g; print(g.BACKEND, g.BACKEND_SOURCE)", MUJOCO_GL="egl")
+    out = _run("import mjmanip.vision.gl as g; print(g.BACKEND, g.BACKEND_SOURCE)", MUJOCO_GL="egl")
     assert out.split() == ["egl", "user"]
 
 
 def test_mujoco_imported_first_is_rebound_to_a_headless_backend():
-    code = ("import mujoco, mjmanip.gl as g\n"
+    code = ("import mujoco, mjmanip.vision.gl as g\n"
             "r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); r.close()\n"
             "print(g.BACKEND, '|', g.BACKEND_SOURCE, '|', g.renderer_info().renderer)\n")
     backend, source, renderer = (s.strip() for s in _run(code).split("|"))
@@ -36,7 +36,7 @@ def test_mujoco_imported_first_is_rebound_to_a_headless_backend():
 
 
 def test_unusable_backend_gives_a_clear_error():
-    code = ("import mjmanip.gl as g\n"
+    code = ("import mjmanip.vision.gl as g\n"
             "try:\n    g.renderer_info()\nexcept g.RenderingUnavailableError as e:\n    print('ERR', e)\n")
     out = _run(code, MUJOCO_GL="glfw")
     assert out.startswith("ERR cannot create an OpenGL context with MUJOCO_GL='glfw' (user)")

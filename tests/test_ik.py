@@ -16,11 +16,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjmanip import robots
-from mjmanip.ik import IKResult, IKSolver, IKTarget, dls_solve, dls_step, ik_target, solve_ik, solve_ik_evonorm
-from mjmanip.transforms import rpy_to_matrix
+from mjmanip.model import robots
+from mjmanip.kinematics.dls import IKTarget, dls_solve, dls_step, ik_target
+from mjmanip.kinematics.ik import IKResult, IKSolver, solve_ik, solve_ik_evonorm
+from mjmanip.model.transforms import rpy_to_matrix
 
-from mjmanip.tasks import TUBE_WELD as TASK_B, WELD_LINE as TASK_A  # noqa: E402
+from mjmanip.model.tasks import TUBE_WELD as TASK_B, WELD_LINE as TASK_A  # noqa: E402
 
 TOL = 1e-7
 
@@ -236,7 +237,7 @@ def test_dls_step_and_solve_on_supplied_kinematics():
 
 def test_refresh_after_editing_the_model_in_place():
     from mjmanip import design as D
-    from mjmanip.mjcf import to_model
+    from mjmanip.model.mjcf import to_model
 
     space = D.DesignSpace(robots.scara(), {"a?": (0.5, 3.5), "d?": (-1, 3)})
     editor = D.ModelEditor(space)

@@ -15,23 +15,14 @@ import warnings
 import numpy as np
 import pytest
 
-from mjmanip import DHRobot, Link, robots
-from mjmanip.indices import (
-    INDICES,
-    THESIS_INDICES,
-    IndexEvaluator,
-    characteristic_length,
-    condition_number,
-    dynamic_isotropy,
-    dynamic_manipulability,
-    evaluate_indices,
-    homogenize,
-    kinematic_manipulability,
-    min_singular_value,
-    singular_values,
-    task_rows,
-)
-from oracles import pinocchio_model, pinocchio_quantities, random_q, random_robot
+from mjmanip import DHRobot, Link
+from mjmanip.model import robots
+from mjmanip.kinematics.homogenization import characteristic_length
+from mjmanip.kinematics.index_evaluator import IndexEvaluator, evaluate_indices
+from mjmanip.kinematics.indices import (INDICES, THESIS_INDICES, condition_number, dynamic_isotropy,
+                                       dynamic_manipulability, homogenize, kinematic_manipulability,
+                                       min_singular_value, singular_values, task_rows)
+from mjmanip.benchmarks.oracles import pinocchio_model, pinocchio_quantities, random_q, random_robot
 
 RTOL = 1e-9
 
@@ -77,7 +68,7 @@ def test_puma560_against_rtb_manipulability(rtb, rows, axes):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_random_robots_against_rtb(rtb, seed):
-    from oracles import rtb_model
+    from mjmanip.benchmarks.oracles import rtb_model
 
     rng = np.random.default_rng(100 + seed)
     robot = random_robot(rng, n=int(rng.integers(6, 8)))  # n >= 6: pose rows are not over-determined
@@ -224,7 +215,7 @@ def test_zero_jacobian_and_functions_are_silent():
 # homogenisation
 # ---------------------------------------------------------------------------------------------
 def _task_b_poses():
-    from mjmanip.ik import IKSolver
+    from mjmanip.kinematics.ik import IKSolver
 
     solver = IKSolver(robots.fanuc_arc_mate_100())
     tb = np.array([(600, 0, 302.5, 0, 89, 0), (598.23, 0, 301.76, 0, 45, 0), (597.5, 0, 300, 0, 0, 0),
@@ -351,7 +342,7 @@ def test_analytic_jacobian_matches_closed_form():
 def test_jacobian_and_mass_matrix_match_mj_forward():
     import mujoco
 
-    from mjmanip.compat import full_inertia
+    from mjmanip.util.compat import full_inertia
 
     robot = random_robot(np.random.default_rng(7), n=6)
     ev = IndexEvaluator(robot, rows="pose")
@@ -409,7 +400,7 @@ def test_one_shot_helper():
 def test_thesis_condition_number_reproduces_table_4_2_6():
     """At the thesis' own IK solutions ([D] Tables 4.2.5, 4.2.7) the reconstructed thesis CN gives its
     printed CN column: exactly (4 digits) for the 3-DOF arm, within 0.7 % for the SCARA."""
-    from mjmanip.indices import thesis_condition_number
+    from mjmanip.kinematics.homogenization import thesis_condition_number
 
     q3 = np.deg2rad([[18.435, 321.1057, 112.8854], [30.96, 319.84, 118.17], [45, 319.47, 120],
                      [59.0362, 319.8425, 118.1786], [71.565, 73.9911, 247.1146]])

@@ -7,10 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip import DHRobot, Link, robots
-from mjmanip.compat import full_inertia, warning_counts
-from mjmanip.mjcf import MARKER_RADIUS, MARKER_RGBA, check_model, save_mjcf, to_mjcf
-from oracles import random_robot
+from mjmanip import DHRobot, Link
+from mjmanip.model import robots
+from mjmanip.util.compat import full_inertia, warning_counts
+from mjmanip.model.mjcf import MARKER_RADIUS, MARKER_RGBA, check_model, save_mjcf, to_mjcf
+from mjmanip.benchmarks.oracles import random_robot
 
 PREDEFINED = ["angular3", "scara", "angular6", "fanuc_arc_mate_100", "puma560", "crs_a465"]
 

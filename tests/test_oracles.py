@@ -3,11 +3,11 @@
 Every quantity is compared at >= 20 random configurations per robot, to 1e-9 relative:
 site pose, site Jacobian (mj_jacSite), mass matrix (mj_fullM) and bias forces (qfrc_bias,
 with and without joint velocity). The oracles are built from the DH table itself
-(tests/oracles.py), not from the emitted MJCF.
+(mjmanip/benchmarks/oracles.py), not from the emitted MJCF.
 
 The stock Robotics Toolbox Puma 560 has two link inertias that are not rigid bodies (link 1
 massless with a non-zero inertia; link 3 breaking the triangle inequality, which MuJoCo
-rejects). ``mjmanip.robots.puma560`` repairs them, and all three models of the comparison are
+rejects). ``mjmanip.model.robots.puma560`` repairs them, and all three models of the comparison are
 built from that one repaired table; the test below also checks that the repaired table equals
 the toolbox's stock parameters everywhere else.
 """
@@ -19,33 +19,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip import robots
-from mjmanip.compat import full_inertia
-from oracles import pinocchio_model, pinocchio_quantities, random_q, random_robot, rtb_model, rtb_quantities
+from mjmanip.benchmarks.oracles import (NAMES, mujoco_quantities, pinocchio_model, pinocchio_quantities, random_q,
+                                        random_robot, rel, rtb_model, rtb_quantities)
+from mjmanip.model import robots
 
 RTOL = 1e-9
 N_CONFIGS = 20
-
-
-def rel(a, b) -> float:
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-12))
-
-
-def mujoco_quantities(model, data, q, v):
-    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
-    data.qpos[:], data.qvel[:] = q, 0.0
-    mujoco.mj_forward(model, data)
-    T = np.eye(4)
-    T[:3, :3] = data.site_xmat[sid].reshape(3, 3)
-    T[:3, 3] = data.site_xpos[sid]
-    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacSite(model, data, jacp, jacr, sid)
-    M = full_inertia(model, data)
-    bias0 = data.qfrc_bias.copy()
-    data.qvel[:] = v
-    mujoco.mj_forward(model, data)
-    return T, np.vstack([jacp, jacr]), M, bias0, data.qfrc_bias.copy()
 
 
 ROBOT_CASES = [("puma560", None)] + [(f"random-{s}", s) for s in range(6)]
@@ -68,9 +47,6 @@ def setup(request):
     rng = np.random.default_rng(1234)
     configs = [(random_q(rng, robot), rng.normal(size=robot.n)) for _ in range(N_CONFIGS)]
     return robot, model, data, pin_model, fid, rtb, configs
-
-
-NAMES = ("pose", "jacobian", "mass matrix", "gravity bias", "bias with velocity")
 
 
 def test_mujoco_against_pinocchio(setup):

@@ -9,14 +9,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip import DHRobot, Link, robots, tasks
-from mjmanip import crs_a465 as crs
+from mjmanip import DHRobot, Link
+from mjmanip.model import robots, tasks
+from mjmanip.model import crs_a465 as crs
 from mjmanip import pipeline as PL
-from mjmanip.cameras import CameraRig
+from mjmanip.vision.cameras import CameraRig
 from mjmanip.control import THESIS_GAINS
-from mjmanip.experiments import ServoConfig, run_servo
-from mjmanip.robot_file import (RobotFileError, load_robot, load_task, robot_from_mapping, robot_to_toml,
-                                task_from_mapping)
+from mjmanip.servo.experiments import ServoConfig, run_servo
+from mjmanip.design.task_file import load_task, task_from_mapping
+from mjmanip.model.robot_file import RobotFileError, load_robot, robot_from_mapping, robot_to_toml
 
 
 # --------------------------------------------------------------------------------------------

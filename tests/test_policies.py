@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import mjmanip  # noqa: F401  (registers the environments)
-from mjmanip import robots
-from mjmanip.policies import ThesisServo, env_kwargs
+from mjmanip.model import robots
+from mjmanip.envs.policies import ThesisServo, env_kwargs
 
 
 @pytest.mark.parametrize("sampling", ["continuous", "multirate"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numpy import cos, sin
 
-from mjmanip import robots
-from mjmanip.compat import full_inertia
+from mjmanip.model import robots
+from mjmanip.util.compat import full_inertia
 
 rng = np.random.default_rng(42)
 Q3 = rng.uniform(-np.pi, np.pi, (25, 3))
@@ -26,7 +26,7 @@ def test_angular3_printed_fk():
 
 def test_thesis_ik_solutions_reach_the_weld_line_with_the_base_3m_high():
     """[D] Table 4.2.5 (degrees), as printed: the tool lands on Task A only with the base at z = 3 m."""
-    from mjmanip.tasks import WELD_LINE
+    from mjmanip.model.tasks import WELD_LINE
 
     q = np.deg2rad([[18.435, 321.1057, 112.8854], [30.96, 319.84, 118.17], [45, 319.47, 120],
                     [59.0362, 319.8425, 118.1786], [71.565, 73.9911, 247.1146]])

@@ -15,12 +15,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjmanip import gl
-from mjmanip.cameras import CameraRig, thesis_image_coords
-from mjmanip.mjcf import MARKER_RADIUS
-from mjmanip.robots import crs_a465
-from mjmanip.video import SideBySideVideo, compose, snapshot
-from mjmanip.vision import CameraSensor, RigSensor, find_marker, marker_weight, thesis_y
+from mjmanip.vision import gl
+from mjmanip.vision.cameras import CameraRig
+from mjmanip.vision.thesis_model import thesis_image_coords
+from mjmanip.model.mjcf import MARKER_RADIUS
+from mjmanip.model.robots import crs_a465
+from mjmanip.vision.video import SideBySideVideo, compose, snapshot
+from mjmanip.vision.features import image_point
+from mjmanip.vision.segmentation import find_marker, marker_weight
+from mjmanip.vision.sensors import CameraSensor, RigSensor
 
 RNG = np.random.default_rng(505)
 N_POSES = 50
@@ -165,7 +168,7 @@ def test_thesis_model_matches_rendering(thesis_scenes, theta1):
         x = s.pose(q)
         y_model = thesis_image_coords(x, s.rig)
         meas = s.sensor.measure(s.data, [c.project(x) for c in s.rig])
-        y, ok = thesis_y(meas)
+        y, ok = image_point([m.uv for m in meas]), all(m.visible for m in meas)
         assert ok
         err.append(np.abs(y - y_model))
     err = np.array(err)

@@ -1,0 +1,78 @@
+"""What every subcommand shares: user errors, output streams, argparse types."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from ..util.jsonio import dumps
+
+__all__ = ["CliError", "say_for", "emit", "add_json", "positive_float", "nonneg_int", "finite_float", "robot_arg"]
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def say_for(args: argparse.Namespace):
+    """Human output: stdout, or stderr when --json owns stdout."""
+    stream = sys.stderr if getattr(args, "json", False) else sys.stdout
+
+    def say(text: str = "") -> None:
+        print(text, file=stream, flush=True)
+
+    return say
+
+
+def emit(args: argparse.Namespace, result: dict) -> None:
+    """The JSON result on standard output (with ``--json``; :mod:`mjmanip.util.jsonio`)."""
+    if getattr(args, "json", False):
+        print(dumps(result))
+
+
+def add_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the result as JSON on standard output")
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def nonneg_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def robot_arg(spec: str, variant: str | None = None):
+    """A predefined robot by name, or a robot file (``.toml``; ``.yaml`` with PyYAML)."""
+    from ..model import robots
+
+    try:
+        return robots.resolve(spec, variant=variant)
+    except ValueError as exc:
+        raise CliError(str(exc).replace("variant applies", "--variant applies")) from None

@@ -1,0 +1,70 @@
+"""``mjmanip pipeline``: design a robot for a task, then servo it through the waypoints
+(:mod:`mjmanip.pipeline`)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..pipeline import PipelineConfig, run_pipeline
+from .common import CliError, add_json, nonneg_int, positive_float, say_for
+
+__all__ = ["add_parser", "add_pipeline_options", "pipeline_config", "cmd_pipeline"]
+
+
+def add_pipeline_options(p: argparse.ArgumentParser, *, task_default: str | None) -> None:
+    p.add_argument("--task", default=task_default,
+                   help="weld-line (default), tube-weld, or a task file (.toml; .yaml with PyYAML)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="EvoNorm seed (default 0)")
+    p.add_argument("--population", type=int, default=None, help="EvoNorm population (quick 60, else 100)")
+    p.add_argument("--generations", type=int, default=None, help="EvoNorm generations (quick 30, else 100)")
+    p.add_argument("--fitness", choices=("weighted", "discriminant"), default=None,
+                   help="design fitness (default: the task file's, else weighted)")
+    p.add_argument("--robots", default=None,
+                   help="comma-separated subset of: designed, crs_a465 and the task kind's predefined robots")
+    p.add_argument("--mode", choices=("rendered", "fast"), default="rendered",
+                   help="rendered, segmented camera frames (default) or the closed-form projection")
+    p.add_argument("--time-limit", type=positive_float, default=None,
+                   help="simulated seconds allowed per waypoint (quick 10, else 20)")
+    p.add_argument("--no-video", action="store_true", help="skip the MP4 of the designed robot's camera views")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on standard error")
+
+
+def pipeline_config(args: argparse.Namespace, *, quick: bool):
+    robots_sel = None
+    if args.robots:
+        robots_sel = tuple(r.strip() for r in args.robots.split(",") if r.strip())
+    try:
+        return PipelineConfig(task=args.task, quick=quick, seed=args.seed, population=args.population,
+                              generations=args.generations, fitness=args.fitness, robots=robots_sel,
+                              mode=args.mode, time_limit_s=args.time_limit, video=not args.no_video,
+                              progress=not args.no_progress)
+    except ValueError as exc:  # a bad task file names its field; a bad option names itself
+        msg = str(exc)
+        for opt in ("robots", "fitness", "mode", "population", "generations", "seed"):
+            if msg.startswith(opt):
+                raise CliError(f"--{opt.replace('_', '-')}: {msg}") from None
+        if msg.startswith("time_limit_s"):
+            raise CliError(f"--time-limit: {msg}") from None
+        raise CliError(f"--task: {msg}") from None
+
+
+def cmd_pipeline(args: argparse.Namespace) -> dict:
+    config = pipeline_config(args, quick=args.quick)
+    say = say_for(args)
+    report = run_pipeline(config, args.out, say=say)
+    say("")
+    say((Path(args.out) / "report.md").read_text().split("\n## Decisions")[0].split("## Comparison")[-1].strip())
+    say(f"\nreport: {Path(args.out) / 'report.md'} (and report.json, the designed MJCF, figures) in {args.out}; "
+        f"{report['wall_time_s']:.0f} s")
+    return report
+
+
+
+
+def add_parser(sub) -> None:
+    pp = sub.add_parser("pipeline", help="design a robot for a task, then servo it through the waypoints")
+    pp.add_argument("--out", required=True, help="output folder")
+    pp.add_argument("--quick", action="store_true", help="small budgets: under five minutes on 2 cores")
+    add_pipeline_options(pp, task_default="weld-line")
+    add_json(pp)
+    pp.set_defaults(func=cmd_pipeline)

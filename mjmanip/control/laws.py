@@ -1,0 +1,203 @@
+"""Control laws for a given robot, built from the robot's description and the law's own kinematic
+model of it (:class:`~mjmanip.kinematics.site.SiteKinematics`) — never from the simulation's state.
+
+* :func:`thesis_law` — the thesis' law [V 3.1]: τ = −Kp J(q)ᵀ R_θ'ᵀ s0 on the tool point's
+  position Jacobian (3 × n; n = 3 is the thesis' case), with the robot's own motor constants
+  (actuator gear = volt-to-torque constant, control range = voltage limits; the CRS A465's are
+  16.95 N·m/V and ±70 V [V A.1, p. 73]).
+* :class:`NullSpaceLaw` — for n > 3 joints: the same image-space term plus a joint-space hold in
+  the null space of the position Jacobian (the pipeline's choice for redundant arms).
+* :func:`motor_constants` — the volt-to-torque constants and voltage limits of a robot.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kinematics.site import SiteKinematics
+from ..model.dh import DHRobot
+from .gains import THESIS_GAINS, Gains
+from .observer_pid import ObserverPID, rotation_assumed
+
+__all__ = ["motor_constants", "thesis_law", "NullSpaceLaw"]
+
+
+def motor_constants(robot: DHRobot) -> tuple[np.ndarray, np.ndarray]:
+    """(volt_to_torque, v_max), one per joint: each actuator's ``gear`` (joint torque per unit of
+    control, N·m/V for a voltage motor) and the half-width of its symmetric ``ctrlrange`` (inf for
+    an unlimited actuator).
+
+    Raises
+    ------
+    ValueError : an asymmetric control range (the law saturates symmetrically).
+    """
+    gear = np.array([l.gear for l in robot.links], dtype=float)
+    vmax = np.empty(robot.n)
+    for i, l in enumerate(robot.links):
+        if l.ctrlrange is None:
+            vmax[i] = math.inf
+        elif l.ctrlrange[0] != -l.ctrlrange[1]:
+            raise ValueError(f"{robot.name}: joint {i + 1}'s ctrlrange {l.ctrlrange} is not symmetric; the thesis "
+                             "law saturates its output at ±v_max")
+        else:
+            vmax[i] = l.ctrlrange[1]
+    return gear, vmax
+
+
+def _kinematics(robot: "DHRobot | SiteKinematics") -> tuple[SiteKinematics, DHRobot]:
+    if isinstance(robot, SiteKinematics):
+        if robot.robot is None:
+            raise ValueError("thesis_law: the SiteKinematics must be built from a DHRobot (its motors are read off it)")
+        return robot, robot.robot
+    if isinstance(robot, DHRobot):
+        return SiteKinematics(robot), robot
+    raise ValueError(f"robot must be a mjmanip.DHRobot or a SiteKinematics, got {type(robot).__name__}")
+
+
+def thesis_law(robot: "DHRobot | SiteKinematics", gains: Gains = THESIS_GAINS, *, theta1_assumed: float = 0.0,
+               output: str = "torque", boundary_layer: float = 0.0, sgn_gain: float = 1.0,
+               torque_out: bool = False) -> ObserverPID:
+    """The thesis' observer / sliding-PID law for ``robot`` (module docstring).
+
+    The law's J(q) and tool point p(q) come from its own :class:`SiteKinematics` of ``robot``;
+    G = R_θ' (the assumed camera-one angle θ'1, rad); the output stage uses the robot's motor
+    constants (:func:`motor_constants`), or none with ``torque_out=True`` (the law's output is
+    then the joint torque, for a law that adds terms before the motors, :class:`NullSpaceLaw`).
+    """
+    try:
+        theta1 = float(theta1_assumed)
+    except (TypeError, ValueError):
+        theta1 = math.nan
+    if not math.isfinite(theta1):
+        raise ValueError(f"thesis_law: theta1_assumed must be a finite angle in radians, got {theta1_assumed!r}")
+    kin, dh = _kinematics(robot)
+    gear, vmax = (1.0, math.inf) if torque_out else motor_constants(dh)
+    return ObserverPID(kin.position_jacobian, gains, image_map=rotation_assumed(theta1), output=output,
+                       boundary_layer=boundary_layer, sgn_gain=sgn_gain, v_max=vmax, volt_to_torque=gear,
+                       point=kin.position)
+
+
+class NullSpaceLaw:
+    """The thesis law for n > 3 joints with a joint-space hold in the null space of J_p::
+
+        τ = −Kp J_p(q)ᵀ R_θ'ᵀ s0 + N(q) [K_n (q_ref − q) − D_n q̇],   v = sat(τ / gear)
+
+    The image-space term is the :class:`~mjmanip.control.observer_pid.ObserverPID` unchanged
+    (:func:`thesis_law` with ``torque_out=True``). J_p (3 × n) leaves an n − 3 dimensional null
+    space, held by a joint-space PD to a reference ``q_ref`` (the pipeline: the IK solution of the
+    current waypoint), projected so that it does not accelerate the tool point —
+    N = I − J_pᵀ Λ J_p M⁻¹, Λ = (J_p M⁻¹ J_pᵀ)⁻¹, the dynamically consistent projector (the static
+    I − J_p⁺J_p lets a re-orienting wrist shove the tool point by centimetres). This term uses a
+    dynamic model: M(q) of the law's own model of the robot (its :class:`SiteKinematics`), and q̇ by
+    backward difference of the encoders between updates. At a goal switch the reference moves from
+    the previous ``q_ref`` to the new one along the profile y_d follows, 1 − e^{−k1 t} [V 3.3].
+
+    Parameters
+    ----------
+    image_law : the image-space law, torque output (:func:`thesis_law` ``(..., torque_out=True)``).
+    kinematics : the law's :class:`SiteKinematics` of the robot (the image law's own).
+    k_null, d_null : (n,) stiffness and damping of the hold.
+    """
+
+    def __init__(self, image_law: ObserverPID, kinematics: SiteKinematics, *, k_null, d_null=None) -> None:
+        if not isinstance(image_law, ObserverPID):
+            raise ValueError(f"NullSpaceLaw: image_law must be an ObserverPID, got {type(image_law).__name__}")
+        if not isinstance(kinematics, SiteKinematics) or kinematics.robot is None:
+            raise ValueError("NullSpaceLaw: kinematics must be a SiteKinematics built from a DHRobot")
+        self.image_law = image_law
+        self.kinematics = kinematics
+        self.n = kinematics.n
+        self.gear, self.v_max = motor_constants(kinematics.robot)
+        self.k_null = np.asarray(k_null, dtype=float)
+        self.d_null = np.zeros(self.n) if d_null is None else np.asarray(d_null, dtype=float)
+        for name, v in (("k_null", self.k_null), ("d_null", self.d_null)):
+            if v.shape != (self.n,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"NullSpaceLaw: {name} must be {self.n} finite values >= 0, got {v.tolist()}")
+        self.k1 = float(image_law.gains.k1)
+        self.image_map = image_law.image_map
+        self.point = image_law.point
+        self.q_from = self.q_to = None
+        self.t_switch = 0.0
+        self._q_prev: np.ndarray | None = None
+        self._t_prev = 0.0
+        self.tau = np.zeros(self.n)
+        self.v = np.zeros(self.n)
+
+    # -- the law interface (SampledServo) ------------------------------------------------------------
+    @property
+    def max_substep(self) -> float:
+        return self.image_law.max_substep
+
+    @max_substep.setter
+    def max_substep(self, value: float) -> None:
+        self.image_law.max_substep = value
+
+    @property
+    def time(self) -> float | None:
+        return self.image_law.time
+
+    @time.setter
+    def time(self, t: float | None) -> None:
+        self.image_law.time = t
+
+    def __getattr__(self, name):  # the image law's signals (y_hat, y_d, s0 …) for logging
+        if name in ("y_hat", "y_d", "yd_dot", "yhat_dot", "z", "int_z", "s", "s_d", "s1", "sigma", "s0", "gains",
+                    "y_goal", "m"):
+            return getattr(self.image_law, name)
+        raise AttributeError(name)
+
+    def reset(self, y0, y_goal, t0: float = 0.0, *, q_ref=None, **kwargs) -> None:
+        """The image law's initial conditions [V Table 4.7]; the hold's reference ``q_ref`` (n,)."""
+        self.image_law.reset(y0, y_goal, t0, **kwargs)
+        self.q_to = None if q_ref is None else np.asarray(q_ref, dtype=float)
+        self.q_from = None  # the encoders at the first call
+        self.t_switch = float(t0)
+        self._q_prev = None
+
+    def set_goal(self, y_goal, *, q_ref=None) -> None:
+        """Switch goals without a bump; the hold's reference travels to ``q_ref``."""
+        self.image_law.set_goal(y_goal)
+        if q_ref is not None:
+            self.q_from = self.q_to if self.q_to is not None else self.q_from
+            self.q_to = np.asarray(q_ref, dtype=float)
+            self.t_switch = float(self.image_law.time)
+
+    def q_ref(self, t: float) -> np.ndarray:
+        """The hold's reference at time ``t`` (see the class docstring)."""
+        a = math.exp(-self.k1 * max(t - self.t_switch, 0.0))
+        return self.q_to + a * (self.q_from - self.q_to)
+
+    def _project(self, q: np.ndarray, Jp: np.ndarray, tau0: np.ndarray) -> np.ndarray:
+        """(I − J_pᵀ Λ J_p M⁻¹) τ0: the part of τ0 that gives the tool point no acceleration."""
+        M = self.kinematics.mass_matrix(q)
+        MinvJt = np.linalg.solve(M, Jp.T)                     # M⁻¹ J_pᵀ (n × 3)
+        A = Jp @ MinvJt                                        # J_p M⁻¹ J_pᵀ = Λ⁻¹
+        if np.linalg.cond(A) > 1e12:  # at a singularity of J_p fall back to the static projector
+            return tau0 - Jp.T @ (np.linalg.pinv(Jp.T, rcond=1e-6) @ tau0)
+        return tau0 - Jp.T @ np.linalg.solve(A, MinvJt.T @ tau0)
+
+    def __call__(self, t: float, y, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        self.image_law(t, y, q)
+        tau = np.array(self.image_law.tau)
+        if self.q_from is None:
+            self.q_from = q.copy()
+            if self.q_to is None:
+                self.q_to = q.copy()
+        if self.n > 3:  # n = 3: the thesis law exactly, no extra term
+            qd = (np.zeros(self.n) if self._q_prev is None or t <= self._t_prev
+                  else (q - self._q_prev) / (t - self._t_prev))
+            if self._q_prev is None or t > self._t_prev:
+                self._q_prev, self._t_prev = q.copy(), float(t)
+            tau0 = self.k_null * (self.q_ref(t) - q) - self.d_null * qd
+            tau = tau + self._project(q, self.kinematics.position_jacobian(q), tau0)
+        self.tau = tau
+        self.v = np.clip(tau / self.gear, -self.v_max, self.v_max)
+        return self.v
+
+    def get_state(self) -> np.ndarray:
+        return self.image_law.get_state()
+
+    def set_state(self, state) -> None:
+        self.image_law.set_state(state)

@@ -1,0 +1,395 @@
+"""The observer-based sliding PID of [V ch. 3] — for any number of image coordinates and joints.
+
+The law, per image axis (all gains diagonal; z = y − ŷ, ỹ = y − y_f)::
+
+    ẏ_d = −k0 ỹ/(‖ỹ‖ + ε) − k1 (y_d − y_f)                       [V 3.3]
+    dŷ/dt = ẏ_d − Λy (ŷ − y_d) + s_d + k_d Λz ∫z + (Λz + k_d) z   [V 3.7, 3.8]
+    s = dŷ/dt − ẏ_d + Λy (ŷ − y_d),  s_d = s(0) e^{−k t},  s1 = s − s_d   [V 3.9, 3.10, 3.14]
+    σ̇ = Kβ s1 + sgn(s1)                                            [V 3.16]
+    ẏ0 = dŷ/dt − Λz z,  ẏ_r = ẏ_d − Λy (ŷ − y_d) + s_d − Kγ σ       [V 3.6, 3.12]
+    s0 = ẏ0 − ẏ_r  (= k_d (z + Λz ∫z) + Kγ σ)                       [V 3.17]
+    τ = −Kp J(q)ᵀ Gᵀ s0                                             [V 3.1]
+
+with ``J(q)`` the geometric Jacobian (d × n) of the tool point(s) the cameras see and ``G``
+(m × d) the image map the law assumes: for the thesis (m = d = n = 3) ``G = R_θ'``, the rotation of
+[V 3.2] built with the assumed camera-one angle θ'1 (:func:`rotation_assumed`). The law uses only
+y, q and y_f: no dynamic model, no velocities, no camera calibration beyond G.
+
+Its states are integrated from its previous call to the time of the current one with the *previous*
+input held (a sampled input driving continuous-time integrators, as in the thesis' Simulink model),
+by the exact discretisation of their linear part over sub-steps of at most ``max_substep`` with
+``sgn(s1)`` held per sub-step.
+
+Output: ``output="torque"`` reads τ as joint torque (N·m) and converts it through the motor model,
+``v = τ / volt_to_torque``; ``output="volts"`` reads the law's number as volts directly. Either way
+saturated at ±``v_max``. The motor constants are parameters: the robot supplies them
+(:func:`mjmanip.control.laws.thesis_law` reads them off the robot's actuators).
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from .gains import THESIS_GAINS, Gains
+
+__all__ = ["velocity_field", "rotation_assumed", "expm", "ObserverPID"]
+
+_OUTPUTS = ("torque", "volts")
+# state layout, variable-major: x[m*v + axis] for v = ŷ, ∫z, σ, y_d, s_d
+_NVAR = 5
+# input layout: u[m*w + axis] for w = y, c (field term), y_f, sgn(s1)
+_NIN = 4
+
+
+def _vec(where: str, name: str, value, m: int | None = None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: {name} must be finite numbers, got {value!r}") from None
+    if arr.ndim != 1 or arr.size == 0 or (m is not None and arr.shape != (m,)):
+        want = f"({m},)" if m is not None else "(m,), m >= 1"
+        raise ValueError(f"{where}: {name} must have shape {want}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{where}: {name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _scalar(where: str, name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: {name} must be a finite number, got {value!r}") from None
+    if not math.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
+        kind = "a positive" if positive else "a non-negative" if nonneg else "a"
+        raise ValueError(f"{where}: {name} must be {kind} finite number, got {v}")
+    return v
+
+
+def _positive_array(where: str, name: str, value, *, allow_inf: bool = False) -> np.ndarray:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    ok = (arr > 0) & (np.isfinite(arr) | (allow_inf & (arr == np.inf)))
+    if arr.ndim != 1 or arr.size == 0 or not np.all(ok):
+        raise ValueError(f"{where}: {name} must be a positive number or one per joint, got {value!r}")
+    return arr
+
+
+def velocity_field(y, y_d, y_goal, gains: Gains = THESIS_GAINS) -> np.ndarray:
+    """ẏ_d = −k0 ỹ/(‖ỹ‖ + ε) − k1 (y_d − y_f), ỹ = y − y_f [V 3.3] (px/s).
+
+    The field is driven by the *measured* y (it is time-independent: an interrupted motion resumes
+    from where the robot is); with y held constant, y_d relaxes exponentially (rate k1) to
+    ``y_f − (k0/k1) ỹ/(‖ỹ‖ + ε)``.
+    """
+    y, y_d, y_goal = (np.asarray(a, dtype=float) for a in (y, y_d, y_goal))
+    e = y - y_goal
+    return -gains.k0 * e / (np.linalg.norm(e) + gains.eps) - gains.k1 * (y_d - y_goal)
+
+
+def rotation_assumed(theta1: float) -> np.ndarray:
+    """R_θ' of [V 3.2] (= R_θ of [V 2.45]) for the assumed camera-one angle θ'1 (rad)."""
+    c, s = math.cos(theta1), math.sin(theta1)
+    return np.array([[-c, 0.0, s], [-s, 0.0, -c], [0.0, -1.0, 0.0]])
+
+
+def expm(A: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a Taylor series (small dense matrices;
+    accurate to round-off for the well-scaled matrices of this module)."""
+    A = np.asarray(A, dtype=float)
+    norm = np.abs(A).sum(axis=1).max() if A.size else 0.0
+    s = max(0, int(math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0)
+    X = A / (2.0 ** s)
+    E = np.eye(A.shape[0])
+    term = np.eye(A.shape[0])
+    for k in range(1, 20):
+        term = term @ X / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+class ObserverPID:
+    """The observer-based sliding PID of [V 3.1–3.17] with the velocity-field generator [V 3.3]
+    (module docstring), on m image coordinates and n joints.
+
+    Parameters
+    ----------
+    jacobian : callable ``J(q) -> (d, n)``: geometric Jacobian of the tool point(s) the image
+        features follow (m/rad), from the law's own kinematic model of the robot.
+    gains : :class:`~mjmanip.control.gains.Gains` (default Tables 4.6, 4.8).
+    image_map : G, the (m, d) map from tool-point velocity to image velocity the law assumes
+        (the thesis: R_θ' of :func:`rotation_assumed`); default the identity (m = d).
+    output : ``"torque"`` (τ in N·m → ``v = τ / volt_to_torque``) or ``"volts"`` (τ read as volts).
+    boundary_layer : 0 → ``sgn(s1)`` as printed [V 3.15]; φ > 0 → ``sat(s1/φ)`` (px/s).
+    sgn_gain : factor on the switching term (1 as printed; 0 drops it, e.g. for linearisation).
+    max_substep : largest integration sub-step of the internal states, s (≤ 1 ms default).
+    v_max : voltage saturation, V (a number or one per joint; ``inf``: none).
+    volt_to_torque : motor constant, N·m/V (a number or one per joint; 1: the output is the torque).
+    point : optional ``p(q) -> (d,)``, the tool point(s) of ``jacobian`` from the same kinematic
+        model (what the multirate predictor integrates, :class:`~mjmanip.control.sampled.SampledServo`).
+
+    Usage: :meth:`reset` then ``v = ctrl(t, y, q)`` at non-decreasing ``t``. After a call the
+    internal signals of that instant are attributes (copies are in :meth:`signals`): ``y_hat``,
+    ``y_d``, ``yd_dot``, ``yhat_dot``, ``z``, ``int_z``, ``s``, ``s_d``, ``s1``, ``sigma``, ``s0``,
+    ``tau``, ``v`` (and ``v_unsat``).
+
+    Raises
+    ------
+    ValueError : bad parameters; in calls, ``y``/``q`` of the wrong shape or not finite, or ``t``
+        before the previous call (the message names the parameter).
+    """
+
+    def __init__(
+        self,
+        jacobian: Callable[[np.ndarray], np.ndarray],
+        gains: Gains = THESIS_GAINS,
+        *,
+        image_map=None,
+        output: str = "torque",
+        boundary_layer: float = 0.0,
+        sgn_gain: float = 1.0,
+        max_substep: float = 1e-3,
+        v_max=math.inf,
+        volt_to_torque=1.0,
+        point: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
+        where = "ObserverPID"
+        if not callable(jacobian):
+            raise ValueError(f"{where}: jacobian must be a callable J(q) -> (d, n), got {type(jacobian).__name__}")
+        if not isinstance(gains, Gains):
+            raise ValueError(f"{where}: gains must be a mjmanip.control.Gains, got {type(gains).__name__}")
+        if output not in _OUTPUTS:
+            raise ValueError(f"{where}: output must be one of {_OUTPUTS}, got {output!r}")
+        if image_map is not None:
+            G = np.array(image_map, dtype=float)
+            if G.ndim != 2 or G.size == 0 or not np.all(np.isfinite(G)):
+                raise ValueError(f"{where}: image_map must be a finite (m, d) matrix, got shape {G.shape}")
+            image_map = G
+        if point is not None and not callable(point):
+            raise ValueError(f"{where}: point must be a callable p(q) -> (d,), got {type(point).__name__}")
+        self.jacobian = jacobian
+        self.point = point
+        self.gains = gains
+        self.image_map = image_map
+        self.output = output
+        self.boundary_layer = _scalar(where, "boundary_layer", boundary_layer, nonneg=True)
+        self.sgn_gain = _scalar(where, "sgn_gain", sgn_gain, nonneg=True)
+        self.max_substep = _scalar(where, "max_substep", max_substep, positive=True)
+        self.v_max = _positive_array(where, "v_max", v_max, allow_inf=True)
+        self.volt_to_torque = _positive_array(where, "volt_to_torque", volt_to_torque)
+        self._out_scale = 1.0 / self.volt_to_torque if output == "torque" else np.ones(1)
+        self.m: int | None = None if image_map is None else image_map.shape[0]
+        self._t: float | None = None
+        self._disc: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        if self.m is not None:
+            self._setup(self.m)
+
+    # -- dimensions and the linear part ------------------------------------------------------------
+    def _setup(self, m: int) -> None:
+        g = self.gains
+        self.m = m
+        self._Kp = g.diagonal("k_p", m)  # resized to n at the first output (see _output)
+        self._kd = g.k_d
+        self._lz = g.diagonal("lambda_z", m)
+        self._ly = g.diagonal("lambda_y", m)
+        self._kb = g.diagonal("k_beta", m)
+        self._kg = g.diagonal("k_gamma", m)
+        self._A, self._B = self._continuous_matrices()
+        self._disc = {}
+        self.x = np.zeros(_NVAR * m)
+        self._u = np.zeros(_NIN * m)
+        self._y_in = np.zeros(m)
+        self._zero_signals()
+
+    def _continuous_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """x' = A x + B u per axis for x = [ŷ, ∫z, σ, y_d, s_d], u = [y, c, y_f, sgn(s1)], c the held
+        velocity-field term −k0 ỹ/(‖ỹ‖+ε); assembled variable-major (5m × 5m, 5m × 4m)."""
+        g, m = self.gains, self.m
+        kd, k1, k = g.k_d, g.k1, g.k
+        A = np.zeros((_NVAR * m, _NVAR * m))
+        B = np.zeros((_NVAR * m, _NIN * m))
+        for a in range(m):
+            ly, lz, kb = self._ly[a], self._lz[a], self._kb[a]
+            Aa = np.array([
+                [-ly - (lz + kd), kd * lz, 0.0, ly - k1, 1.0],  # [V 3.7–3.8] with ẏ_d of [V 3.3]
+                [-1.0, 0.0, 0.0, 0.0, 0.0],                      # d∫z/dt = z
+                [-kb * (lz + kd), kb * kd * lz, 0.0, 0.0, 0.0],  # [V 3.16], s1 = k_d Λz ∫z + (Λz + k_d) z
+                [0.0, 0.0, 0.0, -k1, 0.0],                       # [V 3.3]
+                [0.0, 0.0, 0.0, 0.0, -k],                        # [V 3.9]
+            ])
+            Ba = np.array([
+                [lz + kd, 1.0, k1, 0.0],
+                [1.0, 0.0, 0.0, 0.0],
+                [kb * (lz + kd), 0.0, 0.0, self.sgn_gain],
+                [0.0, 1.0, k1, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+            ])
+            idx = m * np.arange(_NVAR) + a
+            A[np.ix_(idx, idx)] = Aa
+            B[np.ix_(idx, m * np.arange(_NIN) + a)] = Ba
+        return A, B
+
+    def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        key = round(h, 12)
+        d = self._disc.get(key)
+        if d is None:
+            n, p = self._B.shape
+            M = np.zeros((n + p, n + p))
+            M[:n, :n], M[:n, n:] = self._A * h, self._B * h
+            E = expm(M)  # exact zero-order-hold discretisation (Van Loan)
+            d = (np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:]))
+            if len(self._disc) > 64:
+                self._disc.clear()
+            self._disc[key] = d
+        return d
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def _zero_signals(self) -> None:
+        m = self.m or 0
+        for name in ("y_hat", "y_d", "yd_dot", "yhat_dot", "z", "int_z", "s", "s_d", "s1", "sigma", "s0"):
+            setattr(self, name, np.zeros(m))
+        self.tau = np.zeros(0)
+        self.v = np.zeros(0)
+        self.v_unsat = np.zeros(0)
+
+    def reset(self, y0, y_goal, t0: float = 0.0, *, y_hat0=None, y_d0=None, s_init=None, sigma0=None,
+              int_z0=None) -> None:
+        """Initial conditions [V Table 4.7]: ŷ(0) = y_d(0) = y(0) (default ``y0``), s(0) = 0 (so
+        s_d ≡ 0), σ(0) = 0, ∫z = 0; ``y_goal`` is y_f. The first call should be at ``t0``.
+        The number of image coordinates m is that of ``y0``."""
+        where = "ObserverPID.reset"
+        y0 = _vec(where, "y0", y0, self.m if self.image_map is not None else None)
+        m = len(y0)
+        if m != self.m:
+            self._setup(m)
+        self.y_goal = _vec(where, "y_goal", y_goal, m)
+        t0 = _scalar(where, "t0", t0)
+        x = np.zeros(_NVAR * m)
+        opt = {"y_hat0": y_hat0, "y_d0": y_d0, "s_init": s_init, "sigma0": sigma0, "int_z0": int_z0}
+        vals = {k: (None if v is None else _vec(where, k, v, m)) for k, v in opt.items()}
+        x[0:m] = y0 if vals["y_hat0"] is None else vals["y_hat0"]
+        x[3 * m:4 * m] = y0 if vals["y_d0"] is None else vals["y_d0"]
+        x[4 * m:5 * m] = 0.0 if vals["s_init"] is None else vals["s_init"]
+        x[2 * m:3 * m] = 0.0 if vals["sigma0"] is None else vals["sigma0"]
+        x[m:2 * m] = 0.0 if vals["int_z0"] is None else vals["int_z0"]
+        self.x = x
+        self._u[:] = 0.0
+        self._u[2 * m:3 * m] = self.y_goal
+        self._y_in = y0.copy()
+        self._t = t0
+        self._zero_signals()
+
+    def set_goal(self, y_goal) -> None:
+        """A new y_f without a bump: every state (ŷ, ∫z, σ — which holds gravity —, y_d, s_d) is
+        kept; y_d then travels to the new goal along the velocity field [V 3.3]."""
+        if self._t is None:
+            raise RuntimeError("ObserverPID: call reset(y0, y_goal) first")
+        self.y_goal = _vec("ObserverPID.set_goal", "y_goal", y_goal, self.m)
+        self._u[2 * self.m:3 * self.m] = self.y_goal
+
+    # -- stepping --------------------------------------------------------------------------------
+    def _field_term(self, y: np.ndarray) -> np.ndarray:
+        e = y - self.y_goal
+        return (-self.gains.k0 / (math.sqrt(float(e @ e)) + self.gains.eps)) * e  # [V 3.3], first term
+
+    def _switch(self, s1: np.ndarray) -> np.ndarray:
+        if self.boundary_layer > 0:
+            return np.clip(s1 / self.boundary_layer, -1.0, 1.0)
+        return np.sign(s1)
+
+    def _s1(self, y: np.ndarray) -> np.ndarray:
+        m, x, lz = self.m, self.x, self._lz
+        return self._kd * lz * x[m:2 * m] + (lz + self._kd) * (y - x[0:m])
+
+    def _integrate(self, dt: float) -> None:
+        n = max(1, int(math.ceil(dt / self.max_substep - 1e-9)))
+        h = dt / n
+        Phi, Gam = self._discrete(h)
+        m, u = self.m, self._u
+        u[0:m] = self._y_in
+        u[m:2 * m] = self._field_term(self._y_in)
+        for _ in range(n):
+            u[3 * m:4 * m] = self._switch(self._s1(self._y_in))
+            self.x = Phi @ self.x + Gam @ u
+
+    def __call__(self, t: float, y, q) -> np.ndarray:
+        """Advance the internal states to ``t`` (input held since the previous call) and return the
+        voltages (n,) for the new sample ``y`` (px, m values) at joint positions ``q`` (rad)."""
+        if self._t is None:
+            raise RuntimeError("ObserverPID: call reset(y0, y_goal) first")
+        y = np.asarray(y, dtype=float)
+        q = np.asarray(q, dtype=float)
+        if y.shape != (self.m,) or not np.isfinite(y).all():
+            raise ValueError(f"ObserverPID: y must be {self.m} finite image coordinates (px), "
+                             f"got {y.tolist() if y.size < 10 else y.shape}")
+        if q.ndim != 1 or q.size == 0 or not np.isfinite(q).all():
+            raise ValueError(f"ObserverPID: q must be finite joint positions (rad), "
+                             f"got {q.tolist() if q.size < 10 else q.shape}")
+        dt = float(t) - self._t
+        if not (dt >= -1e-12):
+            raise ValueError(f"ObserverPID: t must not decrease (previous call at {self._t}, got t={t})")
+        if dt > 0:
+            self._integrate(dt)
+        self._t = float(t)
+        self._y_in = y.copy()
+        return self._output(y, q)
+
+    def _output(self, y: np.ndarray, q: np.ndarray) -> np.ndarray:
+        m, x, g = self.m, self.x, self.gains
+        y_hat, int_z, sigma, y_d, s_d = x[0:m], x[m:2 * m], x[2 * m:3 * m], x[3 * m:4 * m], x[4 * m:5 * m]
+        z = y - y_hat                                                    # [V 3.5]
+        yd_dot = self._field_term(y) - g.k1 * (y_d - self.y_goal)       # [V 3.3]
+        yhat_dot = yd_dot - self._ly * (y_hat - y_d) + s_d + self._kd * self._lz * int_z + (self._lz + self._kd) * z
+        s = yhat_dot - yd_dot + self._ly * (y_hat - y_d)                 # [V 3.10]
+        s0 = self._kd * self._lz * int_z + self._kd * z + self._kg * sigma  # [V 3.17] with 3.6, 3.12
+        J = np.asarray(self.jacobian(q))
+        if len(self._Kp) != J.shape[1]:
+            self._Kp = self.gains.diagonal("k_p", J.shape[1])
+        w = s0 if self.image_map is None else self.image_map.T @ s0
+        tau = -self._Kp * (J.T @ w)                                     # [V 3.1]
+        v_unsat = tau * self._out_scale
+        v = np.clip(v_unsat, -self.v_max, self.v_max)
+        self.y_hat, self.int_z, self.sigma, self.y_d, self.s_d = y_hat.copy(), int_z.copy(), sigma.copy(), y_d.copy(), s_d.copy()
+        self.z, self.yd_dot, self.yhat_dot, self.s, self.s1, self.s0 = z, yd_dot, yhat_dot, s, s - s_d, s0
+        self.tau, self.v_unsat, self.v = tau, v_unsat, v
+        return v
+
+    # -- introspection ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float | None:
+        """Time of the last call (or of the reset)."""
+        return self._t
+
+    @time.setter
+    def time(self, t: float | None) -> None:  # restoring a snapshot (linearisation)
+        self._t = t
+
+    @property
+    def gain_p(self) -> np.ndarray:
+        """Kp's diagonal as used (one entry per joint after the first call)."""
+        return self._Kp
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """Copies of the internal signals at the last call."""
+        names = ("y_hat", "y_d", "yd_dot", "yhat_dot", "z", "int_z", "s", "s_d", "s1", "sigma", "s0", "tau", "v")
+        return {n: np.array(getattr(self, n)) for n in names}
+
+    @property
+    def state_size(self) -> int:
+        """Length of :meth:`get_state`: 6 m."""
+        return (_NVAR + 1) * (self.m or 0)
+
+    def get_state(self) -> np.ndarray:
+        """The continuous states [ŷ, ∫z, σ, y_d, s_d] and the held input y, (6m,)."""
+        return np.concatenate([self.x, self._y_in])
+
+    def set_state(self, state) -> None:
+        """Inverse of :meth:`get_state` (time is not part of it)."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (self.state_size,):
+            raise ValueError(f"ObserverPID.set_state: state must have shape ({self.state_size},), got {state.shape}")
+        m = self.m
+        self.x = state[:_NVAR * m].copy()
+        self._y_in = state[_NVAR * m:].copy()

@@ -1,0 +1,186 @@
+"""A law under a :class:`~mjmanip.control.sampling.Sampling`: the frame and control clocks, the held
+or predicted image input, the held output — driven once per physics step by the servo loop."""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from .predictor import FramePredictor
+from .sampling import Clock, Sampling, make_sampling
+
+__all__ = ["SampledServo"]
+
+
+class SampledServo:
+    """The controller under a :class:`Sampling`, driven once per physics step.
+
+    Per step the loop asks :meth:`frame_due`, measures when it is (``(y, visible)``) and calls
+    :meth:`step`, which returns the controls to apply until the next step. Lost coordinates (not
+    visible) keep their last value (``continuous``/``thesis``) or their encoder prediction
+    (``multirate``); :attr:`lost_time` is how long (s) some coordinate has not been seen.
+
+    Parameters
+    ----------
+    law : a law with ``reset(y0, y_goal, t0, **kw)``, ``law(t, y, q) -> u``, ``set_goal``,
+        ``get_state``/``set_state`` and ``max_substep`` — :class:`~mjmanip.control.observer_pid.ObserverPID`
+        or a law of :mod:`mjmanip.control.laws`.
+    sampling : a :class:`Sampling` or a name of :data:`~mjmanip.control.sampling.SAMPLINGS`.
+    dt : physics step, s.
+    point : ``p(q) -> (d,)``, the tool point(s) from the encoders, for the multirate predictor
+        (default the law's own ``point``; required when the sampling predicts).
+    M0 : the predictor's initial image Jacobian (default: ``broyden_prior`` × the law's
+        ``image_map``, or zeros).
+    """
+
+    def __init__(self, law, sampling: "str | Sampling", dt: float, *,
+                 point: Callable[[np.ndarray], np.ndarray] | None = None, M0=None) -> None:
+        if not (callable(law) and hasattr(law, "reset") and hasattr(law, "get_state")):
+            raise ValueError(f"SampledServo: law must be a control law (ObserverPID or a law of mjmanip.control.laws), "
+                             f"got {type(law).__name__}")
+        self.sampling = make_sampling(sampling)
+        try:
+            self.dt = float(dt)
+        except (TypeError, ValueError):
+            self.dt = math.nan
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"SampledServo: dt must be a positive finite number, got {dt!r}")
+        self.law = law
+        law.max_substep = self.sampling.max_substep
+        self.frame_clock = Clock(self.sampling.camera_period, self.dt)
+        self.control_clock = Clock(self.sampling.control_period, self.dt)
+        self.predictor = None
+        if self.sampling.predict:
+            point = point or getattr(law, "point", None)
+            if point is None:
+                raise ValueError("SampledServo: the sampling predicts between frames and needs point(q), the tool "
+                                 "point(s) from the encoders")
+            G = getattr(law, "image_map", None)
+            if M0 is None and self.sampling.broyden_prior > 0 and G is not None:
+                M0 = self.sampling.broyden_prior * G  # the law's own assumed geometry, nominal scale
+            self.predictor = FramePredictor(point, gain=self.sampling.broyden_gain,
+                                            min_step=self.sampling.broyden_min_step, M0=M0,
+                                            blend_time=self.sampling.blend_time, dt=self.dt)
+        self._t: float | None = None
+
+    @property
+    def controller(self):
+        """The law (the name the thesis experiments use)."""
+        return self.law
+
+    def reset(self, y0, y_goal, q0, t0: float = 0.0, **law_kwargs) -> None:
+        """Start at time ``t0`` with the first frame ``y0`` and encoders ``q0``; the law is reset
+        with ``y0, y_goal`` (keywords passed on) and evaluated at ``t0``."""
+        y0 = np.array(y0, dtype=float)
+        q0 = np.array(q0, dtype=float)
+        for name, v in (("y0", y0), ("q0", q0)):
+            if v.ndim != 1 or v.size == 0 or not np.isfinite(v).all():
+                raise ValueError(f"SampledServo.reset: {name} must be finite numbers, got {v.tolist()}")
+        self.law.reset(y0, y_goal, t0, **law_kwargs)
+        if self.predictor is not None:
+            self.predictor.reset(q0, y0)
+        self.y_held = y0.copy()
+        self._t = float(t0)
+        self.frame_clock.reset(t0)
+        self.control_clock.reset(t0)
+        self.frames = 1
+        self.updates = 1
+        self.lost_time = 0.0
+        self.last_seen = np.full(len(y0), float(t0))
+        self._q_last = q0
+        self.v = np.array(self.law(t0, y0, q0), dtype=float)
+
+    def frame_due(self, t: float) -> bool:
+        """Whether a camera frame is taken at time ``t`` (the loop measures only then)."""
+        return self.frame_clock.due(t)
+
+    def steps_until_event(self, t: float) -> int:
+        """Physics steps from ``t`` to the next frame or controller update (0: one is due now)."""
+        if self.predictor is not None:  # the prediction reads the encoders every step
+            return 0 if (self.frame_clock.due(t) or self.control_clock.due(t)) else 1
+        return min(self.frame_clock.steps_until_due(t), self.control_clock.steps_until_due(t))
+
+    @property
+    def y_input(self) -> np.ndarray:
+        """The image point the law would be given now (held or predicted)."""
+        return self.predictor.predict() if self.predictor is not None else self.y_held
+
+    def step(self, t: float, q, frame: tuple | None = None) -> np.ndarray:
+        """One physics step at time ``t``: encoders ``q``, and ``frame = (y, visible)`` when
+        :meth:`frame_due` said so (``visible`` a bool or one per coordinate; y may be NaN where not
+        visible). Returns the controls to hold until the next step."""
+        if self._t is None:
+            raise RuntimeError("SampledServo: call reset() first")
+        q = np.asarray(q, dtype=float)
+        if q.shape != self._q_last.shape or not np.isfinite(q).all():
+            raise ValueError(f"SampledServo.step: q must be {len(self._q_last)} finite joint positions, got {q}")
+        self._t = float(t)
+        self._q_last = q
+        if self.predictor is not None:
+            self.predictor.propagate(q)
+        if frame is not None:
+            y, vis = frame
+            y = np.asarray(y, dtype=float)
+            if y.shape != self.y_held.shape:
+                raise ValueError(f"SampledServo.step: frame y must have shape {self.y_held.shape}, got {y.shape}")
+            vis = np.broadcast_to(np.asarray(vis, dtype=bool), y.shape) & np.isfinite(y)
+            self.frames += 1
+            self.y_held = np.where(vis, y, self.y_held)
+            self.last_seen = np.where(vis, t, self.last_seen)
+            if self.predictor is not None:
+                self.predictor.correct(y, vis)
+            self.frame_clock.advance(t)
+        self.lost_time = float(t - self.last_seen.min())
+        if self.control_clock.due(t):
+            self.v = np.array(self.law(t, self.y_input, q), dtype=float)
+            self.updates += 1
+            self.control_clock.advance(t)
+        return self.v
+
+    def retarget(self, y_goal, **law_kwargs) -> np.ndarray:
+        """Switch to a new goal without a bump (every state of the law and the predictor's image
+        Jacobian are kept; y_d travels to the new goal along the velocity field [V 3.3]); the output
+        for the new goal at the current time is returned and held."""
+        self.law.set_goal(y_goal, **law_kwargs)
+        self.v = np.array(self.law(self._t, self.y_input, self._q_last), dtype=float)
+        return self.v
+
+    # -- state, for linearisation ---------------------------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        """Every continuous state of the sampled controller: the law's, the held frame, the held
+        output and the predictor's."""
+        parts = [self.law.get_state(), self.y_held, self.v]
+        if self.predictor is not None:
+            parts.append(self.predictor.get_state())
+        return np.concatenate(parts)
+
+    def set_state(self, state) -> None:
+        state = np.asarray(state, dtype=float)
+        a = len(self.law.get_state())
+        m, n = len(self.y_held), len(self.v)
+        self.law.set_state(state[:a])
+        self.y_held = state[a:a + m].copy()
+        self.v = state[a + m:a + m + n].copy()
+        if self.predictor is not None:
+            self.predictor.set_state(state[a + m + n:])
+
+    def snapshot(self) -> dict:
+        """Everything needed to :meth:`restore` this servo (timers included)."""
+        snap = dict(state=self.get_state(), t=self._t, next_frame=self.frame_clock.next,
+                    next_ctrl=self.control_clock.next, law_t=self.law.time, last_seen=self.last_seen.copy(),
+                    frames=self.frames, updates=self.updates, q_last=self._q_last.copy())
+        if self.predictor is not None:
+            p = self.predictor
+            snap.update(M=p.M.copy(), y_valid=p.y_valid.copy(), disp_valid=p.disp_valid.copy(), pupd=p.updates)
+        return snap
+
+    def restore(self, snap: dict) -> None:
+        self.set_state(snap["state"])
+        self._t, self.frame_clock.next, self.control_clock.next = snap["t"], snap["next_frame"], snap["next_ctrl"]
+        self.law.time = snap["law_t"]
+        self.last_seen = snap["last_seen"].copy()
+        self.frames, self.updates, self._q_last = snap["frames"], snap["updates"], snap["q_last"].copy()
+        if self.predictor is not None:
+            p = self.predictor
+            p.M, p.y_valid, p.disp_valid, p.updates = snap["M"].copy(), snap["y_valid"].copy(), snap["disp_valid"].copy(), snap["pupd"]

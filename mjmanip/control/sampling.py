@@ -1,0 +1,153 @@
+"""When camera frames reach the controller and when its output changes [V Table 4.5].
+
+Configurations (:data:`SAMPLINGS`)
+----------------------------------
+``continuous``
+    Camera measurement and controller update every physics step — the setting of the thesis'
+    theorem [V §3.2].
+``thesis``
+    [V Table 4.5]: camera frames every T_ca = 45 ms, held; controller input sampled and output held
+    every T = 50 ms; the internal states integrated between samples (exactly, ≤ 1 ms sub-steps).
+``multirate``
+    Our sampled-data design for 22 frames/s cameras and a 1 kHz (or 200 Hz) controller: between
+    frames the image point is *predicted* from the joint encoders
+    (:class:`mjmanip.control.predictor.FramePredictor`), so the law's direct feed-through
+    ``k_d z`` sees no staircase (docs/control.md).
+
+:class:`Clock` is the one periodic schedule of the servo loop: camera frames, controller updates.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+__all__ = ["Sampling", "SAMPLINGS", "make_sampling", "Clock"]
+
+
+def _positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Sampling: {name} must be a positive finite number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"Sampling: {name} must be a positive finite number, got {v}")
+    return v
+
+
+def _nonneg(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Sampling: {name} must be a non-negative finite number, got {value!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"Sampling: {name} must be a non-negative finite number, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """When frames reach the controller and when its output changes.
+
+    Attributes
+    ----------
+    name : label.
+    camera_period : s between camera frames; None → a frame every physics step.
+    control_period : s between controller updates (input sampled, output held); None → every step.
+    predict : inter-frame prediction from the encoders (the multirate design).
+    max_substep : largest integration sub-step of the controller's states, s.
+    broyden_gain : step of the Broyden update of M̂ (0 < g ≤ 1).
+    broyden_min_step : smallest tool displacement between two frames (m) that updates M̂.
+    blend_time : time constant (s) with which a frame's correction of the prediction enters
+        (0: at once, a jump); it keeps the law's ``k_d z`` feed-through free of steps.
+    broyden_prior : M̂(0) = this × G, the law's image map (px/m; its own assumed camera geometry
+        with a nominal scale). 0 (default): M̂(0) = 0, fully uncalibrated — the first frame
+        interval is then a plain hold and M̂ is learnt over the first few frames.
+    """
+
+    name: str
+    camera_period: float | None = None
+    control_period: float | None = None
+    predict: bool = False
+    max_substep: float = 1e-3
+    broyden_gain: float = 1.0
+    broyden_min_step: float = 1e-3
+    blend_time: float = 0.0
+    broyden_prior: float = 0.0
+
+    def __post_init__(self) -> None:
+        for key in ("camera_period", "control_period"):
+            val = getattr(self, key)
+            if val is not None:
+                object.__setattr__(self, key, _positive(key, val))
+        _positive("max_substep", self.max_substep)
+        g = _positive("broyden_gain", self.broyden_gain)
+        if g > 1:
+            raise ValueError(f"Sampling: broyden_gain must be in (0, 1], got {g}")
+        for key in ("broyden_min_step", "blend_time", "broyden_prior"):
+            _nonneg(key, getattr(self, key))
+
+
+#: The three named configurations (see the module docstring).
+SAMPLINGS = {
+    "continuous": Sampling("continuous"),
+    "thesis": Sampling("thesis", camera_period=0.045, control_period=0.05),
+    "multirate": Sampling("multirate", camera_period=0.045, control_period=0.001, predict=True, blend_time=0.02),
+}
+
+
+def make_sampling(sampling: "str | Sampling", **changes) -> Sampling:
+    """A named configuration (:data:`SAMPLINGS`) or a :class:`Sampling`, with fields changed,
+    e.g. ``make_sampling("multirate", control_period=0.005)``.
+
+    Raises
+    ------
+    ValueError : unknown name or field.
+    """
+    if isinstance(sampling, Sampling):
+        base = sampling
+    elif isinstance(sampling, str) and sampling in SAMPLINGS:
+        base = SAMPLINGS[sampling]
+    else:
+        raise ValueError(f"sampling must be one of {tuple(SAMPLINGS)} or a Sampling, got {sampling!r}")
+    known = {f.name for f in fields(Sampling)}
+    bad = set(changes) - known
+    if bad:
+        raise ValueError(f"make_sampling: unknown sampling field(s) {sorted(bad)}; known {sorted(known)}")
+    return replace(base, **changes) if changes else base
+
+
+class Clock:
+    """A periodic schedule on the physics clock: an event is due at the first physics step at or
+    after its scheduled time (to within 1e-6 of a step, for the round-off of summed times), and the
+    next one is scheduled one ``period`` later (skipping any already past).
+
+    Parameters
+    ----------
+    period : s between events; None → every physics step.
+    dt : the physics step, s.
+    """
+
+    def __init__(self, period: float | None, dt: float) -> None:
+        self.dt = _positive("dt", dt)
+        self.period = self.dt if period is None else _positive("period", period)
+        self._tol = 1e-6 * self.dt
+        self.next = math.inf
+
+    def reset(self, t0: float) -> None:
+        """Start at ``t0`` (an event happens at ``t0``; the next is due one period later)."""
+        self.next = float(t0) + self.period
+
+    def due(self, t: float) -> bool:
+        """Whether an event is due at physics time ``t``."""
+        return t >= self.next - self._tol
+
+    def advance(self, t: float) -> None:
+        """The event due at ``t`` happened: schedule the next one."""
+        while self.next <= t + self._tol:
+            self.next += self.period
+
+    def steps_until_due(self, t: float) -> int:
+        """Physics steps from ``t`` until the next event is due (0 if it is due now)."""
+        if self.due(t):
+            return 0
+        return max(1, math.ceil((self.next - t) / self.dt - 1e-6))

@@ -1,0 +1,436 @@
+"""The design thesis' case studies [D ch. 4] — predefined and EvoNorm-designed robots on its
+tasks — and the design of a robot for any task (``mjmanip design``, ``scripts/design.py``).
+
+    mjmanip design --case predefined-weld-line | evonorm-weld-line | tube-weld
+                   [--seed N] [--quick] [--fitness both|discriminant|weighted]
+                   [--workers N] [--no-render] --out DIR
+    mjmanip design --task weld-line | tube-weld | FILE [...] --out DIR
+
+Cases:
+
+* ``predefined-weld-line`` — the 3-DOF angular arm, the SCARA and the 6-DOF angular arm of
+  [D Tables 4.2.2–4.2.4] (as built by :mod:`mjmanip.robots`: thesis COM convention, bases 3 m up)
+  on the weld line [D Table 4.2.1] → the layout of [D Table 4.2.11].
+* ``evonorm-weld-line`` — EvoNorm-designed RRR, SCARA (RRRP) and 6-DOF robots, each seeded with
+  its predefined robot ("sembrado"), on the weld line → [D Table 4.3.21].
+* ``tube-weld`` — the FANUC Arc Mate 100 [D Table 4.4.23] against an EvoNorm-designed 6-DOF robot
+  seeded with it, on the tube weld [D Table 4.4.22] → [D Table 4.4.29].
+* ``--task`` — one design for a task (a thesis task or a task file, :func:`mjmanip.robot_file.load_task`)
+  from the file's ``[design]`` table, or by default the thesis' seed and bounds for the task kind
+  (:func:`default_design`): the 3-DOF angular arm for a position task, the FANUC for a pose task.
+
+Writes DIR/results.json (every robot: DH table, QEP per pose and total, the six indices per pose,
+the IK solutions, and for designed robots the fitness history and evaluation count), DIR/tables.md
+(thesis layout, best per pose in bold), DIR/*.png (fitness history, index bars, each robot rendered
+at every task pose) and DIR/mjcf/*.xml (every designed robot; each is reloaded with MuJoCo).
+All robots of a comparison are reported at their best IK branch per pose (the thesis' choice).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+import xml.etree.ElementTree as ET
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+import mujoco
+
+from ..kinematics.homogenization import thesis_condition_number
+from ..kinematics.indices import INDICES, THESIS_INDICES
+from ..model import robots
+from ..model.mjcf import to_model
+from ..model.tasks import TUBE_WELD, WELD_LINE
+from ..util.jsonio import to_jsonable, write_json
+from ..util.progress import Progress
+from .evaluator import DesignProblem, Evaluation, evaluate_population
+from .loop import DesignResult, design
+from .space import DesignSpace
+from .task_file import DesignSpec, Task, load_task
+
+PI = np.pi
+#: Table headers in the thesis' order and symbols (Table 4.2.11: NC, MF, MC, MVS, DM, DI).
+SYMBOLS = {"cn": "NC", "fm": "MF", "km": "MC", "sv": "MVS", "dm": "DM", "wi": "DI"}
+
+# Bounds follow the ranges of the thesis' designed robots [D Tables 4.3.12, 4.3.15, 4.3.18, 4.4.24]
+# (lengths 0–3 m and masses ~1–3 kg on the weld line; 10–600 mm and 0.5–7 kg on the tube), widened
+# to contain the seed. θ offsets are pinned: for unlimited revolute joints they only re-label q.
+WELD_FREE = {
+    "angular3": {"d?": (0.0, 3.0), "a?": (0.0, 3.5), "alpha?": (-PI, PI), "m[xyz]?": (-3.0, 3.0), "m?": (0.5, 3.0)},
+    # α pinned at the SCARA's (0, π, 0, 0): the thesis freed α too, which makes a general RRRP arm
+    "scara": {"d?": (-1.0, 3.0), "a?": (0.0, 3.5), "m[xyz]?": (-3.0, 3.0), "m?": (0.5, 3.0)},
+    "angular6": {"d?": (-0.5, 3.5), "a?": (-0.5, 3.5), "alpha?": (-PI, PI), "m[xyz]?": (-3.0, 3.0), "m?": (0.5, 3.0)},
+}
+TUBE_FREE = {"d?": (0.0, 0.8), "a?": (0.0, 0.8), "alpha?": (-PI, PI), "m[xyz]?": (-0.3, 0.3), "m?": (0.5, 8.0)}
+LABEL = {"angular3": "3-DOF angular (RRR)", "scara": "SCARA (RRRP)", "angular6": "6-DOF angular",
+         "fanuc_arc_mate_100": "FANUC Arc Mate 100"}
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+def dh_table(robot) -> list[dict]:
+    rows = []
+    for i, l in enumerate(robot.links):
+        var = f"{'-' if l.flip else ''}q{i + 1}"
+        rows.append({"joint": i + 1, "type": "R" if l.is_revolute else "P",
+                     "theta": f"{var}{l.offset:+.6g}" if l.is_revolute else l.theta,
+                     "d": l.d if l.is_revolute else f"{var}{l.offset:+.6g}", "a": l.a, "alpha": l.alpha,
+                     "mx": l.com[0], "my": l.com[1], "mz": l.com[2], "m": l.mass,
+                     "inertia": np.asarray(l.inertia).tolist()})
+    return rows
+
+
+def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, **extra) -> dict:
+    e = ev.row(0) if len(ev) > 1 else ev
+    rec = {
+        "name": name, "label": label, "kind": kind, "joints": robot.kinds,
+        "base": np.asarray(robot.base[:3, 3]).tolist(), "dh": dh_table(robot),
+        "qep_total": float(e.qep[0]), "qep_per_pose": e.qep_pose[0], "position_error": e.position_error[0],
+        "orientation_error": e.orientation_error[0], "ik_success": e.success[0],
+        "ik_solutions_rad": e.q[0], "indices": {nm: e.values[0, :, c] for c, nm in enumerate(e.names)},
+        "indices_mean": {nm: float(e.aggregate[0, c]) for c, nm in enumerate(e.names)},
+        # the thesis' own CN formula, for side-by-side tables only (mjmanip.indices.thesis_condition_number)
+        "cn_thesis": thesis_condition_number(e.jacobian[0]),
+    }
+    rec.update(extra)
+    rec["_robot"] = robot  # dropped from the JSON
+    return rec
+
+
+def report_problem(space, task, quick: bool) -> DesignProblem:
+    """The evaluation used for every table: best IK branch per pose among many starts."""
+    return DesignProblem(space, task, branch="best", n_starts=16 if quick else 32)
+
+
+def fmt(v: float) -> str:
+    if not math.isfinite(v):
+        return "∞" if v > 0 else ("−∞" if v < 0 else "nan")
+    return f"{v:.4g}" if 1e-3 <= abs(v) < 1e4 or v == 0 else f"{v:.3e}"
+
+
+def thesis_table(records: list[dict], title: str) -> str:
+    """Robot × pose × indices, best robot per pose and index in bold ([D Table 4.2.11] layout)."""
+    P = len(records[0]["qep_per_pose"])
+    head = ["R", "Pos", "QEP (m²)"] + [f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})"
+                                       for n in THESIS_INDICES]
+    lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    best = {}
+    for n in THESIS_INDICES:
+        vals = np.array([[r["indices"][n][p] for p in range(P)] for r in records], float)
+        best[n] = np.nanargmin(vals, axis=0) if INDICES[n].better == "lower" else np.nanargmax(vals, axis=0)
+    for i, r in enumerate(records):
+        for p in range(P):
+            cells = [r["label"] if p == 0 else "", str(p + 1), fmt(r["qep_per_pose"][p])]
+            for n in THESIS_INDICES:
+                s = fmt(r["indices"][n][p])
+                cells.append(f"**{s}**" if best[n][p] == i and len(records) > 1 else s)
+            lines.append("| " + " | ".join(cells) + " |")
+    if len(records) > 1:
+        lines += ["", wins_table(records, best, P)]
+    return "\n".join(lines)
+
+
+def wins_table(records, best, P) -> str:
+    head = ["robot"] + [SYMBOLS[n] for n in THESIS_INDICES] + ["total (of %d)" % (P * len(THESIS_INDICES))]
+    lines = ["Poses won per index:", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, r in enumerate(records):
+        w = [int(np.sum(best[n] == i)) for n in THESIS_INDICES]
+        lines.append("| " + " | ".join([r["label"]] + [str(v) for v in w] + [str(sum(w))]) + " |")
+    return "\n".join(lines)
+
+
+def pairwise(designed: dict, seed: dict) -> dict:
+    """Per index: poses where the designed robot is strictly better than its seed."""
+    out = {}
+    for n in THESIS_INDICES:
+        a, b = np.array(designed["indices"][n], float), np.array(seed["indices"][n], float)
+        out[n] = int(np.sum(a < b) if INDICES[n].better == "lower" else np.sum(a > b))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# figures
+# --------------------------------------------------------------------------------------------
+def render_robot(robot, Q: np.ndarray, points: np.ndarray, path: Path, size=(240, 180)) -> Path:
+    """The robot at every task pose (frames side by side) from an offscreen free camera."""
+    import matplotlib.image as mpimg
+
+    w, h = size
+    reach = float(np.sum([math.hypot(l.a, l.d if l.is_revolute else l.offset) for l in robot.links]))
+    r = max(0.01 * max(reach, 0.5), 0.004)
+    extra = [ET.Element("geom", {"type": "sphere", "size": f"{r:.4g}", "pos": " ".join(f"{v:.6g}" for v in p[:3]),
+                                 "rgba": "0.1 0.55 1 1", "contype": "0", "conaffinity": "0"}) for p in points]
+    model = to_model(robot, offscreen=(w, h), worldbody_extra=extra)
+    data = mujoco.MjData(model)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    pts = [points[:, :3]]
+    for q in Q:  # frame what the robot occupies over the task, and the task itself
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pts.append(data.xpos[1:])
+        pts.append(data.site_xpos)
+    pts = np.vstack(pts)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cam.lookat[:] = 0.5 * (lo + hi)
+    cam.distance = 1.45 * max(float(np.linalg.norm(hi - lo)), 0.2)
+    cam.azimuth, cam.elevation = 225.0, -25.0
+    frames = []
+    with mujoco.Renderer(model, height=h, width=w) as ren:
+        for q in Q:
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            ren.update_scene(data, camera=cam)
+            frames.append(ren.render().copy())
+    img = np.concatenate(frames, axis=1)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mpimg.imsave(path, img)
+    return path
+
+
+def plot_history(runs: list[dict], path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = sorted({r["fitness"] for r in runs})
+    fig, axes = plt.subplots(1, len(kinds) + 1, figsize=(4.2 * (len(kinds) + 1), 3.2), dpi=80)
+    for ax, kind in zip(axes, kinds):
+        for r in runs:
+            if r["fitness"] != kind:
+                continue
+            f = np.array(r["history"]["best_f"], float)
+            (ax.semilogy if kind == "discriminant" else ax.plot)(np.arange(1, len(f) + 1), f, label=r["label"])
+        ax.set_title(f"best fitness ({kind})", fontsize=9)
+        ax.set_xlabel("generation")
+        ax.legend(fontsize=7)
+    ax = axes[-1]
+    for r in runs:
+        ax.semilogy(np.arange(1, len(r["history"]["best_qep"]) + 1), np.maximum(r["history"]["best_qep"], 1e-30),
+                    label=f"{r['label']} ({r['fitness'][:4]})")
+    ax.set_title("QEP of the best design (m²)", fontsize=9)
+    ax.set_xlabel("generation")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_indices(records: list[dict], path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(THESIS_INDICES), figsize=(2.3 * len(THESIS_INDICES), 3.0), dpi=80)
+    x = np.arange(len(records))
+    for ax, n in zip(axes, THESIS_INDICES):
+        v = np.array([r["indices_mean"][n] for r in records], float)
+        v = np.where(np.isfinite(v) & (v > 0), v, np.nan)
+        ax.bar(x, v, color=[f"C{i}" for i in range(len(records))])
+        ax.set_yscale("log")
+        ax.set_title(f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})", fontsize=9)
+        ax.set_xticks(x)
+        ax.set_xticklabels([str(i + 1) for i in x], fontsize=7)
+    fig.suptitle("  ".join(f"{i + 1}: {r['label']}" for i, r in enumerate(records)), fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# cases
+# --------------------------------------------------------------------------------------------
+def case_predefined(args) -> tuple[list[dict], list[dict], list[str]]:
+    records = []
+    for name in ("angular3", "scara", "angular6"):
+        r = robots.get(name)
+        space = DesignSpace(r, {}, inertia="scaled", name=name)  # the robot as built, nothing free
+        ev = evaluate_population(report_problem(space, WELD_LINE, args.quick), np.zeros((1, 0)))
+        records.append(robot_record(name, LABEL[name], "predefined", r, ev))
+    return records, [], [thesis_table(records, "Predefined robots on the weld line (layout of [D] Table 4.2.11)")]
+
+
+def default_design(task: Task) -> DesignSpec:
+    """The thesis' design set-up for a task: the file's ``[design]`` table if it has one, else the
+    3-DOF angular arm with the weld-line bounds for a position task and the FANUC Arc Mate 100 with
+    the tube-weld bounds for a pose task, weighted-sum fitness (the discriminant fitness cannot
+    prefer better indices once the task is reached, docs/design.md)."""
+    if task.design is not None:
+        return task.design
+    if task.kind == "position":
+        return DesignSpec(robots.angular3(), WELD_FREE["angular3"], {}, "weighted", "angular3")
+    return DesignSpec(robots.fanuc_arc_mate_100(), TUBE_FREE, {}, "weighted", "fanuc_arc_mate_100")
+
+
+def run_design(spec: DesignSpec, waypoints: np.ndarray, *, fitness: str | None = None, pop_size: int = 100,
+               generations: int = 100, seed: int = 0, executor=None, name: str | None = None,
+               progress: bool = True, label: str = "design") -> DesignResult:
+    """EvoNorm on ``spec`` for ``waypoints`` (seeded with the template), with a progress bar over the
+    generations on standard error. Returns the :class:`mjmanip.design.DesignResult`."""
+    space = DesignSpace(spec.template, spec.free, pin=spec.pin, name=name or f"{spec.template.name}_design")
+    problem = DesignProblem(space, waypoints)
+    bar = Progress(generations, label, unit="gen", enabled=progress)
+
+    def callback(es, ev) -> None:
+        bar.update(es.generation, note=f"best QEP {float(np.min(ev.qep)):.2g} m²")
+
+    try:
+        return design(problem, fitness=fitness or spec.fitness, pop_size=pop_size, generations=generations,
+                        seed=seed, x0=spec.template, executor=executor, callback=callback)
+    finally:
+        bar.close()
+
+
+def _budget(args) -> tuple[int, int]:
+    return (40, 25) if args.quick else (100, 100)
+
+
+def _design_one(args, name, robot, task, free, executor, fitness, *, pin=None,
+                label: str | None = None) -> tuple[dict, dict, DesignResult]:
+    label = label or LABEL.get(name, name)
+    pop, gens = _budget(args)
+    spec = DesignSpec(robot, free, dict(pin or {}), fitness, name)
+    res = run_design(spec, task, pop_size=pop, generations=gens, seed=args.seed, executor=executor,
+                     name=f"{name}_evonorm_{fitness[:4]}", progress=not getattr(args, "no_progress", False),
+                     label=f"  {label} ({fitness})")
+    space = res.problem.space
+    ev = evaluate_population(report_problem(space, task, args.quick), res.x[None])
+    front = res.pareto()
+    rec = robot_record(space.name, f"{label}, EvoNorm ({fitness})", "designed", res.robot, ev,
+                       seed_robot=name, fitness=fitness, nfev=res.nfev, generations=res.nit, pop_size=pop,
+                       evonorm_seed=args.seed, seconds=res.seconds, stop_reason=res.stop_reason,
+                       fun=res.fun, seed_clipped=res.seed_clipped,
+                       history={"best_f": res.history.best_f, "mean_f": res.history.mean_f,
+                                "nfev": res.history.nfev, "best_qep": res.best_qep},
+                       bounds={p.name: [p.lower, p.upper] for p in space.parameters if p.free},
+                       inertia_model=space.inertia, pareto_size=int(front.size),
+                       feasible_evaluated=int(np.sum(res.archive_qep <= 1e-10)),
+                       final_best_values=(dict(res.fitness.best) if fitness == "discriminant" else None))
+    seed_ev = evaluate_population(report_problem(space, task, args.quick), space.encode(robot, clip=True)[None])
+    seed_rec = robot_record(f"{name}_seed", f"{label} (seed, {space.inertia} inertia)", "seed",
+                            space.decode(space.encode(robot, clip=True), name=f"{name}_seed"), seed_ev)
+    cells = len(task) * len(THESIS_INDICES)
+    _say(args, f"  {rec['label']}: {res.nfev} evaluations in {res.seconds:.1f} s, QEP {rec['qep_total']:.3g} m², "
+               f"beats the seed on {sum(pairwise(rec, seed_rec).values())}/{cells} (pose, index) cells")
+    return rec, seed_rec, res
+
+
+def _say(args, text: str) -> None:
+    """Progress text: standard output, or standard error when the caller wants JSON on stdout."""
+    print(text, file=sys.stderr if getattr(args, "json", False) else sys.stdout, flush=True)
+
+
+def _design_case(args, specs, task, title, combined: bool = False) -> tuple[list[dict], list[dict], list[str]]:
+    fits = ["discriminant", "weighted"] if args.fitness == "both" else [args.fitness]
+    workers = args.workers
+    executor = ProcessPoolExecutor(workers) if workers > 1 else None
+    designed, seeds, tables = {f: [] for f in fits}, [], []
+    try:
+        for spec_row in specs:
+            name, robot, free = spec_row[:3]
+            extra = spec_row[3] if len(spec_row) > 3 else {}
+            seed_rec = None
+            for fit in fits:
+                rec, seed_rec, _ = _design_one(args, name, robot, task, free, executor, fit, **extra)
+                rec["pairwise_wins_vs_seed"] = pairwise(rec, seed_rec)
+                designed[fit].append(rec)
+            seeds.append(seed_rec)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    if combined:  # predefined and designed side by side ([D] Table 4.4.29)
+        tables.append(thesis_table(seeds + [r for fit in fits for r in designed[fit]], title))
+    else:  # the designed robots side by side ([D] Table 4.3.21)
+        for fit in fits:
+            tables.append(thesis_table(designed[fit], f"{title}: EvoNorm-designed robots, {fit} fitness"))
+    for fit in fits:
+        for rec, seed in zip(designed[fit], seeds):
+            tables.append(thesis_table([seed, rec], f"{rec['label']} against its seed"))
+    runs = [r for fit in fits for r in designed[fit]]
+    return seeds + runs, runs, tables
+
+
+def case_evonorm_weld(args):
+    specs = [(n, robots.get(n), WELD_FREE[n]) for n in ("angular3", "scara", "angular6")]
+    return _design_case(args, specs, WELD_LINE, "Weld line (layout of [D] Table 4.3.21)")
+
+
+def case_tube(args):
+    specs = [("fanuc_arc_mate_100", robots.fanuc_arc_mate_100(), TUBE_FREE)]
+    records, runs, tables = _design_case(args, specs, TUBE_WELD, "Tube weld (layout of [D] Table 4.4.29)",
+                                         combined=True)
+    # the FANUC as mjmanip.robots builds it (thesis point-mass convention), for reference
+    r = robots.fanuc_arc_mate_100()
+    space = DesignSpace(r, {}, inertia="scaled")
+    ev = evaluate_population(report_problem(space, TUBE_WELD, args.quick), np.zeros((1, 0)))
+    records.insert(0, robot_record("fanuc_arc_mate_100", "FANUC Arc Mate 100 (thesis point masses)", "predefined", r, ev))
+    return records, runs, tables
+
+
+def case_task(args):
+    """One design for ``args.task`` (a thesis task name or a task file)."""
+    task: Task = args.task_obj
+    spec = default_design(task)
+    label = f"{spec.label} on {task.name}"
+    specs = [(spec.template.name, spec.template, spec.free, {"pin": spec.pin, "label": label})]
+    return _design_case(args, specs, task.waypoints, f"{task.name} ({task.kind} task)", combined=True)
+
+
+CASES = {"predefined-weld-line": case_predefined, "evonorm-weld-line": case_evonorm_weld, "tube-weld": case_tube}
+
+
+def run(args) -> dict:
+    """Run a case (or ``--task``) and write its outputs to ``args.out``; returns the results document."""
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if args.task is not None:
+        if not hasattr(args, "task_obj"):
+            args.task_obj = load_task(args.task)
+        label, case = f"task {args.task_obj.name}", case_task
+        task = args.task_obj.waypoints
+    else:
+        label, case = f"case {args.case}", CASES[args.case]
+        task = WELD_LINE if args.case != "tube-weld" else TUBE_WELD
+    _say(args, f"{label}{' (quick)' if args.quick else ''}, seed {args.seed}")
+    records, runs, tables = case(args)
+
+    mjcf_dir = out / "mjcf"
+    for rec, robot in _robots_of(records, args):
+        if rec["kind"] == "designed":
+            path = robot.save_mjcf(mjcf_dir / f"{rec['name']}.xml")
+            m = mujoco.MjModel.from_xml_path(str(path))
+            rec["mjcf"] = str(path.relative_to(out))
+            rec["mjcf_loads"] = m.nv == robot.n
+    figures = []
+    if runs:
+        figures.append(plot_history(runs, out / "fitness_history.png"))
+    figures.append(plot_indices(records, out / "indices.png"))
+    if not args.no_render:
+        for rec, robot in _robots_of(records, args):
+            figures.append(render_robot(robot, np.array(rec["ik_solutions_rad"]), task, out / f"render_{rec['name']}.png"))
+    elapsed = time.perf_counter() - t0
+    doc = {"case": args.case, "task_name": None if args.task is None else args.task_obj.name,
+           "quick": args.quick, "seed": args.seed, "fitness": args.fitness,
+           "workers": args.workers, "seconds": elapsed, "task": task, "indices": list(THESIS_INDICES),
+           "index_definitions": {n: INDICES[n].description for n in THESIS_INDICES},
+           "ik": "DLS, best branch per pose (index score) among the starts; QEP = sum of squared errors",
+           "robots": records, "figures": [str(Path(f).relative_to(out)) for f in figures]}
+    doc["robots"] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in records]
+    doc = to_jsonable(doc)
+    write_json(out / "results.json", doc)
+    (out / "tables.md").write_text("\n\n".join(tables) + "\n")
+    if not getattr(args, "json", False):
+        print("\n\n".join(tables))
+    _say(args, f"\nwrote {out / 'results.json'}, {out / 'tables.md'} and {len(figures)} figures in {elapsed:.1f} s")
+    return doc
+
+
+def _robots_of(records, args):
+    """(record, DHRobot) pairs."""
+    return [(rec, rec["_robot"]) for rec in records]

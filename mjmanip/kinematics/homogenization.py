@@ -1,0 +1,179 @@
+"""Jacobian homogenisation with Angeles' characteristic length [D §2.2.5], and the thesis' own
+condition-number formula (for side-by-side tables only)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .indices import SINGULAR_RTOL, _as_matrix, _cn2, _cnf, _task_sv, task_rows
+
+__all__ = ["CharacteristicLength", "characteristic_length", "thesis_condition_number"]
+
+_GRID = 25  # points of the coarse log-grid of characteristic_length (6 decades, 4 per decade)
+
+
+@dataclass(frozen=True)
+class CharacteristicLength:
+    """Result of :func:`characteristic_length`.
+
+    Attributes
+    ----------
+    L : the characteristic length, m (1.0 when homogenisation has no effect, see ``effective``).
+    value : the aggregated condition number at L over the non-singular poses.
+    index : ``"cn"`` or ``"cn_fro"`` — which condition number L minimises.
+    aggregate : ``"mean"`` or ``"max"`` over the poses.
+    bounds : the (lower, upper) search interval for L, m.
+    effective : False when the selected rows already have homogeneous units (position rows of
+        an all-revolute or all-prismatic chain, or rotational rows only): scaling by L cannot
+        change the condition number, and L = 1 is reported.
+    n_singular : poses singular at every L (they are excluded from the aggregate).
+    """
+
+    L: float
+    value: float
+    index: str
+    aggregate: str
+    bounds: tuple[float, float]
+    effective: bool
+    n_singular: int
+
+
+def _homogenization_matters(rows: tuple[int, ...], prismatic: np.ndarray) -> bool:
+    trans = any(r < 3 for r in rows)
+    rot = any(r >= 3 for r in rows)
+    mixed_joints = bool(prismatic.any() and (~prismatic).any())
+    return trans and (rot or mixed_joints)
+
+
+def characteristic_length(
+    J,
+    *,
+    rows: str | Sequence[int] = "pose",
+    prismatic: Sequence[bool] | None = None,
+    index: str = "cn",
+    aggregate: str = "mean",
+    bounds: tuple[float, float] | None = None,
+    rtol: float | None = None,
+) -> CharacteristicLength:
+    """Angeles' characteristic length [D §2.2.5]: the L minimising a condition number of the
+    homogenised Jacobian over a set of poses.
+
+    Parameters
+    ----------
+    J : (k, 6, n) or (6, n) full ``[v; ω]`` Jacobians at the task poses.
+    rows : the task rows (see :func:`task_rows`).
+    prismatic : (n,) booleans marking prismatic joints (default: all revolute).
+    index : ``"cn"`` (2-norm) or ``"cn_fro"`` (Frobenius).
+    aggregate : ``"mean"`` or ``"max"`` of the index over the poses.
+    bounds : search interval (lower, upper) for L, m. Default: 10⁻³ … 10³ × the RMS lever arm
+        of the revolute columns (‖J_v‖_F / √n_R, averaged over the poses).
+    rtol : singular-value threshold (see :func:`singular_values`).
+
+    Notes
+    -----
+    The objective is evaluated on a 25-point logarithmic grid, then refined with a bounded
+    Brent search (``scipy.optimize.minimize_scalar``) in log L around the best grid point, so a
+    non-unimodal objective does not trap the search at a bound. Poses singular for the raw J
+    are singular for every L (the scaling is invertible) and are left out of the aggregate.
+    """
+    J = _as_matrix("J", J)
+    if J.ndim == 2:
+        J = J[None]
+    if J.ndim != 3 or J.shape[1] != 6:
+        raise ValueError(f"J must be (k, 6, n) or (6, n) full [v; ω] Jacobians, got shape {J.shape}")
+    n = J.shape[2]
+    idx, _ = task_rows(rows)
+    if index not in ("cn", "cn_fro"):
+        raise ValueError(f"index must be 'cn' or 'cn_fro' (the condition numbers L can minimise), got {index!r}")
+    if aggregate not in ("mean", "max"):
+        raise ValueError(f"aggregate must be 'mean' or 'max', got {aggregate!r}")
+    p = np.zeros(n, bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
+    if p.shape != (n,):
+        raise ValueError(f"prismatic must be {n} booleans (one per joint), got shape {p.shape}")
+    cn = _cn2 if index == "cn" else _cnf
+    agg = np.mean if aggregate == "mean" else np.max
+
+    def per_pose(Js: np.ndarray, L: np.ndarray) -> np.ndarray:  # (g,) lengths → (g, k) values
+        Jh = np.broadcast_to(Js, (len(L),) + Js.shape).copy()
+        Jh[:, :, :3, :] /= L[:, None, None, None]
+        Jh[:, :, :, p] *= L[:, None, None, None]
+        return cn(_task_sv(Jh[:, :, idx, :], rtol))
+
+    raw = per_pose(J, np.ones(1))[0]
+    regular = np.isfinite(raw)
+    n_singular = int(np.count_nonzero(~regular))
+    if bounds is None:
+        rev = ~p
+        arm = float(np.mean(np.linalg.norm(J[:, :3, rev], axis=(1, 2)))) / math.sqrt(rev.sum()) if rev.any() else 0.0
+        scale = arm if arm > 0 else 1.0
+        bounds = (scale * 1e-3, scale * 1e3)
+    lo, hi = (float(b) for b in bounds)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"bounds must be finite lengths 0 < lower < upper, got {bounds!r}")
+    if not _homogenization_matters(idx, p) or not regular.any():
+        value = float(agg(raw[regular])) if regular.any() else math.inf
+        return CharacteristicLength(1.0, value, index, aggregate, (lo, hi), False, n_singular)
+    Jr = J[regular]
+
+    def objective(logL: np.ndarray) -> np.ndarray:
+        return agg(per_pose(Jr, np.exp(np.atleast_1d(logL))), axis=1)
+
+    grid = np.linspace(math.log(lo), math.log(hi), _GRID)
+    vals = objective(grid)
+    i = int(np.argmin(vals))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    res = minimize_scalar(lambda x: float(objective(np.array([x]))[0]), bounds=(a, b), method="bounded",
+                          options={"xatol": 1e-9})
+    best_logL, best = (float(res.x), float(res.fun)) if res.fun <= vals[i] else (float(grid[i]), float(vals[i]))
+    return CharacteristicLength(math.exp(best_logL), best, index, aggregate, (lo, hi), True, n_singular)
+
+
+def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rtol: float | None = None) -> np.ndarray:
+    """The condition number as the thesis computed it — reconstructed, for side-by-side tables only.
+
+    ``min over L of ‖J̄‖_F ‖J̄⁺‖_F / 6``, on the full six-row Jacobian J̄ (translational rows ÷ L,
+    prismatic columns untouched), L minimised per pose within ``bounds``. Dividing by the 6 rows
+    whatever the number of joints is what lets it drop below 1 (down to 1/2 for a 3-joint arm).
+    At the thesis' own IK solutions this reproduces [D] Table 4.2.6 (3-DOF arm) to the 4 printed
+    digits, Table 4.2.8 (SCARA) within 0.6 % and Table 4.2.10 (6-DOF, analytic J) within 4 %
+    (``docs/indices.md``). Not a valid condition number: use ``cn``/``cn_fro``/``cn_h``.
+
+    J : (k, 6, n) or (6, n) full Jacobians (geometric or analytic); returns (k,) or a scalar.
+    """
+    J = _as_matrix("J", J)
+    single = J.ndim == 2
+    J = J[None] if single else J
+    if J.ndim != 3 or J.shape[1] != 6:
+        raise ValueError(f"J must be (k, 6, n) or (6, n) full [v; ω] Jacobians, got shape {J.shape}")
+    lo, hi = (float(b) for b in bounds)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"bounds must be finite lengths 0 < lower < upper, got {bounds!r}")
+
+    def value(Jk: np.ndarray, logL: np.ndarray) -> np.ndarray:  # (g,) → (g,)
+        Jh = np.broadcast_to(Jk, (len(logL),) + Jk.shape).copy()
+        Jh[:, :3, :] /= np.exp(logL)[:, None, None]
+        s = np.linalg.svd(Jh, compute_uv=False)  # min(6, n) values: J̄⁺ sums over the rank
+        tol = (SINGULAR_RTOL if rtol is None else rtol) * max(Jk.shape) * s[:, :1]
+        regular = np.all(s > tol, axis=1)
+        inv = np.zeros_like(s)
+        np.divide(1.0, s, out=inv, where=s > tol)
+        v = np.sqrt(np.sum(s * s, axis=1) * np.sum(inv * inv, axis=1)) / 6.0
+        return np.where(regular, v, np.inf)
+
+    grid = np.linspace(math.log(lo), math.log(hi), _GRID)
+    out = np.empty(len(J))
+    for k, Jk in enumerate(J):
+        vals = value(Jk, grid)
+        i = int(np.argmin(vals))
+        if not np.isfinite(vals[i]):
+            out[k] = np.inf
+            continue
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        res = minimize_scalar(lambda x: float(value(Jk, np.array([x]))[0]), bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-9})
+        out[k] = min(float(res.fun), float(vals[i]))
+    return out[0] if single else out

@@ -1,0 +1,280 @@
+"""Performance indices on a MuJoCo model: :class:`IndexEvaluator` (J and M from MuJoCo at joint
+configurations, the index algebra of :mod:`mjmanip.kinematics.indices` vectorised over a batch)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import mujoco
+import numpy as np
+
+from ..model.dh import DHRobot
+from ..model.transforms import rpy_from_matrix
+from .homogenization import CharacteristicLength, characteristic_length
+from .indices import (INDICES, _JACOBIANS, _as_matrix, _check_W, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
+                      homogenize, task_rows)
+from .site import serial_site_model, site_kinematics
+
+__all__ = ["IndexReport", "IndexEvaluator", "evaluate_indices"]
+
+
+@dataclass(frozen=True)
+class IndexReport:
+    """Indices at a batch of poses.
+
+    Attributes
+    ----------
+    names : index names, the columns of ``values``.
+    values : (k, len(names)) — one row per pose.
+    q : (k, n) the poses.
+    rows, rows_label : the task rows of J used (e.g. ``(0, 1, 2)``, ``"position (x, y, z)"``).
+    jacobian : which Jacobian, e.g. ``"geometric, world frame, site 'ee'"``.
+    lengths : characteristic length per homogenised index (``{"cn_h": CharacteristicLength}``),
+        or the fixed L given by the caller.
+    """
+
+    names: tuple[str, ...]
+    values: np.ndarray
+    q: np.ndarray
+    rows: tuple[int, ...]
+    rows_label: str
+    jacobian: str
+    lengths: Mapping[str, CharacteristicLength | float]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.values[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"index {name!r} was not evaluated; available: {', '.join(self.names)}") from None
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {n: self.values[:, i].copy() for i, n in enumerate(self.names)}
+
+    def table(self, fmt: str = ".4g") -> str:
+        """A markdown table in the thesis' layout: one row per pose, one column per index,
+        each headed by its symbol and (min)/(max) as in [D] Table 4.2.11."""
+        head = ["i"] + [f"{INDICES[n].symbol.split(' /')[0]}{'' if not INDICES[n].homogenized else '_h'}"
+                        f"{'_fro' if 'fro' in n else ''} ({'max' if INDICES[n].better == 'higher' else 'min'})"
+                        for n in self.names]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for k, row in enumerate(self.values):
+            lines.append("| " + " | ".join([str(k + 1)] + [format(v, fmt) for v in row]) + " |")
+        return "\n".join(lines)
+
+
+class IndexEvaluator:
+    """Holds one compiled MuJoCo model of a robot and evaluates the indices at joint positions.
+
+    Parameters
+    ----------
+    robot : a :class:`~mjmanip.dh.DHRobot` (compiled once with :func:`mjmanip.mjcf.to_model`) or
+        a compiled ``mujoco.MjModel`` with hinge/slide joints only.
+    rows : task rows of J (see :func:`task_rows`): ``"position"`` for position tasks, ``"pose"``
+        for pose tasks.
+    site : name of the end-effector site.
+    indices : names from :data:`INDICES` to evaluate (default: all, in registry order).
+    L : characteristic length for the homogenised indices: ``"fit"`` (default) fits it, per
+        homogenised index, over the poses of each :meth:`evaluate` call (so pass the whole task
+        as one batch); or a fixed length in metres.
+    jacobian : ``"geometric"`` (default; ``[v; ω]`` in the world frame, from ``mj_jacSite``) or
+        ``"analytic"`` (ω replaced by the RPY rates (μ̇, β̇, γ̇) [D 2.2.3–2.2.4]; within 1e-9 of
+        β = ±90° the RPY representation is singular and cos β is clamped to 1e-9).
+    W : weights of the dynamic isotropy (vector or matrix over the n(n+1)/2 entries of e).
+    rtol : singular-value threshold (see :func:`singular_values`).
+
+    Notes
+    -----
+    The hot path per pose is ``mj_kinematics`` + ``mj_comPos`` (what ``mj_jacSite`` reads: site
+    pose, ``cdof``, subtree COMs) + ``mj_jacSite``, and, only when a dynamic index is requested,
+    ``mj_crb`` (composite rigid bodies, armature included) + ``mj_fullM``; the index algebra is
+    then done once, vectorised over the batch (:meth:`values_from`, which also takes J and M
+    computed elsewhere, e.g. by :mod:`mjmanip.design`). The evaluator owns one ``MjData``: it is
+    not thread-safe (make one evaluator per thread).
+    """
+
+    def __init__(
+        self,
+        robot: DHRobot | mujoco.MjModel,
+        *,
+        rows: str | Sequence[int] = "position",
+        site: str = "ee",
+        indices: Sequence[str] | None = None,
+        L: float | str = "fit",
+        jacobian: str = "geometric",
+        W=None,
+        rtol: float | None = None,
+    ) -> None:
+        self.robot, self.model, self.site_id = serial_site_model(robot, site)
+        m = self.model
+        self.site = site
+        self.data = mujoco.MjData(m)
+        self.n = m.nv
+        self.rows, self.rows_label = task_rows(rows)
+        self._rows = np.array(self.rows)
+        self.names = tuple(INDICES) if indices is None else tuple(indices)
+        unknown = [n for n in self.names if n not in INDICES]
+        if unknown or not self.names:
+            raise ValueError(f"indices must be names from INDICES ({', '.join(INDICES)}), got {list(indices or [])}")
+        if jacobian not in _JACOBIANS:
+            raise ValueError(f"jacobian must be one of {_JACOBIANS}, got {jacobian!r}")
+        self.jacobian_kind = jacobian
+        self.L = self._check_L(L)
+        self.W = _check_W(W, self.n)
+        self.rtol = rtol
+        self.prismatic = np.array([m.jnt_type[m.dof_jntid[i]] == mujoco.mjtJoint.mjJNT_SLIDE for i in range(self.n)])
+        self._needs_mass = any(INDICES[n].needs_mass for n in self.names)
+
+    @property
+    def description(self) -> str:
+        return f"{self.jacobian_kind}, world frame, site {self.site!r}"
+
+    # -- MuJoCo quantities ------------------------------------------------------------------------
+    def _as_Q(self, q) -> tuple[np.ndarray, bool]:
+        try:
+            Q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"q must be a numeric array of shape ({self.n},) or (k, {self.n}), got {q!r}") from None
+        single = Q.ndim == 1
+        if Q.ndim not in (1, 2) or Q.shape[-1] != self.n or Q.size == 0:
+            raise ValueError(f"q must have shape ({self.n},) or (k, {self.n}), got shape {Q.shape}")
+        if not np.all(np.isfinite(Q)):
+            raise ValueError("q must be finite (no NaN or inf)")
+        return np.atleast_2d(Q), single
+
+    def _fill(self, Q: np.ndarray, need_mass: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        # qpos is the DH q (mjmanip.mjcf: flipped joints use axis -z)
+        _, R, J, M = site_kinematics(self.model, self.data, self.site_id, Q, mass=need_mass)
+        if self.jacobian_kind == "analytic":
+            J[:, 3:] = _rpy_rates(R, J[:, 3:])
+        return J, M
+
+    def jacobian(self, q) -> np.ndarray:
+        """Full 6-row Jacobian(s) ``[v; ω]`` (or analytic, per ``jacobian``): (6, n) or (k, 6, n)."""
+        Q, single = self._as_Q(q)
+        J, _ = self._fill(Q, False)
+        return J[0] if single else J
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia matrix M(q) (armature included): (n, n) or (k, n, n)."""
+        Q, single = self._as_Q(q)
+        _, M = self._fill(Q, True)
+        return M[0] if single else M
+
+    # -- indices ------------------------------------------------------------------------------------
+    def fit_length(self, q, *, index: str = "cn", aggregate: str = "mean",
+                   bounds: tuple[float, float] | None = None) -> CharacteristicLength:
+        """:func:`characteristic_length` over the poses ``q`` (k, n) for this robot's rows."""
+        Q, _ = self._as_Q(q)
+        J, _ = self._fill(Q, False)
+        return characteristic_length(J, rows=self.rows, prismatic=self.prismatic, index=index,
+                                     aggregate=aggregate, bounds=bounds, rtol=self.rtol)
+
+    def _compute(self, J6: np.ndarray, M: np.ndarray | None, L) -> tuple[np.ndarray, dict]:
+        """Values (..., k, len(names)) of J6 (..., k, 6, n), M (..., k, n, n); L fitted per (...)."""
+        batch, (k, n) = J6.shape[:-3], J6.shape[-3:-2] + J6.shape[-1:]
+        J6 = J6.reshape((-1, 6, n))  # the index algebra runs once over every pose of every group
+        M = None if M is None else M.reshape((-1, n, n))
+        rows = self._rows
+        Jt = J6[:, rows, :]
+        s = _task_sv(Jt, self.rtol)
+        out = np.empty((len(J6), len(self.names)))
+        lengths: dict[str, CharacteristicLength | float] = {}
+        for c, name in enumerate(self.names):
+            if name == "cn":
+                out[:, c] = _cn2(s)
+            elif name == "cn_fro":
+                out[:, c] = _cnf(s)
+            elif name == "km":
+                out[:, c] = _km(s)
+            elif name == "fm":
+                out[:, c] = _fm(s)
+            elif name == "sv":
+                out[:, c] = _sv(s)
+            elif name == "dm":
+                out[:, c] = _km(_task_sv(_j_minv(Jt, M), self.rtol))
+            elif name == "wi":
+                out[:, c] = _wi(M, self.W)
+            elif name in ("cn_h", "cn_fro_h"):
+                out[:, c] = np.concatenate([self._homogenized(name, Jg, L, lengths)
+                                            for Jg in J6.reshape((-1, k, 6, n))])
+            else:  # a user-registered index
+                out[:, c] = INDICES[name].function(Jt, M)
+        return out.reshape(batch + (k, len(self.names))), lengths
+
+    def _homogenized(self, name: str, J6: np.ndarray, L, lengths: dict) -> np.ndarray:
+        """``cn_h`` / ``cn_fro_h`` of one group of poses J6 (k, 6, n), L fitted on them or fixed."""
+        base = name[:-2]
+        if L == "fit":
+            cl = characteristic_length(J6, rows=self.rows, prismatic=self.prismatic, index=base, rtol=self.rtol)
+            lengths[name], Lv = cl, cl.L
+        else:
+            lengths[name], Lv = float(L), float(L)
+        sh = _task_sv(homogenize(J6, Lv, self.prismatic)[:, self._rows, :], self.rtol)
+        return _cn2(sh) if base == "cn" else _cnf(sh)
+
+    def values_from(self, J, M=None, *, L: float | str | None = None) -> np.ndarray:
+        """Index values from Jacobians and mass matrices supplied by the caller, batched.
+
+        Parameters
+        ----------
+        J : (..., k, 6, n) full Jacobians ``[v; ω]`` (as :meth:`jacobian` returns them; the task
+            rows are taken here). Leading axes are independent groups of k poses — e.g. designs ×
+            task poses: a homogenised index fits its L per group, over the group's k poses.
+        M : (..., k, n, n) joint-space inertia matrices; needed only for the dynamic indices.
+        L : characteristic length for this call (default: the evaluator's ``L``).
+
+        Returns
+        -------
+        (..., k, len(names)) values in :attr:`names` order. :meth:`values` and :meth:`evaluate`
+        are this on the evaluator's own MuJoCo J and M.
+        """
+        J = _as_matrix("J", J)
+        if J.ndim < 3 or J.shape[-2:] != (6, self.n):
+            raise ValueError(f"J must have shape (..., k, 6, {self.n}) (full [v; ω] Jacobians), got {J.shape}")
+        if self._needs_mass or M is not None:
+            if M is None:
+                raise ValueError(f"M is needed for {', '.join(n for n in self.names if INDICES[n].needs_mass)}")
+            M = _as_matrix("M", M, square=True)
+            if M.shape != J.shape[:-2] + (self.n, self.n):
+                raise ValueError(f"M must have shape {J.shape[:-2] + (self.n, self.n)} to match J, got {M.shape}")
+        return self._compute(J, M, self._check_L(self.L if L is None else L))[0]
+
+    @staticmethod
+    def _check_L(L):
+        if not (L == "fit" or (isinstance(L, (int, float)) and not isinstance(L, bool) and math.isfinite(L) and L > 0)):
+            raise ValueError(f"L must be 'fit' or a finite length > 0 (metres), got {L!r}")
+        return L
+
+    def values(self, q) -> np.ndarray:
+        """The fast path: index values in :attr:`names` order, (len(names),) or (k, len(names))."""
+        Q, single = self._as_Q(q)
+        out = self.values_from(*self._fill(Q, self._needs_mass))
+        return out[0] if single else out
+
+    def evaluate(self, q, *, L: float | str | None = None) -> IndexReport:
+        """Indices at one pose (n,) or a batch (k, n), with what was used; see :class:`IndexReport`.
+
+        ``L`` overrides the evaluator's characteristic length for this call.
+        """
+        Q, _ = self._as_Q(q)
+        L = self._check_L(self.L if L is None else L)
+        J6, M = self._fill(Q, self._needs_mass)
+        out, lengths = self._compute(J6, M, L)
+        return IndexReport(self.names, out, Q.copy(), self.rows, self.rows_label, self.description, lengths)
+
+
+def _rpy_rates(R: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Map world angular-velocity rows (k, 3, n) to RPY rates: solve E(μ, β, γ) x = ω [D 2.2.3]."""
+    rpy = rpy_from_matrix(R)
+    beta, gamma = rpy[:, 1], rpy[:, 2]
+    cb = np.maximum(np.cos(beta), 1e-9)[:, None]  # β ∈ [-π/2, π/2]: cos β >= 0
+    sb, cg, sg = np.sin(beta)[:, None], np.cos(gamma)[:, None], np.sin(gamma)[:, None]
+    w0, w1, w2 = W[:, 0], W[:, 1], W[:, 2]
+    mu_dot = (cg * w0 + sg * w1) / cb
+    return np.stack([mu_dot, -sg * w0 + cg * w1, w2 + sb * mu_dot], axis=1)
+
+
+def evaluate_indices(robot: DHRobot | mujoco.MjModel, q, **kwargs) -> IndexReport:
+    """One-shot :meth:`IndexEvaluator.evaluate` (compiles the model; use the class in loops)."""
+    return IndexEvaluator(robot, **kwargs).evaluate(q)

@@ -1,0 +1,341 @@
+"""Kinetostatic and dynamic performance indices from MuJoCo's Jacobian and mass matrix [D §2.4].
+
+All indices are posture-dependent scalars (SPEC §2):
+
+========  ========  =====================================================  ======
+name      thesis    definition                                             better
+========  ========  =====================================================  ======
+cn        CN, NC    κ₂(J) = σ_max / σ_min                                  lower
+cn_fro    CN, NC    ‖J‖_F ‖J⁺‖_F / m  (m = number of task rows)            lower
+cn_h      CN, NC    κ₂ of the homogenised Jacobian (characteristic L)      lower
+cn_fro_h  CN, NC    Frobenius variant of the homogenised Jacobian          lower
+km        KM, MC    sqrt(det(J Jᵀ)) = Π σ_i                                higher
+fm        FM, MF    1 / sqrt(det(J Jᵀ))                                    higher
+sv        SV, MVS   σ_min(J)                                               higher
+dm        Wd, DM    sqrt(det(J (MᵀM)⁻¹ Jᵀ)) = Π σ_i(J M⁻¹)                 higher
+wi        WI, DI    ½ eᵀ W e, e = triu(E), E = (M − σ1)/σ, σ = tr(M²)/tr(M)  lower
+========  ========  =====================================================  ======
+
+J is the geometric Jacobian of the site ``ee`` in the world frame, rows ``[v; ω]`` (MuJoCo's
+``mj_jacSite``), restricted to the rows the task constrains (``rows="position"`` → x, y, z;
+``rows="pose"`` → all six; or explicit row indices). ``σ_1 ≥ … ≥ σ_m`` are the *m task-space*
+singular values: when the robot has fewer joints than task rows (n < m) the missing ones are 0,
+so such a robot is singular for the task everywhere (KM = 0, CN = ∞). Singular values below
+``rtol · σ_max`` (default :data:`SINGULAR_RTOL`) are round-off of an exact rank loss and are set
+to 0, so a singular configuration gives exactly KM = 0, SV = 0, CN = ∞, FM = ∞ — never NaN.
+
+Homogenisation [D §2.2.5]: the translational rows are divided by the characteristic length L
+(Angeles); columns of prismatic joints are multiplied by L so that they become dimensionless too
+(for all-revolute chains this is exactly the thesis' J̄). L minimises the chosen condition number
+over the task poses (:func:`mjmanip.kinematics.homogenization.characteristic_length`, a 1-D
+bounded minimisation). On a MuJoCo model: :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+
+__all__ = [
+    "SINGULAR_RTOL",
+    "ROW_NAMES",
+    "IndexSpec",
+    "INDICES",
+    "THESIS_INDICES",
+    "task_rows",
+    "singular_values",
+    "condition_number",
+    "kinematic_manipulability",
+    "force_manipulability",
+    "min_singular_value",
+    "dynamic_manipulability",
+    "dynamic_isotropy",
+    "homogenize",
+]
+
+#: Relative threshold (× max(m, n) × machine epsilon × σ_max) below which a singular value is an
+#: exact zero blurred by round-off. 10× numpy's ``matrix_rank`` default.
+SINGULAR_RTOL = 10.0 * np.finfo(float).eps
+
+#: Names of the six rows of the Jacobian ``[v; ω]``.
+ROW_NAMES = ("vx", "vy", "vz", "wx", "wy", "wz")
+_ROW_PRESETS = {
+    "position": ((0, 1, 2), "position (x, y, z)"),
+    "pose": ((0, 1, 2, 3, 4, 5), "pose (x, y, z, ωx, ωy, ωz)"),
+    "orientation": ((3, 4, 5), "orientation (ωx, ωy, ωz)"),
+}
+_JACOBIANS = ("geometric", "analytic")
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------
+def task_rows(rows: str | Sequence[int]) -> tuple[tuple[int, ...], str]:
+    """Resolve a row selection into (row indices into ``[v; ω]``, human-readable label).
+
+    ``"position"`` (rows 0–2), ``"pose"`` (0–5), ``"orientation"`` (3–5), or a sequence of
+    distinct integers in 0..5 (e.g. ``(0, 1)`` for a planar arm).
+    """
+    if isinstance(rows, str):
+        if rows not in _ROW_PRESETS:
+            raise ValueError(f"rows must be one of {tuple(_ROW_PRESETS)} or a sequence of row indices in 0..5, "
+                             f"got {rows!r}")
+        return _ROW_PRESETS[rows]
+    try:
+        idx = tuple(int(r) for r in rows)
+        ok = all(float(r) == int(r) for r in rows)
+    except (TypeError, ValueError):
+        raise ValueError(f"rows must be 'position', 'pose', 'orientation' or a sequence of row indices in 0..5, "
+                         f"got {rows!r}") from None
+    if not ok or not idx or len(set(idx)) != len(idx) or any(r < 0 or r > 5 for r in idx):
+        raise ValueError(f"rows must be distinct integers in 0..5 (0-2 = vx, vy, vz; 3-5 = ωx, ωy, ωz), got {rows!r}")
+    idx = tuple(sorted(idx))
+    return idx, "rows (" + ", ".join(ROW_NAMES[r] for r in idx) + ")"
+
+
+def _as_matrix(name: str, A, *, square: bool = False) -> np.ndarray:
+    try:
+        A = np.asarray(A, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric array of shape (..., m, n), got {A!r}") from None
+    if A.ndim < 2 or A.shape[-1] == 0 or A.shape[-2] == 0:
+        raise ValueError(f"{name} must have shape (..., m, n) with m, n >= 1, got shape {A.shape}")
+    if square and A.shape[-1] != A.shape[-2]:
+        raise ValueError(f"{name} must be square (..., n, n), got shape {A.shape}")
+    if not np.all(np.isfinite(A)):
+        raise ValueError(f"{name} must be finite everywhere (no NaN or inf)")
+    return A
+
+
+# --------------------------------------------------------------------------------------------
+# indices from singular values (shared by the functions and the evaluator's hot path)
+# --------------------------------------------------------------------------------------------
+def _task_sv(J: np.ndarray, rtol: float | None) -> np.ndarray:
+    """Task-space singular values (..., m), descending, zero-padded when n < m, round-off zeroed."""
+    m, n = J.shape[-2:]
+    s = np.linalg.svd(J, compute_uv=False)
+    if n < m:
+        s = np.concatenate([s, np.zeros(s.shape[:-1] + (m - n,))], axis=-1)
+    tol = (SINGULAR_RTOL if rtol is None else rtol) * max(m, n) * s[..., :1]
+    return np.where(s > tol, s, 0.0)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """num / den with +inf where den == 0 (no warnings)."""
+    out = np.full(np.broadcast(num, den).shape, np.inf)
+    np.divide(num, den, out=out, where=den > 0)
+    return out
+
+
+def _cn2(s: np.ndarray) -> np.ndarray:
+    return _ratio(s[..., 0], s[..., -1])
+
+
+def _cnf(s: np.ndarray) -> np.ndarray:
+    m = s.shape[-1]
+    smin = s[..., -1]
+    inv = np.zeros_like(s)
+    np.divide(1.0, s, out=inv, where=s > 0)
+    with np.errstate(over="ignore"):  # a finite but huge value is right: it saturates at inf
+        val = np.sqrt(np.sum(s * s, axis=-1) * np.sum(inv * inv, axis=-1)) / m
+    return np.where(smin > 0, val, np.inf)
+
+
+def _km(s: np.ndarray) -> np.ndarray:
+    return np.prod(s, axis=-1)
+
+
+def _fm(s: np.ndarray) -> np.ndarray:
+    km = _km(s)
+    with np.errstate(over="ignore"):
+        return _ratio(np.ones_like(km), km)
+
+
+def _sv(s: np.ndarray) -> np.ndarray:
+    return s[..., -1].copy()
+
+
+def _wi(M: np.ndarray, W: np.ndarray | None) -> np.ndarray:
+    n = M.shape[-1]
+    tr = np.trace(M, axis1=-2, axis2=-1)
+    tr2 = np.einsum("...ij,...ji->...", M, M)  # tr(M²)
+    sigma = tr2 / tr  # [D 2.4, isotropía dinámica]: σ = tr(I²)/tr(I)
+    E = (M - sigma[..., None, None] * np.eye(n)) / sigma[..., None, None]
+    e = E.reshape(E.shape[:-2] + (n * n,))[..., _triu_flat(n)]
+    if W is None:
+        return 0.5 * np.sum(e * e, axis=-1)
+    if W.ndim == 1:
+        return 0.5 * np.sum(W * e * e, axis=-1)
+    return 0.5 * np.einsum("...i,ij,...j->...", e, W, e)
+
+
+@functools.lru_cache(maxsize=None)
+def _triu_flat(n: int) -> np.ndarray:
+    """Flat indices of the upper triangle (diagonal included, row-major) of an n×n matrix."""
+    i, j = np.triu_indices(n)
+    return i * n + j
+
+
+def _check_W(W, n: int) -> np.ndarray | None:
+    if W is None:
+        return None
+    k = n * (n + 1) // 2
+    try:
+        W = np.asarray(W, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"W must be a ({k},) vector of weights or a ({k}, {k}) matrix, got {W!r}") from None
+    if W.shape not in ((k,), (k, k)) or not np.all(np.isfinite(W)):
+        raise ValueError(f"W must be a finite ({k},) vector or ({k}, {k}) matrix for n = {n} joints "
+                         f"(one weight per upper-triangular entry of E), got shape {W.shape}")
+    return W
+
+
+def _j_minv(J: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """J M⁻¹ (batched) through a solve with the symmetric M."""
+    try:
+        return np.swapaxes(np.linalg.solve(M, np.swapaxes(J, -1, -2)), -1, -2)
+    except np.linalg.LinAlgError:
+        raise ValueError("M must be non-singular (a joint-space inertia matrix is positive definite)") from None
+
+
+# --------------------------------------------------------------------------------------------
+# public functions on arrays
+# --------------------------------------------------------------------------------------------
+def singular_values(J, *, rtol: float | None = None) -> np.ndarray:
+    """Task-space singular values of J (..., m, n): shape (..., m), descending.
+
+    Zero-padded when n < m; values below ``rtol · max(m, n) · σ_max`` are set to exactly 0
+    (``rtol`` defaults to :data:`SINGULAR_RTOL`).
+    """
+    return _task_sv(_as_matrix("J", J), rtol)
+
+
+def condition_number(J, *, norm: str = "2", rtol: float | None = None) -> np.ndarray:
+    """Condition number of J (..., m, n) [D 2.4.1]: ``norm="2"`` → σ_max/σ_min;
+    ``norm="fro"`` → ‖J‖_F ‖J⁺‖_F / m. Both are >= 1, and +inf at a singularity."""
+    if norm not in ("2", "fro"):
+        raise ValueError(f"norm must be '2' or 'fro', got {norm!r}")
+    s = _task_sv(_as_matrix("J", J), rtol)
+    return _cn2(s) if norm == "2" else _cnf(s)
+
+
+def kinematic_manipulability(J, *, rtol: float | None = None) -> np.ndarray:
+    """Yoshikawa's manipulability sqrt(det(J Jᵀ)) = Π σ_i (0 at a singularity)."""
+    return _km(_task_sv(_as_matrix("J", J), rtol))
+
+
+def force_manipulability(J, *, rtol: float | None = None) -> np.ndarray:
+    """Force manipulability 1 / sqrt(det(J Jᵀ)) (+inf at a singularity)."""
+    return _fm(_task_sv(_as_matrix("J", J), rtol))
+
+
+def min_singular_value(J, *, rtol: float | None = None) -> np.ndarray:
+    """Smallest task-space singular value σ_min(J) (Klein; 0 at a singularity)."""
+    return _sv(_task_sv(_as_matrix("J", J), rtol))
+
+
+def dynamic_manipulability(J, M, *, rtol: float | None = None) -> np.ndarray:
+    """Yoshikawa's dynamic manipulability sqrt(det(J (MᵀM)⁻¹ Jᵀ)) = Π σ_i(J M⁻¹) [D 2.4.2]."""
+    J = _as_matrix("J", J)
+    M = _as_matrix("M", M, square=True)
+    if M.shape[-1] != J.shape[-1]:
+        raise ValueError(f"M must be ({J.shape[-1]}, {J.shape[-1]}) to match J's {J.shape[-1]} columns, "
+                         f"got {M.shape}")
+    return _km(_task_sv(_j_minv(J, M), rtol))
+
+
+def dynamic_isotropy(M, W=None) -> np.ndarray:
+    """Angeles' dynamic isotropy index WI = ½ eᵀ W e [D 2.4.2].
+
+    σ = tr(M²)/tr(M), E = (M − σ1)/σ, e = the n(n+1)/2 upper-triangular entries of E (row-major,
+    diagonal included); ``W`` is the identity by default, or a weight vector / matrix.
+    """
+    M = _as_matrix("M", M, square=True)
+    if np.any(np.trace(M, axis1=-2, axis2=-1) <= 0):
+        raise ValueError("M must have a positive trace (a joint-space inertia matrix is positive definite)")
+    return _wi(M, _check_W(W, M.shape[-1]))
+
+
+def homogenize(J, L: float, prismatic: Sequence[bool] | None = None) -> np.ndarray:
+    """Homogenised Jacobian [D §2.2.5]: translational rows (0–2) of the full ``[v; ω]`` Jacobian
+    (..., 6, n) divided by L; columns of prismatic joints (``prismatic[i]`` true) multiplied by L,
+    which makes every entry dimensionless (rotational entries of a prismatic column are 0)."""
+    J = _as_matrix("J", J)
+    if J.shape[-2] != 6:
+        raise ValueError(f"J must be the full 6-row [v; ω] Jacobian (..., 6, n), got shape {J.shape}")
+    if not (isinstance(L, (int, float, np.floating, np.integer)) and math.isfinite(L) and L > 0):
+        raise ValueError(f"L must be a finite length > 0 (metres), got {L!r}")
+    Jh = J.copy()
+    Jh[..., :3, :] /= L
+    if prismatic is not None:
+        p = np.asarray(prismatic, dtype=bool)
+        if p.shape != (J.shape[-1],):
+            raise ValueError(f"prismatic must be {J.shape[-1]} booleans (one per joint), got shape {p.shape}")
+        Jh[..., :, p] *= L
+    return Jh
+
+
+# --------------------------------------------------------------------------------------------
+# registry
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class IndexSpec:
+    """One performance index.
+
+    Attributes
+    ----------
+    name : key in :data:`INDICES`.
+    symbol : thesis symbol(s), e.g. ``"KM / MC"`` ([D] uses both in different tables).
+    description : the definition as implemented.
+    better : ``"higher"`` or ``"lower"``.
+    function : ``function(J, M) -> value`` on the task-row Jacobian (..., m, n) and mass matrix
+        (..., n, n) (``M`` may be ``None`` when ``needs_mass`` is False). For homogenised indices
+        ``J`` is expected already homogenised (see :func:`homogenize`).
+    needs_mass : whether the index uses M.
+    homogenized : whether the index is evaluated on the homogenised Jacobian.
+    """
+
+    name: str
+    symbol: str
+    description: str
+    better: str
+    function: Callable[[np.ndarray, np.ndarray | None], np.ndarray] = field(repr=False)
+    needs_mass: bool = False
+    homogenized: bool = False
+
+    def is_better(self, a: float, b: float) -> bool:
+        """True when value ``a`` is strictly better than ``b`` for this index."""
+        return a > b if self.better == "higher" else a < b
+
+
+INDICES: dict[str, IndexSpec] = {
+    spec.name: spec
+    for spec in (
+        IndexSpec("cn", "CN / NC", "condition number σ_max/σ_min of J (2-norm)", "lower",
+                  lambda J, M=None: condition_number(J)),
+        IndexSpec("cn_fro", "CN / NC (Frobenius)", "‖J‖_F ‖J⁺‖_F / m", "lower",
+                  lambda J, M=None: condition_number(J, norm="fro")),
+        IndexSpec("cn_h", "CN / NC (homogenised)", "σ_max/σ_min of the homogenised J (L minimises it over the task)",
+                  "lower", lambda J, M=None: condition_number(J), homogenized=True),
+        IndexSpec("cn_fro_h", "CN / NC (homogenised, Frobenius)",
+                  "‖J̄‖_F ‖J̄⁺‖_F / m of the homogenised J (L minimises it over the task)", "lower",
+                  lambda J, M=None: condition_number(J, norm="fro"), homogenized=True),
+        IndexSpec("km", "KM / MC", "kinematic manipulability sqrt(det(J Jᵀ))", "higher",
+                  lambda J, M=None: kinematic_manipulability(J)),
+        IndexSpec("fm", "FM / MF", "force manipulability 1/sqrt(det(J Jᵀ))", "higher",
+                  lambda J, M=None: force_manipulability(J)),
+        IndexSpec("sv", "SV / MVS", "minimum singular value σ_min(J)", "higher",
+                  lambda J, M=None: min_singular_value(J)),
+        IndexSpec("dm", "Wd / DM", "dynamic manipulability sqrt(det(J (MᵀM)⁻¹ Jᵀ))", "higher",
+                  lambda J, M: dynamic_manipulability(J, M), needs_mass=True),
+        IndexSpec("wi", "WI / DI", "dynamic isotropy ½ eᵀ W e, W = 1", "lower",
+                  lambda J, M: dynamic_isotropy(M), needs_mass=True),
+    )
+}
+
+#: The six indices of the thesis' tables, in their column order (CN, FM, KM, SV, Wd, WI).
+THESIS_INDICES = ("cn", "fm", "km", "sv", "dm", "wi")

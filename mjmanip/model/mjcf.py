@@ -1,0 +1,321 @@
+"""DH robot → MJCF (MuJoCo's XML model format), in the style of MuJoCo Menagerie.
+
+Body layout: one body per link. Body i sits at the origin of DH frame i-1 and carries joint i on
+its local z axis (hinge or slide; axis ``0 0 -1`` for a flipped joint), so the body frame is
+frame i-1 moved by the joint and DH frame i is ``body · X_i`` (see :meth:`Link.fixed_transform`).
+Body i+1 is placed at ``X_i``; the inertial of link i (given in frame i) is mapped through X_i and
+written as ``pos`` + ``quat`` + ``diaginertia`` from an eigen-decomposition, which is exact on
+MuJoCo 3.x and 4.x. The qpos of the model is the user's q: offsets live in the fixed transforms.
+
+Visual geoms are capsules along the DH segments (``d`` along z_{i-1}, then ``a`` along x_i), in
+a non-colliding ``visual`` class; the last segment stops short of the end-effector marker, an
+emissive, unlit sphere (class ``marker``) whose colour nothing else in the scene uses, so a colour
+threshold recovers its centre. The site ``ee`` is the tool frame.
+"""
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import TYPE_CHECKING, Iterable
+
+import mujoco
+import numpy as np
+
+from ..util.compat import warning_counts
+from .layout import robot_layout
+from .transforms import quat_from_matrix
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .dh import DHRobot
+
+__all__ = [
+    "MARKER_RGBA",
+    "MARKER_RADIUS",
+    "to_mjcf",
+    "to_model",
+    "save_mjcf",
+    "check_model",
+    "ModelCheck",
+    "link_inertial_in_body",
+]
+
+#: Colour of the end-effector marker (pure magenta: no other material in the scene has it).
+MARKER_RGBA = (1.0, 0.0, 1.0, 1.0)
+#: Radius of the marker sphere, m (a 20 mm sphere, as in the thesis set-up check of SPEC §6).
+MARKER_RADIUS = 0.01
+
+
+def _fmt(values: Iterable[float]) -> str:
+    # 15 significant digits: exact to ~1e-15 relative, without repr's round-off tails; values
+    # below 1e-14 are round-off of exact zeros (cos(π/2) = 6e-17) and written as 0.
+    return " ".join(f"{(float(v) if abs(float(v)) >= 1e-14 else 0.0) + 0.0:.15g}" for v in values)
+
+
+def link_inertial_in_body(robot: DHRobot, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """COM position, quaternion of the principal axes and principal moments of link i (0-based)
+    in body i+1 (:func:`mjmanip.model.layout.robot_layout`)."""
+    lay = robot_layout(robot)
+    return lay.ipos[0, i], lay.iquat[0, i], lay.inertia[0, i]
+
+
+def _place(el: ET.Element, pos: np.ndarray, quat: np.ndarray) -> None:
+    if np.any(np.abs(pos) > 0):
+        el.set("pos", _fmt(pos))
+    if not np.array_equal(quat, [1.0, 0.0, 0.0, 0.0]):
+        el.set("quat", _fmt(quat))
+
+
+def _pose_attrs(el: ET.Element, T: np.ndarray) -> None:
+    _place(el, T[:3, 3], quat_from_matrix(T[:3, :3]))
+
+
+def _default_link_radius(robot: DHRobot) -> float:
+    length = sum(float(np.hypot(l.a, l.d if l.is_revolute else l.offset)) for l in robot.links)
+    for l in robot.links:
+        if not l.is_revolute and l.qlim is not None:
+            length += max(abs(l.qlim[0]), abs(l.qlim[1]))
+    return float(np.clip(length / 30.0, 0.01, 0.2))
+
+
+def to_mjcf(
+    robot: DHRobot,
+    *,
+    scene: bool = True,
+    timestep: float = 0.001,
+    integrator: str = "implicitfast",
+    link_radius: float | None = None,
+    marker: bool = True,
+    marker_radius: float = MARKER_RADIUS,
+    marker_rgba: tuple[float, float, float, float] = MARKER_RGBA,
+    floor_z: float | None = None,
+    offscreen: tuple[int, int] = (640, 480),
+    worldbody_extra: Iterable[ET.Element] = (),
+    gravcomp: bool = False,
+) -> str:
+    """A complete MJCF document of ``robot``.
+
+    Parameters
+    ----------
+    scene : add a floor, a pedestal under the base, lights and a neutral background.
+    timestep, integrator : physics options (``implicitfast`` integrates joint damping implicitly).
+    link_radius : radius of the visual capsules (default: 1/30 of the chain length, 1–20 cm).
+    marker, marker_radius, marker_rgba : the emissive end-effector marker for the cameras.
+    floor_z : floor height (default half the chain length below the base).
+    offscreen : offscreen framebuffer size (width, height); renders larger than this fail.
+    worldbody_extra : extra elements (cameras, lights…) appended to ``<worldbody>``.
+    gravcomp : compensate gravity on every link (MuJoCo ``gravcomp="1"``, a passive force), as the
+        gravity feed-forward of a position-controlled arm.
+
+    Raises
+    ------
+    ValueError : a link has no mass (MuJoCo needs mass on every moving body), or bad options.
+    """
+    for i, link in enumerate(robot.links):
+        if link.mass <= 0:
+            raise ValueError(
+                f"{robot.name}: link {i + 1} ({robot.joint_name(i)}) has mass {link.mass}; a moving link "
+                "of a dynamic model needs mass > 0 (kinematics alone — fk, jacobian — accept 0)"
+            )
+    if not (np.isfinite(timestep) and timestep > 0):
+        raise ValueError(f"to_mjcf: timestep must be a positive finite number of seconds, got {timestep}")
+    if integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
+        raise ValueError(f"to_mjcf: integrator must be Euler, RK4, implicit or implicitfast, got {integrator!r}")
+    if not (np.isfinite(marker_radius) and marker_radius > 0):
+        raise ValueError(f"to_mjcf: marker_radius must be > 0 m, got {marker_radius}")
+    width, height = (int(v) for v in offscreen)
+    if width <= 0 or height <= 0:
+        raise ValueError(f"to_mjcf: offscreen must be a positive (width, height), got {offscreen}")
+
+    cls = robot.name
+    radius = _default_link_radius(robot) if link_radius is None else float(link_radius)
+    reach = max(radius * 30.0, 0.3)
+
+    root = ET.Element("mujoco", model=robot.name)
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    ET.SubElement(
+        root, "option", timestep=_fmt([timestep]), integrator=integrator, gravity=_fmt(robot.gravity)
+    )
+    visual = ET.SubElement(root, "visual")
+    ET.SubElement(visual, "global", offwidth=str(width), offheight=str(height))
+    ET.SubElement(visual, "quality", shadowsize="0")
+    ET.SubElement(visual, "headlight", ambient="0.3 0.3 0.3", diffuse="0.5 0.5 0.5", specular="0 0 0")
+    ET.SubElement(visual, "rgba", haze="0.9 0.9 0.9 1")
+
+    asset = ET.SubElement(root, "asset")
+    if scene:  # neutral grey background instead of black
+        ET.SubElement(asset, "texture", name="sky", type="skybox", builtin="gradient", width="64",
+                      height="64", rgb1="0.8 0.82 0.85", rgb2="0.55 0.57 0.6")
+    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width="256", height="256",
+                  rgb1="0.62 0.64 0.66", rgb2="0.56 0.58 0.6", mark="edge", markrgb="0.5 0.52 0.54")
+    ET.SubElement(asset, "material", name="floor", texture="grid", texrepeat="8 8", texuniform="true",
+                  reflectance="0", specular="0")
+    ET.SubElement(asset, "material", name="link", rgba="0.78 0.8 0.82 1", specular="0.2", shininess="0.2")
+    ET.SubElement(asset, "material", name="joint", rgba="0.22 0.3 0.45 1", specular="0.2", shininess="0.2")
+    ET.SubElement(asset, "material", name="base", rgba="0.3 0.3 0.32 1", specular="0.1")
+    ET.SubElement(asset, "material", name="marker", rgba=_fmt(marker_rgba), emission="1", specular="0",
+                  shininess="0", reflectance="0")
+
+    default = ET.SubElement(root, "default")
+    dcls = ET.SubElement(default, "default", {"class": cls})
+    ET.SubElement(dcls, "joint", limited="false")
+    dvis = ET.SubElement(dcls, "default", {"class": "visual"})
+    ET.SubElement(dvis, "geom", contype="0", conaffinity="0", group="2", density="0", material="link")
+    dmark = ET.SubElement(dcls, "default", {"class": "marker"})
+    ET.SubElement(dmark, "geom", type="sphere", contype="0", conaffinity="0", group="1", density="0",
+                  material="marker", size=_fmt([marker_radius]))
+
+    world = ET.SubElement(root, "worldbody")
+    base_z = float(robot.base[2, 3])
+    fz = base_z - 0.5 * reach if floor_z is None else float(floor_z)
+    if scene:
+        ET.SubElement(world, "light", name="top", pos=_fmt([0, 0, base_z + 3 * reach]), dir="0 0 -1",
+                      directional="true", castshadow="false", diffuse="0.6 0.6 0.6")
+        ET.SubElement(world, "geom", name="floor", type="plane", size=_fmt([3 * reach, 3 * reach, 0.05]),
+                      pos=_fmt([robot.base[0, 3], robot.base[1, 3], fz]), material="floor",
+                      contype="0", conaffinity="0")
+        if base_z - fz > 1e-6:
+            ET.SubElement(world, "geom", {"name": "pedestal", "type": "cylinder", "class": "visual",
+                                          "material": "base",
+                                          "fromto": _fmt([*robot.base[:2, 3], fz, *robot.base[:2, 3], base_z]),
+                                          "size": _fmt([2.0 * radius])})
+    for el in worldbody_extra:
+        world.append(el)
+
+    base = ET.SubElement(world, "body", name="base", childclass=cls)
+    _pose_attrs(base, robot.base)
+    ET.SubElement(base, "geom", {"name": "base", "class": "visual", "type": "cylinder", "material": "base",
+                                 "pos": _fmt([0, 0, -radius]), "size": _fmt([2.0 * radius, radius])})
+
+    parent = base
+    lay = robot_layout(robot)
+    n = robot.n
+    for i, link in enumerate(robot.links):
+        body = ET.SubElement(parent, "body", name=f"link{i + 1}")
+        _place(body, lay.body_pos[0, i], lay.body_quat[0, i])
+        if gravcomp:
+            body.set("gravcomp", "1")
+        inertial = ET.SubElement(body, "inertial", pos=_fmt(lay.ipos[0, i]), mass=_fmt([link.mass]),
+                                 diaginertia=_fmt(lay.inertia[0, i]))
+        if not np.array_equal(lay.iquat[0, i], [1.0, 0.0, 0.0, 0.0]):
+            inertial.set("quat", _fmt(lay.iquat[0, i]))
+        jattr = {
+            "name": robot.joint_name(i),
+            "type": "hinge" if link.is_revolute else "slide",
+            "axis": "0 0 -1" if link.flip else "0 0 1",
+        }
+        if link.qlim is not None:
+            jattr["range"] = _fmt(link.qlim)
+            jattr["limited"] = "true"
+        for key in ("armature", "damping", "frictionloss"):
+            if getattr(link, key):
+                jattr[key] = _fmt([getattr(link, key)])
+        ET.SubElement(body, "joint", jattr)
+        X = link.fixed_transform()
+        last = i == n - 1
+        marker_at = lay.site_pos[0] if (last and marker) else None
+        _link_visuals(body, link, X, radius, last=last, marker_clear=2.0 * marker_radius if marker else 0,
+                      marker_at=marker_at)
+        parent = body
+
+    site = ET.SubElement(parent, "site", name="ee", size=_fmt([0.5 * marker_radius]), group="3",
+                         rgba="0 1 0 0.5")
+    _place(site, lay.site_pos[0], lay.site_quat[0])
+    if marker:
+        ET.SubElement(parent, "geom", {"name": "ee_marker", "class": "marker", "pos": _fmt(lay.site_pos[0])})
+
+    act = ET.SubElement(root, "actuator")
+    for i, link in enumerate(robot.links):
+        attr = {"name": f"act{i + 1}", "joint": robot.joint_name(i), "gear": _fmt([link.gear]), "class": cls}
+        if link.ctrlrange is not None:
+            attr["ctrlrange"] = _fmt(link.ctrlrange)
+            attr["ctrllimited"] = "true"
+        ET.SubElement(act, "motor", attr)
+
+    keyframe = ET.SubElement(root, "keyframe")
+    ET.SubElement(keyframe, "key", name="home", qpos=_fmt(robot.qhome))
+
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _link_visuals(body: ET.Element, link, X: np.ndarray, radius: float, *, last: bool, marker_clear: float,
+                  marker_at: np.ndarray | None = None) -> None:
+    """Capsules along the DH segments of link i, in body coordinates (frame i-1 moved by q).
+
+    The d segment runs along the joint axis; the a segment along x_i, from (0, 0, d) to the origin
+    of frame i. The last link's final segment is shortened so it never reaches into the marker,
+    and its joint geom is left out when the marker (at ``marker_at``) would sit inside it — a
+    zero-length last link such as the SCARA's slide carries the tool point at its joint.
+    """
+    joint_geom = {"class": "visual", "type": "cylinder", "material": "joint"}
+    joint_extent = 1.8 * radius  # the cylinder's (1.25 r, half-height 1.3 r) corner distance
+    if marker_at is None or float(np.linalg.norm(marker_at)) > joint_extent + marker_clear:
+        if link.is_revolute:
+            ET.SubElement(body, "geom", {**joint_geom, "size": _fmt([1.25 * radius, 1.3 * radius])})
+        else:
+            ET.SubElement(body, "geom", {**joint_geom, "type": "box",
+                                         "size": _fmt([1.2 * radius, 1.2 * radius, 1.2 * radius])})
+    d_len = X[2, 3]
+    origin = X[:3, 3]
+    segments = []
+    if abs(d_len) > 1e-9:
+        segments.append((np.zeros(3), np.array([0.0, 0.0, d_len])))
+    if np.linalg.norm(origin[:2]) > 1e-9:
+        segments.append((np.array([0.0, 0.0, d_len]), origin.copy()))
+    for k, (p0, p1) in enumerate(segments):
+        if last and k == len(segments) - 1 and marker_clear > 0:
+            seg = p1 - p0
+            length = float(np.linalg.norm(seg))
+            keep = length - marker_clear - radius
+            if keep <= 1e-6:
+                continue
+            p1 = p0 + seg * (keep / length)
+        ET.SubElement(body, "geom", {"class": "visual", "type": "capsule", "fromto": _fmt([*p0, *p1]),
+                                     "size": _fmt([radius])})
+
+
+def to_model(robot: DHRobot, **kwargs) -> mujoco.MjModel:
+    """Compile :func:`to_mjcf` into a :class:`mujoco.MjModel`."""
+    return mujoco.MjModel.from_xml_string(to_mjcf(robot, **kwargs))
+
+
+def save_mjcf(robot: DHRobot, path: str | os.PathLike, **kwargs) -> Path:
+    """Write :func:`to_mjcf` of ``robot`` to ``path`` (parent folders created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(to_mjcf(robot, **kwargs))
+    return path
+
+
+class ModelCheck(dict):
+    """Result of :func:`check_model`: ``ok``, ``warnings`` (MuJoCo counters), ``nan``, ``steps``."""
+
+    @property
+    def ok(self) -> bool:
+        return not self["warnings"] and not self["nan"]
+
+
+def check_model(model: mujoco.MjModel, *, seconds: float = 1.0, seed: int = 0, torque_scale: float = 1.0) -> ModelCheck:
+    """Menagerie-style check: step ``seconds`` under random controls; count warnings and NaN.
+
+    Controls are drawn uniformly in each actuator's ``ctrlrange``; unlimited actuators get
+    ``±torque_scale``. The model starts from its ``home`` keyframe when it has one.
+    """
+    rng = np.random.default_rng(seed)
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(model, data, key)
+    lo = np.where(model.actuator_ctrllimited.astype(bool), model.actuator_ctrlrange[:, 0], -torque_scale)
+    hi = np.where(model.actuator_ctrllimited.astype(bool), model.actuator_ctrlrange[:, 1], torque_scale)
+    steps = int(round(seconds / model.opt.timestep))
+    nan = False
+    for k in range(steps):
+        if k % 10 == 0:
+            data.ctrl[:] = rng.uniform(lo, hi)
+        mujoco.mj_step(model, data)
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            nan = True
+            break
+    return ModelCheck(warnings=warning_counts(data), nan=nan, steps=k + 1)

@@ -1,0 +1,277 @@
+"""Robots and tasks from files: a small TOML format (YAML too when PyYAML is installed).
+
+Robot file (``mjmanip model my_arm.toml``)::
+
+    name = "my_arm"            # letters, digits, _ and -
+    angles = "deg"             # unit of alpha, offset and revolute qlim: "rad" (default) or "deg"
+    lengths = "m"              # unit of d, a, com, prismatic qlim/offset: "m" (default) or "mm"
+    base = [0.0, 0.0, 0.5]     # optional: base position (m), or a 4x4 homogeneous matrix
+    gravity = [0, 0, -9.81]    # optional
+    qhome = [0, 90, -90]       # optional, in the units above
+
+    [[link]]                   # one table per joint, base to tip
+    type = "R"                 # "R"/"revolute" or "P"/"prismatic"
+    d = 0.0                    # the DH constants (the joint variable replaces θ or d)
+    a = 0.0
+    alpha = 90
+    offset = 0.0               # added to the joint variable
+    flip = false               # reverse the joint direction
+    qlim = [-170, 170]         # optional joint limits
+    mass = 2.0                 # kg (> 0 for a dynamic model)
+    com = [0.0, 0.0, 0.0]      # centre of mass in DH frame i (the design thesis' mx, my, mz)
+    inertia = [0.01, 0.01, 0.01, 0, 0, 0]   # optional: Ixx Iyy Izz Ixy Ixz Iyz about the COM,
+                                            # frame i (default: a solid rod between the frames)
+    armature = 0.0             # optional motor terms (MuJoCo joint/actuator attributes)
+    damping = 0.0
+    frictionloss = 0.0
+    gear = 1.0
+    ctrlrange = [-70, 70]
+
+Every error is a :class:`RobotFileError` (a ``ValueError``) that names the file and the field,
+e.g. ``my_arm.toml: link[2].alpha: must be a number, got 'ninety'``.
+
+Task files (waypoints and an optional ``[design]`` table) are read by :mod:`mjmanip.design.task_file`
+with the same field readers.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .dh import DHRobot, Link
+
+__all__ = ["RobotFileError", "load_mapping", "robot_from_mapping", "load_robot", "robot_to_toml",
+           "ROBOT_FIELDS", "LINK_FIELDS", "field_number", "field_vector", "field_choice", "check_fields",
+           "field_base"]
+
+#: Top-level fields of a robot file.
+ROBOT_FIELDS = ("name", "angles", "lengths", "base", "gravity", "qhome", "link")
+#: Fields of a ``[[link]]`` table.
+LINK_FIELDS = ("type", "d", "a", "alpha", "offset", "theta", "flip", "qlim", "mass", "com", "inertia",
+               "armature", "damping", "frictionloss", "gear", "ctrlrange", "name")
+_TYPES = {"r": "revolute", "revolute": "revolute", "p": "prismatic", "prismatic": "prismatic"}
+
+
+class RobotFileError(ValueError):
+    """A robot or task file that cannot be used; the message names the file and the field."""
+
+
+def load_mapping(path: str | os.PathLike) -> dict:
+    """Read a TOML (``.toml``) or YAML (``.yaml``/``.yml``, needs PyYAML) file into a dict.
+
+    Raises
+    ------
+    RobotFileError : missing file, unknown extension, syntax error (with the parser's position),
+        or YAML without PyYAML.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise RobotFileError(f"{p}: no such file")
+    suffix = p.suffix.lower()
+    if suffix == ".toml":
+        import tomllib
+
+        try:
+            with p.open("rb") as fh:
+                return tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise RobotFileError(f"{p}: not valid TOML: {exc}") from None
+    if suffix in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError:
+            raise RobotFileError(f"{p}: reading YAML needs PyYAML (pip install pyyaml), which is not installed; "
+                                 "use the TOML format instead") from None
+        try:
+            doc = yaml.safe_load(p.read_text())
+        except yaml.YAMLError as exc:
+            raise RobotFileError(f"{p}: not valid YAML: {exc}") from None
+        if not isinstance(doc, dict):
+            raise RobotFileError(f"{p}: the document must be a mapping of fields, got {type(doc).__name__}")
+        return doc
+    raise RobotFileError(f"{p}: unknown file type {suffix!r}; use .toml (or .yaml/.yml with PyYAML)")
+
+
+# --------------------------------------------------------------------------------------------
+# field readers (each error names the field)
+# --------------------------------------------------------------------------------------------
+def field_number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RobotFileError(f"{where}: must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise RobotFileError(f"{where}: must be finite, got {value!r}")
+    return v
+
+
+def field_vector(where: str, value: Any, n: int | tuple[int, ...]) -> np.ndarray:
+    sizes = (n,) if isinstance(n, int) else n
+    if not isinstance(value, (list, tuple)) or len(value) not in sizes:
+        want = " or ".join(str(s) for s in sizes)
+        raise RobotFileError(f"{where}: must be a list of {want} numbers, got {value!r}")
+    return np.array([field_number(f"{where}[{i}]", v) for i, v in enumerate(value)])
+
+
+def field_choice(where: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value.lower() not in allowed:
+        raise RobotFileError(f"{where}: must be one of {', '.join(repr(a) for a in allowed)}, got {value!r}")
+    return value.lower()
+
+
+def check_fields(where: str, table: Mapping, known: tuple[str, ...]) -> None:
+    unknown = [k for k in table if k not in known]
+    if unknown:
+        raise RobotFileError(f"{where}{unknown[0]}: unknown field; known fields: {', '.join(known)}")
+
+
+def field_base(where: str, value: Any) -> np.ndarray:
+    if isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
+        rows = [field_vector(f"{where}[{i}]", r, 4) for i, r in enumerate(value)]
+        if len(rows) != 4:
+            raise RobotFileError(f"{where}: a base matrix must have 4 rows, got {len(rows)}")
+        return np.array(rows)
+    T = np.eye(4)
+    T[:3, 3] = field_vector(where, value, 3)
+    return T
+
+
+def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
+    """Build a :class:`DHRobot` from a parsed robot file (see the module docstring).
+
+    ``source`` prefixes every error message (the file name).
+    """
+    if not isinstance(doc, Mapping):
+        raise RobotFileError(f"{source}: the document must be a mapping of fields, got {type(doc).__name__}")
+    check_fields(f"{source}: ", doc, ROBOT_FIELDS)
+    ang = field_choice(f"{source}: angles", doc.get("angles", "rad"), ("rad", "deg"))
+    lng = field_choice(f"{source}: lengths", doc.get("lengths", "m"), ("m", "mm"))
+    ka = math.pi / 180.0 if ang == "deg" else 1.0
+    kl = 1e-3 if lng == "mm" else 1.0
+    links_doc = doc.get("link")
+    if not isinstance(links_doc, list) or not links_doc:
+        raise RobotFileError(f"{source}: link: needs at least one [[link]] table (one per joint), got {links_doc!r}")
+    links = []
+    for i, row in enumerate(links_doc, start=1):
+        w = f"{source}: link[{i}]"
+        if not isinstance(row, Mapping):
+            raise RobotFileError(f"{w}: must be a table of fields, got {row!r}")
+        check_fields(f"{w}.", row, LINK_FIELDS)
+        if "type" not in row:
+            raise RobotFileError(f"{w}.type: missing; give \"R\" (revolute) or \"P\" (prismatic)")
+        kind = _TYPES[field_choice(f"{w}.type", row["type"], tuple(_TYPES))]
+        rev = kind == "revolute"
+        kw: dict[str, Any] = {}
+        for key, scale in (("d", kl), ("a", kl), ("alpha", ka), ("offset", ka if rev else kl),
+                           ("theta", ka), ("mass", 1.0), ("armature", 1.0), ("damping", 1.0),
+                           ("frictionloss", 1.0), ("gear", 1.0)):
+            if key in row:
+                kw[key] = field_number(f"{w}.{key}", row[key]) * scale
+        if "flip" in row:
+            if not isinstance(row["flip"], bool):
+                raise RobotFileError(f"{w}.flip: must be true or false, got {row['flip']!r}")
+            kw["flip"] = row["flip"]
+        if "qlim" in row:
+            lim = field_vector(f"{w}.qlim", row["qlim"], 2) * (ka if rev else kl)
+            if lim[0] > lim[1]:
+                raise RobotFileError(f"{w}.qlim: lower must be <= upper, got {row['qlim']!r}")
+            kw["qlim"] = tuple(lim)
+        if "ctrlrange" in row:
+            cr = field_vector(f"{w}.ctrlrange", row["ctrlrange"], 2)
+            if cr[0] >= cr[1]:
+                raise RobotFileError(f"{w}.ctrlrange: lower must be < upper, got {row['ctrlrange']!r}")
+            kw["ctrlrange"] = tuple(cr)
+        if "com" in row:
+            kw["com"] = field_vector(f"{w}.com", row["com"], 3) * kl
+        if "inertia" in row:
+            val = row["inertia"]
+            if isinstance(val, list) and val and isinstance(val[0], list):
+                kw["inertia"] = np.array([field_vector(f"{w}.inertia[{r}]", v, 3) for r, v in enumerate(val)])
+            else:
+                kw["inertia"] = field_vector(f"{w}.inertia", val, 6)
+        if "name" in row:
+            if not isinstance(row["name"], str) or not row["name"]:
+                raise RobotFileError(f"{w}.name: must be a non-empty string, got {row['name']!r}")
+            kw["name"] = row["name"]
+        for key in ("mass", "armature", "damping", "frictionloss"):
+            if key in kw and kw[key] < 0:
+                raise RobotFileError(f"{w}.{key}: must be >= 0, got {row[key]!r}")
+        try:
+            links.append(Link(kind, **kw))
+        except (TypeError, ValueError) as exc:
+            # Link's own checks (inertia not physical, θ on a revolute joint, ...)
+            msg = str(exc).split(": ", 1)[-1].replace(" (pass repair_inertia=True to repair it explicitly)", "")
+            head = msg.split(" ", 1)
+            if head[0] in LINK_FIELDS and len(head) == 2:
+                raise RobotFileError(f"{w}.{head[0]}: {head[1]}") from None
+            raise RobotFileError(f"{w}: {msg}") from None
+    kw = {}
+    if "name" in doc:
+        kw["name"] = doc["name"]
+    else:
+        kw["name"] = Path(source).stem if source != "robot" else "robot"
+    if "base" in doc:
+        kw["base"] = field_base(f"{source}: base", doc["base"])
+    if "gravity" in doc:
+        kw["gravity"] = field_vector(f"{source}: gravity", doc["gravity"], 3)
+    if "qhome" in doc:
+        qh = field_vector(f"{source}: qhome", doc["qhome"], len(links))
+        kw["qhome"] = [v * (ka if l.is_revolute else kl) for v, l in zip(qh, links)]
+    try:
+        return DHRobot(links, **kw)
+    except (TypeError, ValueError) as exc:
+        msg = str(exc).replace("DHRobot: ", "")
+        field = next((f for f in ("name", "base", "gravity", "qhome") if msg.startswith(f)), None)
+        raise RobotFileError(f"{source}: {field + ': ' if field else ''}{msg}") from None
+
+
+def load_robot(path: str | os.PathLike) -> DHRobot:
+    """Read a robot file (TOML; YAML with PyYAML). Raises :class:`RobotFileError`."""
+    return robot_from_mapping(load_mapping(path), source=str(path))
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in np.asarray(v).tolist()) + "]"
+    return repr(float(v))
+
+
+def robot_to_toml(robot: DHRobot) -> str:
+    """The robot as a robot file (radians and metres; exact round trip through :func:`load_robot`)."""
+    lines = [f"# {robot.name}: {robot.kinds}, written by mjmanip.robot_file.robot_to_toml",
+             f"name = {_toml_value(robot.name)}", 'angles = "rad"', 'lengths = "m"']
+    if not np.allclose(robot.base, np.eye(4)):
+        lines.append(f"base = {_toml_value(robot.base)}")
+    lines.append(f"gravity = {_toml_value(robot.gravity)}")
+    lines.append(f"qhome = {_toml_value(robot.qhome)}")
+    for i, l in enumerate(robot.links):
+        I = np.asarray(l.inertia)
+        lines += ["", "[[link]]", f'type = "{"R" if l.is_revolute else "P"}"']
+        if not l.is_revolute:
+            lines.append(f"theta = {_toml_value(l.theta)}")
+        else:
+            lines.append(f"d = {_toml_value(l.d)}")
+        lines += [f"a = {_toml_value(l.a)}", f"alpha = {_toml_value(l.alpha)}", f"offset = {_toml_value(l.offset)}"]
+        if l.flip:
+            lines.append("flip = true")
+        if l.qlim is not None:
+            lines.append(f"qlim = {_toml_value(l.qlim)}")
+        lines += [f"mass = {_toml_value(l.mass)}", f"com = {_toml_value(l.com)}",
+                  f"inertia = {_toml_value([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}"]
+        for key in ("armature", "damping", "frictionloss"):
+            if getattr(l, key):
+                lines.append(f"{key} = {_toml_value(getattr(l, key))}")
+        if l.gear != 1.0:
+            lines.append(f"gear = {_toml_value(l.gear)}")
+        if l.ctrlrange is not None:
+            lines.append(f"ctrlrange = {_toml_value(l.ctrlrange)}")
+        if l.name:
+            lines.append(f"name = {_toml_value(l.name)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,224 @@
+"""The pipeline's report: report.md (the comparison table, per-robot tables), figures, and the
+designed robot's files."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+import mujoco
+import numpy as np
+
+from ..design.case_studies import SYMBOLS, plot_history, plot_indices
+from ..kinematics.indices import INDICES, THESIS_INDICES
+from ..model.dh import DHRobot
+from ..model.robot_file import robot_to_toml
+from ..vision.sensors import RigSensor
+from ..vision.views import render_snapshot
+from .setup import TOLERANCE_PX, RobotSetup
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .run import ServoRun
+
+__all__ = ["comparison_table", "report_markdown", "write_outputs"]
+
+
+def _fmt(v, spec: str = ".3g") -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    if not math.isfinite(v):
+        return "∞" if v > 0 else "nan"
+    return format(v, spec)
+
+
+def comparison_table(report: dict) -> str:
+    """One markdown table: per robot the index means at the task poses and the servo metrics."""
+    head = (["robot", "joints", "task"]
+            + [f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})" for n in THESIS_INDICES]
+            + ["reached", "time / waypoint (s)", "max overshoot (px)", "worst final error (px)",
+               "worst Cartesian error (mm)", "peak \\|v\\| (V)", "peak \\|τ\\| (N·m)", "Kp (× thesis)", "lens (mm)"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in report["robots"]:
+        task = "as given" if r["task"].get("transform", "none").startswith("none") else f"scaled ×{r['task']['scale']:.3g}"
+        if r["task"].get("orientation", "").startswith("not controlled"):
+            task += ", positions only"
+        if "servo" in r and r["servo"]["summary"]["mode"] != report["config"]["mode"]:
+            task += f", {r['servo']['summary']['mode']} cameras (occluded)"
+        idx = [_fmt(r["indices"]["mean"][n], ".4g") if "indices" in r else "—" for n in THESIS_INDICES]
+        if "servo" not in r:
+            lines.append("| " + " | ".join([r["label"], r["joints"], task] + idx
+                                           + [f"refused: {r['refused']}"] + ["—"] * 8) + " |")
+            continue
+        ws = r["servo"]["waypoints"]
+        sm = r["servo"]["summary"]
+        reached = f"{sm['waypoints_reached']}/{sm['goals']}" + ("" if sm["stop_reason"] is None else " (stopped)")
+        t_mean = np.mean([w["time_s"] for w in ws]) if ws else None
+        over = max((max(w["overshoot_px"]) for w in ws), default=None)
+        fin = max((w["final_error_px"] for w in ws), default=None)
+        cart = max((w["cartesian_error_m"] for w in ws), default=None)
+        pv = max((max(w["peak_control"]) for w in ws), default=None)
+        pt = max((max(w["peak_torque_nm"]) for w in ws), default=None)
+        lines.append("| " + " | ".join([r["label"], r["joints"], task] + idx + [
+            reached, _fmt(t_mean), _fmt(over), _fmt(fin), _fmt(None if cart is None else 1e3 * cart),
+            _fmt(pv), _fmt(pt), _fmt(r["gains"]["k_p_factor"]), _fmt(r["cameras"]["focal_length_mm"])]) + " |")
+    return "\n".join(lines)
+
+
+def _waypoint_table(r: dict) -> str:
+    head = ["waypoint", "step (px)", "time (s)", "reached", "overshoot y1/y2/y3 (px)", "final error (px)",
+            "Cartesian error (mm)", "orientation error (°)", "peak \\|v\\| per joint (V)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for w in r["servo"]["waypoints"]:
+        ori = "—" if w["orientation_error_rad"] is None else _fmt(math.degrees(w["orientation_error_rad"]))
+        lines.append("| " + " | ".join([str(w["index"]), _fmt(w["step_px"]), _fmt(w["time_s"]),
+                                        "yes" if w["reached"] else "no", "/".join(_fmt(v, ".2g") for v in w["overshoot_px"]),
+                                        _fmt(w["final_error_px"]), _fmt(1e3 * w["cartesian_error_m"]), ori,
+                                        "/".join(_fmt(v, ".2g") for v in w["peak_control"])]) + " |")
+    return "\n".join(lines)
+
+
+def report_markdown(report: dict) -> str:
+    """DIR/report.md."""
+    t = report["task"]
+    c = report["config"]
+    lines = [f"# Design-then-servo: {t['name']} ({t['kind']} task, {len(t['waypoints'])} waypoints)", "",
+             f"Quick: {c['quick']}; EvoNorm {c['population']} × {c['generations']}, {c['fitness']} fitness, seed "
+             f"{c['seed']}; servo: {c['mode']} cameras, {c['sampling']} sampling, switch at {c['tolerance_px']:g} px "
+             f"held {c['hold_s']:g} s or after {c['time_limit_s']:g} s per waypoint. Wall time "
+             f"{report['wall_time_s']:.0f} s.", ""]
+    if "design" in report:
+        d = report["design"]
+        lines += [f"Design: seed {d['seed_robot']}, {d['nfev']} evaluations in {d['seconds']:.1f} s, QEP "
+                  f"{d['qep_m2']:.3g} m².", ""]
+    lines += ["## Comparison", "",
+              "Indices: means over the task poses at the IK configurations the servo drives to (position rows of J "
+              "for position tasks and for robots that cannot orient the tool, all six rows otherwise). Servo: the run starts at waypoint 1; time, overshoot, final and Cartesian "
+              "errors per goal (waypoints 2…), peaks over the run.", "", comparison_table(report), ""]
+    for r in report["robots"]:
+        lines += [f"### {r['label']}", ""]
+        if r["refused"]:
+            lines += [f"Refused: {r['refused']}", ""]
+            continue
+        note = r["task"].get("transform", "")
+        lines += [f"Task: {note}." + (f" Orientation {r['task']['orientation']}." if "orientation" in r["task"] else "")
+                  + (f" Cameras: {r['task']['cameras']}." if "cameras" in r["task"] else ""),
+                  f"IK: {r['ik']['branch']}.",
+                  f"Cameras: lens {r['cameras']['focal_length_mm']:.2f} mm, camera one at "
+                  f"{np.round(r['cameras']['positions_m'][0], 3).tolist()} m, camera two at "
+                  f"{np.round(r['cameras']['positions_m'][1], 3).tolist()} m, marker radius "
+                  f"{1e3 * r['cameras']['marker_radius_m']:.1f} mm.",
+                  f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}; Kp = "
+                  f"{r['gains']['k_p'][0]:.4g} N·s/px ({r['gains']['k_p_factor']:.3g} × thesis).", ""]
+        if "servo" in r:
+            sm = r["servo"]["summary"]
+            lines += [_waypoint_table(r), "",
+                      f"{sm['waypoints_reached']}/{sm['goals']} reached; {sm['sim_time_s']:.1f} simulated s in "
+                      f"{sm['wall_time_s']:.1f} s wall" + (f"; stopped: {sm['stop_reason']}" if sm["stop_reason"] else "")
+                      + ".", ""]
+    lines += ["## Decisions", ""] + [f"* **{k.replace('_', ' ')}**: {v}" for k, v in report["decisions"].items()]
+    if report.get("figures"):
+        lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in report["figures"] if f.endswith(".png")]
+        mp4 = [f for f in report["figures"] if f.endswith(".mp4")]
+        lines += [f"* video: [{f}]({f})" for f in mp4]
+    return "\n".join(lines)
+
+
+def _plot_errors(setups: Sequence[RobotSetup], runs: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [s for s in setups if s.name in runs and len(runs[s.name].log["t"])]
+    fig, axes = plt.subplots(len(done), 1, figsize=(8, 1.9 * len(done) + 0.6), sharex=False, dpi=80, squeeze=False)
+    for ax, s in zip(axes[:, 0], done):
+        L = runs[s.name].log
+        wp = L["wp"].astype(int)
+        e = np.linalg.norm(L["y"] - s.goals_px[wp], axis=1)
+        ax.semilogy(L["t"], np.maximum(e, 1e-2), lw=1)
+        for t_sw in L["t"][1:][np.diff(wp) != 0]:
+            ax.axvline(t_sw, color="0.7", lw=0.8)
+        ax.axhline(TOLERANCE_PX, color="r", lw=0.6, ls="--")
+        ax.set_ylabel("‖y − y_goal‖ (px)", fontsize=8)
+        ax.set_title(s.label, fontsize=9)
+    axes[-1, 0].set_xlabel("simulated time (s); grey lines: waypoint switches; red: tolerance")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _plot_screens(s: RobotSetup, run: "ServoRun", path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    L = run.log
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), dpi=80)
+    W, H = s.rig[0].resolution
+    cols2 = s.rig[1].project(L["x"])[:, 0]
+    goals2 = s.rig[1].project(s.waypoints[:, :3])[:, 0]
+    axes[0].plot(L["y"][:, 0], L["y"][:, 1], "r", lw=1, label="y")
+    axes[0].plot(L["y_d"][:, 0], L["y_d"][:, 1], "k--", lw=0.8, label="y_d")
+    axes[0].plot(s.goals_px[:, 0], s.goals_px[:, 1], "bo", ms=4, label="waypoints")
+    axes[0].set(xlim=(0, W), ylim=(H, 0), xlabel="y1 (px)", ylabel="y2 (px)", title="screen one")
+    axes[1].plot(cols2, L["y"][:, 2], "r", lw=1)
+    axes[1].plot(goals2, s.goals_px[:, 2], "bo", ms=4)
+    axes[1].set(xlim=(0, W), ylim=(H, 0), xlabel="y'1 (px)", ylabel="y3 (px)", title="screen two")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(s.label, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _snapshot(s: RobotSetup, path: Path) -> Path:
+    model = mujoco.MjModel.from_xml_string(s.xml)
+    data = mujoco.MjData(model)
+    with RigSensor(model, s.rig) as rs:
+        # overlay: the next goal (waypoint 2) in both cameras
+        png, _ = render_snapshot(rs, model, data, s.rig, s.Q[0], path, scale=0.3,
+                                 desired=[c.project(s.waypoints[1, :3]) for c in s.rig])
+    return png
+
+
+def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, designed: DHRobot | None,
+                  out: Path) -> list[Path]:
+    """The designed robot's MJCF (bare: designed_robot.xml; as simulated, with motors and cameras:
+    designed_scene.xml; as a robot file: designed_robot.toml) and the figures; returns the figure
+    and video paths (report.json / report.md are written by :func:`run_pipeline`)."""
+    files: list[Path] = []
+    if designed is not None:
+        designed.save_mjcf(out / "designed_robot.xml")
+        (out / "designed_robot.toml").write_text(robot_to_toml(designed))
+        s = next((s for s in setups if s.role == "designed"), None)
+        if s is not None and s.xml:
+            (out / "designed_scene.xml").write_text(s.xml)
+        report["mjcf"] = {"robot": "designed_robot.xml", "robot_file": "designed_robot.toml",
+                          "scene": "designed_scene.xml" if s is not None and s.xml else None}
+        d = report.get("design")
+        if d:
+            files.append(plot_history([{"fitness": report["config"]["fitness"], "label": designed.name,
+                                        "history": {"best_f": d["history_best_f"], "best_qep": d["best_qep"]}}],
+                                      out / "fitness_history.png"))
+    recs = [{"label": r["label"], "indices_mean": r["indices"]["mean"]} for r in report["robots"] if "indices" in r]
+    if recs:
+        files.append(plot_indices(recs, out / "indices.png"))
+    if runs:
+        files.append(_plot_errors(setups, runs, out / "servo_errors.png"))
+    for s in setups:
+        if s.role == "designed" and s.name in runs:
+            files.append(_plot_screens(s, runs[s.name], out / "designed_screens.png"))
+            try:
+                files.append(_snapshot(s, out / "designed_views.png"))
+            except Exception as exc:  # rendering unavailable: the report says so, the run is still valid
+                report["snapshot_error"] = str(exc)
+            v = runs[s.name].summary.get("video")
+            if v:
+                files.append(Path(v))
+    return files

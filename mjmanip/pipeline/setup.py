@@ -1,0 +1,481 @@
+"""One robot made ready to servo a task (steps 3 of :mod:`mjmanip.pipeline`): IK through the
+waypoints, motor terms, the two cameras by the thesis' placement rule, the scene, the gain transfer,
+the indices at the task poses, the image goals. docs/pipeline.md explains every decision."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from ..control.gains import THESIS_GAINS, Gains
+from ..control.observer_pid import rotation_assumed
+from ..design.evaluator import evaluate_robot
+from ..kinematics.ik import IKSolver
+from ..kinematics.index_evaluator import IndexEvaluator
+from ..kinematics.indices import THESIS_INDICES
+from ..kinematics.site import SiteKinematics
+from ..model import crs_a465 as crs
+from ..model.dh import DHRobot
+from ..model.mjcf import MARKER_RADIUS
+from ..servo.metrics import SETTLING_BAND_PX
+from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
+from ..vision.features import image_point
+from ..vision.sensors import ClosedFormSensor, RigSensor
+from ..vision.thesis_model import reach, thesis_placement
+
+__all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
+           "scaled_crs_motors", "crs_motors", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
+           "reference_loop_gain", "transfer_gains", "crs_task", "ik_chain", "RobotSetup", "image_goals", "prepare",
+           "crs_experiment"]
+
+#: The thesis' predefined robots per task kind ([D] Tables 4.2.2–4.2.4 for the weld line,
+#: 4.4.23 for the tube weld).
+PREDEFINED = {"position": ("angular3", "scara", "angular6"), "pose": ("fanuc_arc_mate_100",)}
+#: A waypoint is reached when the measured image point stays this close to its goal (px) — the
+#: settling band of docs/control.md.
+TOLERANCE_PX = SETTLING_BAND_PX
+#: ... and, for pose tasks, the tool orientation this close to the waypoint's (rad).
+TOLERANCE_RAD = math.radians(2.0)
+#: Gravity sag allowed by the null-space hold (rad for revolute joints, m for prismatic ones).
+NULL_SAG = 0.01
+#: The CRS A465's motors [V App. A]: the reference of the motor scaling (joint 1, 2, 3).
+_CRS = crs.crs_a465("thesis")
+
+
+
+# --------------------------------------------------------------------------------------------
+# motor terms
+# --------------------------------------------------------------------------------------------
+def _subtree(model: mujoco.MjModel, body: int) -> np.ndarray:
+    ids = []
+    for b in range(1, model.nbody):
+        a = b
+        while a > 0 and a != body:
+            a = model.body_parentid[a]
+        if a == body:
+            ids.append(b)
+    return np.array(ids)
+
+
+def gravity_moments(robot: DHRobot, Q: np.ndarray, *, g: float | None = None) -> np.ndarray:
+    """Worst-case static gravity load per joint over the configurations ``Q`` (k, n).
+
+    Revolute joint j: ``g · ‖z_j × Σ_{i ≥ j} m_i (c_i − p_j)‖`` — the gravity torque the joint would
+    carry if its axis were horizontal (N·m); prismatic joint: ``g · Σ_{i ≥ j} m_i`` (N). ``g``
+    defaults to the magnitude of the robot's gravity.
+    """
+    model = robot.to_model(scene=False, marker=False)
+    data = mujoco.MjData(model)
+    g = float(np.linalg.norm(robot.gravity)) if g is None else float(g)
+    subs = [_subtree(model, int(model.jnt_bodyid[j])) for j in range(model.njnt)]
+    S = np.zeros(model.njnt)
+    for q in np.atleast_2d(Q):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        for j, sub in enumerate(subs):
+            m = model.body_mass[sub]
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
+                first = (m[:, None] * (data.xipos[sub] - data.xanchor[j])).sum(axis=0)
+                S[j] = max(S[j], g * float(np.linalg.norm(np.cross(data.xaxis[j], first))))
+            else:
+                S[j] = max(S[j], g * float(m.sum()))
+    return S
+
+
+@dataclass(frozen=True)
+class MotorScaling:
+    """The motor terms given to a robot (per joint) and why.
+
+    ``k`` is the gear scale relative to the CRS A465 joint the motor is taken from (``crs_joint``,
+    1-based), ``moment`` the joint's worst-case gravity load over the task (N·m or N) and
+    ``crs_moment`` the CRS joint's at its home pose.
+    """
+
+    k: np.ndarray
+    crs_joint: np.ndarray
+    moment: np.ndarray
+    crs_moment: np.ndarray
+    gear: np.ndarray
+    ctrlrange: tuple[float, float]
+    armature: np.ndarray
+    damping: np.ndarray
+    frictionloss: np.ndarray
+    rule: str
+
+    def as_dict(self) -> dict:
+        return {f: (getattr(self, f).tolist() if isinstance(getattr(self, f), np.ndarray) else getattr(self, f))
+                for f in self.__dataclass_fields__}
+
+
+@lru_cache(maxsize=1)
+def _crs_reference_moments() -> np.ndarray:
+    return gravity_moments(_CRS, crs.Q_HOME)
+
+
+def scaled_crs_motors(robot: DHRobot, Q: np.ndarray, *, k_floor: float = 0.01) -> tuple[DHRobot, MotorScaling]:
+    """Give ``robot`` the CRS A465's motors [V App. A] behind gears scaled to its size and mass.
+
+    Joint j takes the motor of CRS joint min(j, 3) (voltage input, ±70 V, Ka/Ra of [V A.1]) behind a
+    transmission k_j times the CRS one, k_j = S_j / S_crs, with S the worst-case gravity load of
+    :func:`gravity_moments` (the robot's over the configurations ``Q``, the CRS's at home), so the
+    voltage range keeps the CRS's headroom over gravity. A transmission k times stronger reflects
+    the same motor as gear × k, rotor inertia (armature) and viscous friction × k², Coulomb
+    friction × k; a prismatic joint gets the same with k in 1/m (a screw). k_j is floored at
+    ``k_floor`` × max k (a joint without gravity load, e.g. a vertical-axis tool roll).
+    """
+    S = gravity_moments(robot, Q)
+    crs_joint = np.minimum(np.arange(robot.n), 2)
+    S_ref = _crs_reference_moments()[crs_joint]
+    k = S / S_ref
+    k = np.maximum(k, k_floor * max(float(k.max()), 1e-9))
+    base = [_CRS.links[j] for j in crs_joint]
+    gear = np.array([b.gear for b in base]) * k
+    arm = np.array([b.armature for b in base]) * k ** 2
+    damp = np.array([b.damping for b in base]) * k ** 2
+    fric = np.array([b.frictionloss for b in base]) * k
+    rng = _CRS.links[0].ctrlrange
+    links = [l.with_(gear=float(gear[j]), ctrlrange=rng, armature=float(arm[j]), damping=float(damp[j]),
+                     frictionloss=float(fric[j])) for j, l in enumerate(robot.links)]
+    scaling = MotorScaling(k, crs_joint + 1, S, S_ref, gear, rng, arm, damp, fric,
+                           "CRS A465 motor of joint min(j,3) behind a gear k_j = S_j/S_crs; gear×k, "
+                           "armature×k², damping×k², frictionloss×k; ±70 V")
+    return robot.replace(links=links), scaling
+
+
+def crs_motors(robot: DHRobot) -> MotorScaling:
+    """The CRS A465's own motor terms, in the :class:`MotorScaling` form (k = 1)."""
+    n = robot.n
+    one = np.ones(n)
+    return MotorScaling(one, np.arange(1, n + 1), _crs_reference_moments(), _crs_reference_moments(),
+                        np.array([l.gear for l in robot.links]), robot.links[0].ctrlrange,
+                        np.array([l.armature for l in robot.links]), np.array([l.damping for l in robot.links]),
+                        np.array([l.frictionloss for l in robot.links]), "the CRS A465's own motors [V App. A]")
+
+
+# --------------------------------------------------------------------------------------------
+# cameras, marker, scene
+# --------------------------------------------------------------------------------------------
+def marker_radius(robot: DHRobot) -> float:
+    """Marker radius scaled with the robot: 10 mm (:data:`mjmanip.mjcf.MARKER_RADIUS`, the CRS A465's)
+    × reach / the CRS's reach, so it covers a similar part of the images under the placement rule."""
+    return MARKER_RADIUS * reach(robot) / reach(_CRS)
+
+
+def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: float = 0.1,
+            **placement) -> tuple[CameraRig, dict]:
+    """The thesis' two cameras placed for ``robot`` starting at ``q0`` (:func:`thesis_placement`),
+    with the longest lens (≤ the thesis' 12 mm) that keeps every point of ``points`` (and the
+    marker around it) inside both images with ``margin`` of each half-image to spare.
+
+    The placement rule fixes the positions (camera one centred on the start, camera two at
+    o_c22 = 0, both "a bit more than one metre" beyond the reach); the lens is not part of the rule:
+    for a task off the base's xz-plane (the weld line spans y = 1…3 m) the thesis' lens cannot see it.
+    Projections scale linearly with the focal length, so one scale factor fits.
+    """
+    rig = thesis_placement(robot, q0, **placement)
+    pts = np.atleast_2d(np.asarray(points, float))[:, :3]
+    worst = 0.0
+    for cam in rig:
+        d = cam.depth(pts)
+        if np.any(d <= 0):
+            raise ValueError(f"fit_rig: a waypoint is behind camera {cam.name}")
+        uv = cam.project(pts)
+        r = cam.focal_pixels * marker_r / d
+        (W, H), (cx, cy) = cam.resolution, cam.principal_point
+        worst = max(worst, float(np.max((np.abs(uv[:, 0] - cx) + r) / ((1 - margin) * W / 2))),
+                    float(np.max((np.abs(uv[:, 1] - cy) + r) / ((1 - margin) * H / 2))))
+    lens = THESIS_FOCAL_LENGTH / max(worst, 1.0)
+    if lens != THESIS_FOCAL_LENGTH:
+        rig = thesis_placement(robot, q0, focal_length=lens, **placement)
+    return rig, {"focal_length_mm": 1e3 * lens, "thesis_focal_length_mm": 1e3 * THESIS_FOCAL_LENGTH,
+                 "fill": min(worst, 1.0) if worst <= 1 else 1.0, "positions_m": [c.image_plane_point.tolist() for c in rig],
+                 "focal_px": rig[0].focal_pixels, "margin": margin}
+
+
+def scene_xml(robot: DHRobot, rig: CameraRig, marker_r: float, *, floor_z: float | None = None) -> str:
+    """The servo scene: ``robot`` (with its motors) and the rig's cameras, MJCF text.
+
+    Visual link capsules get half the marker's radius (they carry no mass: visual geoms have
+    density 0), so the forearm does not hide the marker from camera two; the floor sits one reach
+    below the base.
+    """
+    base_z = float(robot.base[2, 3])
+    fz = base_z - reach(robot) - 2 * marker_r if floor_z is None else floor_z
+    return rig.to_mjcf(robot, marker_radius=marker_r, link_radius=0.5 * marker_r, floor_z=fz)
+
+
+# --------------------------------------------------------------------------------------------
+# gain transfer
+# --------------------------------------------------------------------------------------------
+def image_jacobian(rig: CameraRig, x: np.ndarray) -> np.ndarray:
+    """∂(y1, y2, y3)/∂x at the world point ``x`` (px/m): camera one's (u, v), camera two's v."""
+    return np.vstack([rig[0].image_jacobian(x), rig[1].image_jacobian(x)[1:2]])
+
+
+def loop_gain(robot: DHRobot, q, rig: CameraRig, *, theta1_assumed: float = 0.0) -> float:
+    """The image-space velocity gain per unit Kp at ``q``: κ = tr(M_y J_p D⁻¹ J_pᵀ R_θ'ᵀ)/3.
+
+    With the law τ = −Kp J_pᵀ R_θ'ᵀ s0 and a plant dominated by its joint damping D (the CRS A465's
+    mechanical time constants are 0.08–0.34 s, far below the loop's), the image velocity is
+    ẏ = M_y J_p q̇ ≈ −Kp M_y J_p D⁻¹ J_pᵀ R_θ'ᵀ s0, M_y the cameras' image Jacobian
+    (:func:`image_jacobian`). κ (px·s/(N·s)… per px/s) is the mean eigenvalue of that map without Kp.
+    """
+    q = np.asarray(q, float)
+    kin = SiteKinematics(robot)
+    x, Jp = kin.position(q), kin.position_jacobian(q)
+    D = np.array([l.damping for l in robot.links])
+    if np.any(D <= 0):
+        raise ValueError(f"loop_gain: {robot.name} needs joint damping > 0 on every joint (its motor terms)")
+    G = image_jacobian(rig, x) @ Jp @ np.diag(1.0 / D) @ Jp.T @ rotation_assumed(theta1_assumed).T
+    return float(np.trace(G) / 3.0)
+
+
+@lru_cache(maxsize=1)
+def reference_loop_gain() -> float:
+    """κ of the loop the thesis' gains were tuned on: the CRS A465 (thesis plant) at home with the
+    Table 4.3 cameras (test one)."""
+    return loop_gain(_CRS, crs.Q_HOME, CameraRig.thesis())
+
+
+def transfer_gains(kappa: float, gains: Gains = THESIS_GAINS) -> tuple[Gains, float]:
+    """The thesis gains for a loop whose image-space gain per unit Kp is ``kappa``: Kp scaled by
+    κ_ref / κ so that Kp·κ equals test one's (every other gain is in image space — px, 1/s — and is
+    kept). Returns (gains, factor)."""
+    if not (math.isfinite(kappa) and kappa > 0):
+        raise ValueError(f"transfer_gains: the loop gain must be positive, got {kappa} (is J_p singular at the "
+                         "start, or the cameras' image Jacobian degenerate?)")
+    factor = reference_loop_gain() / kappa
+    return gains.scaled(k_p=factor), factor
+
+
+# --------------------------------------------------------------------------------------------
+# the task for the CRS A465, IK
+# --------------------------------------------------------------------------------------------
+def _reachable(robot: DHRobot, waypoints: np.ndarray, *, n_starts: int = 16) -> bool:
+    ik = IKSolver(robot)
+    return all(ik.solve(p, n_starts=n_starts).success for p in waypoints)
+
+
+def crs_task(waypoints: np.ndarray, reference: DHRobot) -> tuple[np.ndarray, dict]:
+    """The task for the CRS A465 (positions; a pose task's orientations are kept but the 3-joint
+    CRS cannot follow them).
+
+    As given if every waypoint lies within 80 % of the CRS's reach of its shoulder (and IK reaches
+    it); otherwise scaled about the ``reference`` robot's base (the robot the task was set for) by
+    s = CRS reach / reference reach onto the CRS base — the task as it sits relative to the robot's
+    size — then raised so the waypoints' mean height is the CRS's home tool height (0.305 m, where
+    the thesis' experiments work; below the shoulder its forearm hides the marker from camera two).
+    """
+    W = np.array(waypoints, float)
+    dist = np.linalg.norm(W[:, :3] - _CRS.base[:3, 3], axis=1)
+    if np.all(dist <= 0.8 * reach(_CRS)) and _reachable(_CRS, W[:, :3]):
+        return W, {"transform": "none (within 80 % of the CRS's reach as given)", "scale": 1.0, "offset_m": [0, 0, 0]}
+    s = reach(_CRS) / reach(reference)
+    P = _CRS.base[:3, 3] + s * (W[:, :3] - reference.base[:3, 3])
+    dz = float(_CRS.fk(crs.Q_HOME)[2, 3] - P[:, 2].mean())
+    P[:, 2] += dz
+    W[:, :3] = P
+    return W, {"transform": f"scaled by s = {s:.4f} (CRS reach / {reference.name} reach) about the {reference.name}'s "
+                            f"base onto the CRS base, raised by {dz:+.4f} m to the CRS home tool height",
+               "scale": s, "offset_m": [0.0, 0.0, dz], "reference_robot": reference.name}
+
+
+def ik_chain(robot: DHRobot, waypoints: np.ndarray, q_first, *, n_starts: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """IK through the waypoints from ``q_first`` at the first one, each warm-started from the
+    previous solution (so a redundant arm moves little in its null space). Returns (Q, errors m)."""
+    ik = IKSolver(robot)
+    # unlimited revolute joints: the solver returns angles modulo 2π; take the turn nearest the
+    # previous solution, or the joint-space reference would ask for a full revolution
+    free = np.array([l.is_revolute and l.qlim is None for l in robot.links])
+
+    def unwrap(q, prev):
+        q = np.array(q, float)
+        q[free] = prev[free] + (q[free] - prev[free] + np.pi) % (2 * np.pi) - np.pi
+        return q
+
+    Q, err = [np.asarray(q_first, float)], []
+    r = ik.solve(waypoints[0], q0=Q[0], n_starts=1)
+    err.append(r.position_error)
+    Q[0] = unwrap(r.q, Q[0])
+    for p in waypoints[1:]:
+        r = ik.solve(p, q0=Q[-1], n_starts=n_starts)
+        Q.append(unwrap(r.q, Q[-1]))
+        err.append(r.position_error)
+    return np.array(Q), np.array(err)
+
+
+# --------------------------------------------------------------------------------------------
+# one robot, ready to servo
+# --------------------------------------------------------------------------------------------
+@dataclass
+class RobotSetup:
+    """Everything :func:`servo_waypoints` needs for one robot, and what the report says about it.
+
+    ``refused`` is None, or why this robot is not servoed (fewer than 3 joints, a waypoint out of
+    reach, the marker hidden at every IK branch).
+    """
+
+    name: str
+    label: str
+    role: str
+    robot: DHRobot
+    waypoints: np.ndarray
+    task_note: dict
+    orientation: bool = False
+    refused: str | None = None
+    Q: np.ndarray | None = None
+    ik_error: np.ndarray | None = None
+    branch: str = ""
+    robot_m: DHRobot | None = None
+    motors: MotorScaling | None = None
+    marker_r: float = MARKER_RADIUS
+    rig: CameraRig | None = None
+    camera: dict = field(default_factory=dict)
+    xml: str = ""
+    gains: Gains = THESIS_GAINS
+    gain_factor: float = 1.0
+    kappa: float = float("nan")
+    k_null: np.ndarray | None = None
+    d_null: np.ndarray | None = None
+    goals_px: np.ndarray | None = None
+    indices: dict = field(default_factory=dict)
+    rows_label: str = ""
+    visibility: list = field(default_factory=list)
+    occluded: bool = False
+    servo_mode: str = ""
+
+
+def _visible_chain(model: mujoco.MjModel, rig: CameraRig, Q: np.ndarray) -> list[str]:
+    """Per configuration: "11" when both cameras see the marker (rendered, segmented), "10", …"""
+    data = mujoco.MjData(model)
+    sensor = ClosedFormSensor(model, rig)
+    out = []
+    with RigSensor(model, rig) as rs:
+        for q in Q:
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            uv, _ = sensor.project(data.geom_xpos[sensor.gid])
+            ms = rs.measure(data, [uv[0].copy(), uv[1].copy()])
+            out.append("".join("1" if m.visible else "0" for m in ms))
+    return out
+
+
+def image_goals(rig: CameraRig, points: np.ndarray) -> np.ndarray:
+    """The image point y [V 2.49] of each Cartesian point (k, 3+) through the rig's projection."""
+    p = np.atleast_2d(points)[:, :3]
+    return image_point(np.stack([rig[0].project(p), rig[1].project(p)], axis=1))
+
+
+def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndarray, *, task_note: dict | None = None,
+            mode: str = "rendered", own_motors: bool = False, n_starts: int = 16) -> RobotSetup:
+    """Steps 3 of the pipeline for one robot (see the module docstring); never raises for a robot
+    that cannot do the task — ``refused`` says why."""
+    W = np.asarray(waypoints, float)
+    pose_task = W.shape[1] == 6
+    s = RobotSetup(name, label, role, robot, W, dict(task_note or {}))
+    if robot.n < 3:
+        s.refused = (f"{robot.n} joints: the thesis controller servoes a 3-D image point (y1, y2, y3) and needs "
+                     "at least 3 joints")
+        return s
+    s.orientation = pose_task and robot.n >= 6
+    W_ik = W if s.orientation else W[:, :3]
+    if pose_task and not s.orientation:
+        s.task_note["orientation"] = f"not controlled: {robot.n} joints cannot follow the tool orientation (positions only)"
+    ev = evaluate_robot(robot, W_ik, branch="best", n_starts=n_starts)
+    if not bool(np.all(ev.success[0])):
+        bad = [int(i) + 1 for i in np.flatnonzero(~ev.success[0])]
+        s.refused = (f"waypoint(s) {bad} out of reach (IK residual up to "
+                     f"{float(np.max(ev.position_error[0])):.3g} m)")
+        return s
+    # the design's best-index branch at the first waypoint, then warm-started along the task
+    chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
+               ik_chain(robot, W_ik, ev.q[0, 0]))]
+    s.marker_r = marker_radius(robot)
+    s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], s.marker_r)
+    geometry = mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r))
+    chosen = None
+    if mode == "rendered":  # the marker must be seen at every waypoint: try the other branches
+        others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
+                  if not np.allclose(sol.q, chains[0][1][0][0], atol=1e-4)]
+        for k, sol in enumerate(others[:8]):
+            chains.append((f"IK branch {k + 1} of the {len(others)} other branches at waypoint 1 (least residual "
+                           "first; the best-index branch hides the marker), warm-started along the task", None, sol.q))
+        for c in chains:
+            Q, err = c[1] if c[1] is not None else ik_chain(robot, W_ik, c[2])
+            vis = _visible_chain(geometry, s.rig, Q)
+            s.visibility.append({"branch": c[0], "visible": vis})
+            if all(v == "11" for v in vis):
+                chosen = (c[0], Q, err)
+                break
+        if chosen is None:
+            hidden = sorted({("camera one" if v[0] == "0" else "camera two") for c in s.visibility
+                             for v in c["visible"] if v != "11"})
+            s.refused = (f"the robot hides the marker from {' and '.join(hidden)} at some waypoint on every IK "
+                         f"branch tried ({len(s.visibility)}; per waypoint, 1 = seen by camera one/two: "
+                         f"{[''.join(v['visible']) for v in s.visibility]})")
+            s.occluded = True
+            return s
+    else:
+        chosen = (chains[0][0], *chains[0][1])
+    s.branch, s.Q, s.ik_error = chosen
+    s.servo_mode = mode
+    if own_motors:
+        s.robot_m, s.motors = robot, crs_motors(robot)
+    else:
+        s.robot_m, s.motors = scaled_crs_motors(robot, s.Q)
+    s.xml = scene_xml(s.robot_m, s.rig, s.marker_r)
+    s.kappa = loop_gain(s.robot_m, s.Q[0], s.rig)
+    s.gains, s.gain_factor = transfer_gains(s.kappa)
+    D = np.array([l.damping for l in s.robot_m.links])
+    s.k_null = np.maximum(s.motors.moment / NULL_SAG, 2.0 * D)
+    s.d_null = np.maximum(0.0, 2.0 * np.sqrt(s.k_null * np.diag(SiteKinematics(s.robot_m).mass_matrix(s.Q[0]))) - D)
+    s.goals_px = image_goals(s.rig, W)
+    rows = "pose" if s.orientation else "position"
+    rep = IndexEvaluator(robot, rows=rows, indices=THESIS_INDICES).evaluate(s.Q)
+    s.indices, s.rows_label = rep.as_dict(), rep.rows_label
+    return s
+
+
+def crs_experiment(q0, y_goal, *, theta1: float = 0.0, variant: str = "thesis") -> RobotSetup:
+    """The thesis' set-up [V ch. 4] from a custom start: the CRS A465 at ``q0`` (rad), the Table 4.3
+    cameras (camera one rolled by ``theta1``, the law assuming 0), the thesis gains untouched, one goal
+    ``y_goal`` (px). The goal's Cartesian point is triangulated from the two cameras (for the report's
+    Cartesian error). Used by ``mjmanip servo --start``."""
+    robot = crs.crs_a465(variant)
+    q0 = np.asarray(q0, float)
+    if q0.shape != (3,) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"start must be 3 finite joint angles (rad), got {q0.tolist()}")
+    lim = robot.qlim
+    if np.any(q0 < lim[:, 0]) or np.any(q0 > lim[:, 1]):
+        raise ValueError(f"start {q0.tolist()} is outside the joint limits {lim.tolist()}")
+    yf = np.asarray(y_goal, float)
+    if yf.shape != (3,) or not np.all(np.isfinite(yf)):
+        raise ValueError(f"goal must be 3 finite pixel coordinates, got {yf.tolist()}")
+    rig = CameraRig.thesis(theta1)
+    x = robot.fk(q0)[:3, 3]
+    for _ in range(50):  # Newton on the cameras' projection: the point whose image is y_goal
+        r = image_goals(rig, x)[0] - yf
+        if np.linalg.norm(r) < 1e-9:
+            break
+        x = x - np.linalg.solve(image_jacobian(rig, x), r)
+    ik = IKSolver(robot).solve(x, q0=q0, n_starts=16)
+    if not ik.success:
+        raise ValueError(f"goal {yf.tolist()} px is the point {np.round(x, 4).tolist()} m, out of the CRS's reach")
+    s = RobotSetup("crs_a465", "CRS A465 (thesis plant)", "reference", robot, np.array([robot.fk(q0)[:3, 3], x]),
+                   {"transform": "custom start and goal"})
+    s.Q = np.array([q0, ik.q])
+    s.ik_error = np.array([0.0, ik.position_error])
+    s.branch = "IK warm-started from the start"
+    s.robot_m, s.motors = robot, crs_motors(robot)
+    s.rig, s.camera = rig, {"focal_length_mm": 1e3 * THESIS_FOCAL_LENGTH, "positions_m": [c.image_plane_point.tolist() for c in rig]}
+    s.xml = rig.to_mjcf(robot)
+    s.kappa = loop_gain(robot, q0, rig)
+    s.gains, s.gain_factor = THESIS_GAINS, 1.0
+    s.k_null = s.d_null = np.zeros(3)
+    s.goals_px = np.array([image_goals(rig, s.waypoints[0])[0], yf])
+    s.servo_mode = "rendered"
+    return s
+

@@ -1,0 +1,18 @@
+"""The one closed visual-servo loop and what is built on it.
+
+* :mod:`~mjmanip.servo.loop` — :class:`ServoLoop`: sensing, control, stop rules, logging, goals,
+  physics — one step, one implementation;
+* :mod:`~mjmanip.servo.experiments` — the thesis' experiments [V ch. 4] (:func:`run_servo`);
+* :mod:`~mjmanip.servo.metrics` — settling, overshoot, the thesis' gain condition (3.46);
+* :mod:`~mjmanip.servo.figures` — the thesis' figure set of a run;
+* :mod:`~mjmanip.servo.stability` — the loop linearised at the goal.
+"""
+from .experiments import TESTS, ServoConfig, ServoResult, build_scene, make_servo, run_servo
+from .loop import (ExternalControl, Goal, GoalResult, GoalSchedule, LoopResult, ServoLoop, SimulationDiverged,
+                   StopRules)
+from .metrics import SETTLING_BAND_PX
+from .stability import goal_configuration, linearised_stability
+
+__all__ = ["TESTS", "ServoConfig", "ServoResult", "build_scene", "make_servo", "run_servo", "ExternalControl", "Goal",
+           "GoalResult", "GoalSchedule", "LoopResult", "ServoLoop", "SimulationDiverged", "StopRules",
+           "SETTLING_BAND_PX", "goal_configuration", "linearised_stability"]

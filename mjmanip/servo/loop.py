@@ -1,0 +1,608 @@
+"""The closed visual-servo loop — the one loop every experiment, the pipeline, the environments and
+the stability analysis drive (modelled on dm_control's ``rl.control.Environment``: one loop, hooks
+around the physics step).
+
+Per physics step (:meth:`ServoLoop.step`):
+
+1. **sense** — when the servo's camera clock says a frame is due, the sensor measures the scene
+   (:mod:`mjmanip.vision.sensors`: rendered or closed-form, optionally perturbed) and gives the image
+   point y and its visibility (:func:`mjmanip.vision.features.image_point`). The scene the cameras
+   see is ``latency_steps`` physics steps old: 1 (default) measures the positions the last physics
+   step computed — a 1 ms camera latency, what the thesis experiments and the pipeline were
+   measured with — 0 refreshes them first (the environments);
+2. **control** — the servo (a law under its sampling, :class:`~mjmanip.control.sampled.SampledServo`,
+   or an agent's held action, :class:`ExternalControl`) turns encoders and frame into controls;
+3. **check** — stop rules (:class:`StopRules`: non-finite controls or state, marker lost,
+   actuator saturated, image error past its bound), peaks, the log row (every ``log_every`` steps),
+   the video frame, the goal schedule (:class:`GoalSchedule`: reached or timed out → next goal);
+4. **physics** — ``data.ctrl`` ← controls, ``mj_step``; a non-finite state or a MuJoCo
+   instability reset stops the run.
+
+:meth:`ServoLoop.run` repeats this until a time, the end of the goals or a stop;
+:meth:`ServoLoop.advance` runs the physics in chunks between camera frames for controls held by the
+caller (an environment step); nothing is simulated twice.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from ..control.sampling import Clock
+
+__all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
+           "SimulationDiverged", "step_physics"]
+
+#: Log columns: name → width (1 = scalar).
+LOG_COLUMNS = ("t", "goal", "y", "y_in", "y_hat", "y_d", "u", "tau", "q", "x", "y1p")
+
+
+class SimulationDiverged(RuntimeError):
+    """The physics state became non-finite (NaN or inf), or MuJoCo reset an unstable simulation."""
+
+
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def step_physics(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
+    """``nstep`` physics steps (one ``mj_step`` call) with the current controls; raises
+    :class:`SimulationDiverged` on a non-finite state, or when MuJoCo reset an unstable simulation
+    on its own (``mjWARN_BADQACC``: it would otherwise go on from ``qpos0`` silently)."""
+    before = int(data.warning[_BADQACC].number)
+    mujoco.mj_step(model, data, nstep=nstep)
+    if int(data.warning[_BADQACC].number) != before:
+        raise SimulationDiverged(f"MuJoCo reset the simulation at t = {data.time:.4f} s (unstable acceleration)")
+    if not math.isfinite(float(data.qpos.sum()) + float(data.qvel.sum())):
+        raise SimulationDiverged(f"non-finite state at t = {data.time:.4f} s (qpos={data.qpos}, qvel={data.qvel})")
+
+
+# --------------------------------------------------------------------------------------------
+# goals
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Goal:
+    """One image-space goal.
+
+    Attributes
+    ----------
+    y : (m,) the goal image point, px.
+    point : (3,) the Cartesian point it stands for (for the Cartesian error), or None.
+    rotation : (3, 3) a tool orientation the switching rule also requires, or None.
+    law_kwargs : passed to the law's ``set_goal`` at the switch (e.g. a null-space reference).
+    """
+
+    y: np.ndarray
+    point: np.ndarray | None = None
+    rotation: np.ndarray | None = None
+    law_kwargs: dict = field(default_factory=dict)
+
+
+@dataclass
+class GoalResult:
+    """One goal of a run (``index`` 1-based over the schedule's goals, the start counting as 1 when
+    the schedule has one).
+
+    time_s : from the switch to this goal until it was reached (or timed out, or the run ended).
+    reached : the latest frame stayed within the tolerance (and the orientation within its) for
+        the hold time before the time limit.
+    overshoot_px : per image coordinate, the largest excursion past the goal in the direction of
+        the step (true image point, logged rows).
+    final_error_px : ‖y − goal‖ at the end of the segment (true point); cartesian_error_m : tool
+        position error then (None without a Cartesian point); orientation_error_rad : for goals
+        with a rotation.
+    peak_control : largest |ctrl| per actuator (V for voltage motors); peak_torque_nm : |τ|.
+    step_px : ‖goal − previous goal‖ (or from the start point).
+    """
+
+    index: int
+    goal_px: list
+    time_s: float
+    reached: bool
+    overshoot_px: list
+    final_error_px: float
+    cartesian_error_m: float | None
+    orientation_error_rad: float | None
+    peak_control: list
+    peak_torque_nm: list
+    step_px: float
+
+
+def rotation_angle(R_now: np.ndarray, R_goal: np.ndarray) -> float:
+    """Angle of the rotation R_goal R_nowᵀ, rad."""
+    c = (np.trace(R_goal @ R_now.T) - 1.0) / 2.0
+    return float(math.acos(min(1.0, max(-1.0, c))))
+
+
+class GoalSchedule:
+    """Goals pursued in order, and the rule that moves to the next.
+
+    A goal is reached when the latest frame is complete (every coordinate visible) and within
+    ``tolerance_px`` of the goal — and, for a goal with a rotation, the tool within
+    ``tolerance_rad`` of it — continuously for ``hold_s`` since the first such frame. After
+    ``time_limit_s`` on one goal the schedule moves on (not reached). With ``advance=False`` the
+    goal is kept whatever happens (a single-goal experiment that runs for a set time: its result
+    is taken when the run ends).
+
+    Parameters
+    ----------
+    goals : the goals; ``start`` optionally the image point the robot starts at (for ``step_px``
+        and the index of the first goal: 2 when a start is given, as the pipeline's waypoints).
+    """
+
+    def __init__(self, goals: Sequence[Goal], *, start: np.ndarray | None = None, tolerance_px: float = 5.0,
+                 hold_s: float = 0.2, time_limit_s: float = math.inf, tolerance_rad: float = math.radians(2.0),
+                 advance: bool = True) -> None:
+        goals = [g if isinstance(g, Goal) else Goal(np.asarray(g, dtype=float)) for g in goals]
+        if not goals:
+            raise ValueError("GoalSchedule: goals must hold at least one goal")
+        for name, v in (("tolerance_px", tolerance_px), ("hold_s", hold_s), ("time_limit_s", time_limit_s),
+                        ("tolerance_rad", tolerance_rad)):
+            if not (isinstance(v, (int, float)) and v > 0):
+                raise ValueError(f"GoalSchedule: {name} must be a positive number, got {v!r}")
+        self.goals = goals
+        self.start_point = None if start is None else np.asarray(start, dtype=float)
+        self.tolerance_px, self.hold_s = float(tolerance_px), float(hold_s)
+        self.time_limit_s, self.tolerance_rad = float(time_limit_s), float(tolerance_rad)
+        self.advance_goals = bool(advance)
+        self.index = 0
+        self.t_start = 0.0
+        self.inside_since: float | None = None
+        self.done = False
+
+    @property
+    def offset(self) -> int:
+        """Index (1-based) of the first goal: 2 when a start point is given."""
+        return 2 if self.start_point is not None else 1
+
+    @property
+    def current(self) -> Goal:
+        return self.goals[min(self.index, len(self.goals) - 1)]
+
+    def steps_px(self, y0: np.ndarray | None = None) -> np.ndarray:
+        """‖goal − previous‖ per goal (the first from ``start`` or ``y0``)."""
+        first = self.start_point if self.start_point is not None else y0
+        pts = [first] + [g.y for g in self.goals]
+        return np.array([float(np.linalg.norm(b - a)) if a is not None else math.nan for a, b in zip(pts, pts[1:])])
+
+    def begin(self, t0: float) -> None:
+        self.index, self.t_start, self.inside_since, self.done = 0, float(t0), None, False
+
+    def update(self, t: float, frame_time: float | None, y_frame: np.ndarray | None, complete: bool,
+               rotation: np.ndarray | None = None) -> str | None:
+        """Evaluate the rule at time ``t`` with the latest frame (its time, y and whether complete)
+        and the tool rotation; returns ``"reached"``, ``"timeout"`` or None."""
+        if self.done:
+            return None
+        g = self.current
+        ok = complete and y_frame is not None and float(np.linalg.norm(y_frame - g.y)) <= self.tolerance_px
+        if ok and g.rotation is not None:
+            ok = rotation is not None and rotation_angle(rotation, g.rotation) <= self.tolerance_rad
+        if ok:
+            if self.inside_since is None:
+                self.inside_since = frame_time if frame_time is not None else t
+        else:
+            self.inside_since = None
+        if self.inside_since is not None and t - self.inside_since >= self.hold_s:
+            return "reached"
+        if t - self.t_start >= self.time_limit_s:
+            return "timeout"
+        return None
+
+    def reached(self, t: float) -> bool:
+        """Whether the current goal has been held long enough at ``t`` (no state change)."""
+        return self.inside_since is not None and t - self.inside_since >= self.hold_s
+
+    def next(self, t: float) -> Goal | None:
+        """Move to the next goal at ``t``; None (and :attr:`done`) when there is none."""
+        if self.index + 1 >= len(self.goals):
+            self.done = True
+            return None
+        self.index += 1
+        self.t_start, self.inside_since = float(t), None
+        return self.current
+
+
+# --------------------------------------------------------------------------------------------
+# stop rules
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StopRules:
+    """When a run stops safely (controls zeroed, the reason recorded) instead of carrying on.
+
+    max_lost_s : some coordinate not seen for longer than this (None: never stop for it).
+    max_saturated_s : an actuator at its control limit for longer than this (None: never).
+    error_bound_px : stop when ‖y − goal‖ (true image point, at log rows) exceeds this; None:
+        ``bound_scale`` × the largest step the schedule asks for (from the start) + ``bound_margin_px``.
+    """
+
+    max_lost_s: float | None = 0.5
+    max_saturated_s: float | None = 1.0
+    error_bound_px: float | None = None
+    bound_scale: float = 1.5
+    bound_margin_px: float = 50.0
+
+    def bound(self, steps_px: np.ndarray) -> float:
+        if self.error_bound_px is not None:
+            return float(self.error_bound_px)
+        finite = steps_px[np.isfinite(steps_px)]
+        return self.bound_scale * float(finite.max() if finite.size else 0.0) + self.bound_margin_px
+
+    def lost(self, lost_time: float) -> bool:
+        return self.max_lost_s is not None and lost_time > self.max_lost_s
+
+
+# --------------------------------------------------------------------------------------------
+# an agent's controls as the loop's servo
+# --------------------------------------------------------------------------------------------
+class ExternalControl:
+    """Controls set from outside (an environment's action), held between settings, with the camera
+    clock and the bookkeeping of :class:`~mjmanip.control.sampled.SampledServo` (held image point,
+    last sighting, lost time) so that :class:`ServoLoop` treats both alike."""
+
+    def __init__(self, n_controls: int, camera_period: float | None, dt: float) -> None:
+        self.dt = float(dt)
+        self.frame_clock = Clock(camera_period, dt)
+        self.action = np.zeros(int(n_controls))
+        self.v = self.action
+        self.predictor = None
+        self.law = None
+        self.frames = self.updates = 0
+        self._t: float | None = None
+
+    def reset(self, y0, y_goal, q0, t0: float = 0.0) -> None:
+        y0 = np.asarray(y0, dtype=float)
+        self.y_held = np.where(np.isfinite(y0), y0, 0.0)
+        self.last_seen = np.full(len(y0), float(t0))  # "lost" counts from the start
+        self.lost_time = 0.0
+        self.frame_clock.reset(t0)
+        self.frames, self.updates, self._t = 1, 0, float(t0)
+
+    def set_action(self, action: np.ndarray) -> None:
+        self.action = np.asarray(action, dtype=float)
+        self.v = self.action
+        self.updates += 1
+
+    def frame_due(self, t: float) -> bool:
+        return self.frame_clock.due(t)
+
+    def steps_until_event(self, t: float) -> int:
+        return self.frame_clock.steps_until_due(t)
+
+    @property
+    def y_input(self) -> np.ndarray:
+        return self.y_held
+
+    def step(self, t: float, q, frame: tuple | None = None) -> np.ndarray:
+        self._t = float(t)
+        if frame is not None:
+            y, vis = frame
+            vis = np.asarray(vis, dtype=bool) & np.isfinite(y)
+            self.y_held = np.where(vis, y, self.y_held)
+            self.last_seen = np.where(vis, t, self.last_seen)
+            self.frames += 1
+            self.frame_clock.advance(t)
+        self.lost_time = float(t - self.last_seen.min())
+        return self.v
+
+
+# --------------------------------------------------------------------------------------------
+# the loop
+# --------------------------------------------------------------------------------------------
+@dataclass
+class LoopResult:
+    """What :meth:`ServoLoop.run` observed: the log (arrays, one row per ``log_every`` steps), the
+    goals' results, why it stopped (None: it did not), and run totals."""
+
+    log: dict[str, np.ndarray]
+    goals: list[GoalResult]
+    stop_reason: str | None
+    first_saturation_s: float | None
+    peak_control: np.ndarray
+    max_error_px: float
+    error_bound_px: float
+    sim_time_s: float
+    wall_time_s: float
+    frames: int
+    updates: int
+
+
+class ServoLoop:
+    """The closed loop of one robot, its cameras and a servo (module docstring).
+
+    Parameters
+    ----------
+    model, data : the scene (robot with its motors, cameras, marker) and its state.
+    servo : a :class:`~mjmanip.control.sampled.SampledServo` or an :class:`ExternalControl`.
+    sensor : a loop sensor, ``measure(data) -> (y, visible)`` (:mod:`mjmanip.vision.sensors`).
+    goals : a :class:`GoalSchedule` (or None: no goal logic, e.g. an environment).
+    truth : a :class:`~mjmanip.vision.sensors.ClosedFormSensor` for the true image point of the logs
+        and metrics (default: the sensor itself when it is closed-form).
+    stops : :class:`StopRules`.
+    log_every : physics steps between log rows (0: no log).
+    latency_steps : 0 or 1, how old the scene the cameras see is (module docstring).
+    video : a :class:`~mjmanip.vision.video.SideBySideVideo` (rendered sensors only), or None.
+    video_fps : video frames per simulated second.
+    progress : called with the simulated time every 500 steps.
+    on_frame : called with ``(loop, y, visible)`` after every camera frame.
+    on_goal : called with ``(loop, GoalResult)`` when a goal is reached or times out.
+    rendering : whether anything renders the scene (cameras then need their poses refreshed at
+        latency 0); default: a rendered sensor or a video.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, servo, sensor, goals: GoalSchedule | None = None,
+                 *, truth=None, stops: StopRules = StopRules(), log_every: int = 5, latency_steps: int = 1,
+                 video=None, video_fps: float = 10.0, progress: Callable[[float], None] | None = None,
+                 on_frame: Callable | None = None, on_goal: Callable | None = None,
+                 rendering: bool | None = None) -> None:
+        if latency_steps not in (0, 1):
+            raise ValueError(f"ServoLoop: latency_steps must be 0 or 1 (physics steps), got {latency_steps!r}")
+        if not (isinstance(log_every, int) and log_every >= 0):
+            raise ValueError(f"ServoLoop: log_every must be an integer >= 0, got {log_every!r}")
+        self.model, self.data, self.servo, self.sensor, self.goals = model, data, servo, sensor, goals
+        self.truth = truth if truth is not None else (sensor if hasattr(sensor, "true_y") else None)
+        self.stops, self.log_every, self.latency_steps = stops, log_every, latency_steps
+        self.video, self.video_fps, self.progress = video, float(video_fps), progress
+        self.on_frame, self.on_goal = on_frame, on_goal
+        self.dt = float(model.opt.timestep)
+        self.nu = model.nu
+        limited = model.actuator_ctrllimited.astype(bool)
+        self._sat_level = np.where(limited, np.abs(model.actuator_ctrlrange).max(axis=1), np.inf) * (1 - 1e-9)
+        self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self._rendering = (hasattr(sensor, "render") or video is not None) if rendering is None else bool(rendering)
+        self.stop_reason: str | None = None
+        self.started = False
+
+    # -- the pieces of one step ------------------------------------------------------------------
+    def _scene_now(self) -> None:
+        """Positions of the current state (latency 0): what cameras and truth read."""
+        if self.latency_steps == 0 and self._scene_time != self.data.time:
+            mujoco.mj_kinematics(self.model, self.data)
+            if self._rendering:
+                mujoco.mj_camlight(self.model, self.data)
+            self._scene_time = float(self.data.time)
+
+    def sense(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The frame due now (y, visible), or None; records the latest frame."""
+        t = float(self.data.time)
+        if not self.servo.frame_due(t):
+            return None
+        self._scene_now()
+        y, vis = self.sensor.measure(self.data)
+        self.frame_time, self.frame_y, self.frame_vis = t, y, vis
+        if self.on_frame is not None:
+            self.on_frame(self, y, vis)
+        return y, vis
+
+    def physics(self, nstep: int = 1) -> None:
+        """``nstep`` physics steps with the current controls (:func:`step_physics`)."""
+        step_physics(self.model, self.data, nstep)
+
+    # -- lifecycle ------------------------------------------------------------------------------------
+    def start(self, *, y0=None, law_kwargs: dict | None = None) -> bool:
+        """Take the first frame and reset the servo for the first goal at the current time (with
+        the frame's y, or ``y0`` when given — e.g. an equilibrium to linearise about; keywords
+        ``law_kwargs`` for the law's reset). Returns whether the marker was visible in every camera
+        (for a law, a run cannot start otherwise: :attr:`stop_reason` says so)."""
+        d = self.data
+        self._scene_time = -math.inf
+        self.stop_reason = None
+        self._scene_now()
+        y_meas, vis0 = self.sensor.measure(d)
+        y0 = y_meas if y0 is None else np.asarray(y0, dtype=float)
+        t0 = float(d.time)
+        self.frame_time, self.frame_y, self.frame_vis = t0, y0, vis0
+        if self.on_frame is not None:
+            self.on_frame(self, y0, vis0)
+        goal = self.goals.current if self.goals is not None else None
+        self._y_start = self.truth.true_y(d)[0] if self.truth is not None else y0
+        visible = bool(np.all(vis0))
+        if isinstance(self.servo, ExternalControl):
+            self.servo.reset(y0, None if goal is None else goal.y, d.qpos.copy(), t0)
+        elif not visible:
+            self.stop_reason = f"the marker is not visible at the start (visible={np.asarray(vis0).tolist()})"
+        else:
+            kw = dict(goal.law_kwargs if goal is not None else {})
+            kw.update(law_kwargs or {})
+            self.servo.reset(y0, goal.y, d.qpos.copy(), t0, **kw)
+        if self.goals is not None:
+            self.goals.begin(t0)
+            self.bound = self.stops.bound(self.goals.steps_px(self._y_start))
+        else:
+            self.bound = math.inf
+        self._k = 0
+        self._rows: dict[str, list] = {c: [] for c in LOG_COLUMNS}
+        self._seg_row = 0
+        self._peak = np.zeros(self.nu)
+        self._seg_peak_u = np.zeros(self.nu)
+        self._seg_peak_tau = np.zeros(self.nu)
+        self._sat_since = np.full(self.nu, np.nan)
+        self.first_saturation: float | None = None
+        self.max_error = 0.0
+        self._next_video = t0
+        self.goal_results: list[GoalResult] = []
+        self._wall0 = time.perf_counter()
+        self.started = True
+        return visible
+
+    def _law_signal(self, name: str, size: int) -> np.ndarray:
+        law = getattr(self.servo, "law", None)
+        v = getattr(law, name, None) if law is not None else None
+        return np.full(size, np.nan) if v is None or np.size(v) != size else np.asarray(v, dtype=float)
+
+    def _log(self, t: float, q: np.ndarray, u: np.ndarray) -> float:
+        """One log row; returns the true image error to the current goal."""
+        d = self.data
+        y_true, y1p = self.truth.true_y(d) if self.truth is not None else (np.full_like(self.frame_y, np.nan), math.nan)
+        goal = self.goals.current.y if self.goals is not None else np.full_like(y_true, np.nan)
+        err = float(np.linalg.norm(y_true - goal))
+        if math.isfinite(err):
+            self.max_error = max(self.max_error, err)
+        else:
+            self.max_error = math.inf
+        m = len(y_true)
+        law = getattr(self.servo, "law", None)
+        tau = np.asarray(getattr(law, "tau", np.full(self.nu, np.nan)), dtype=float)
+        row = {"t": t, "goal": float(self.goals.index + self.goals.offset) if self.goals is not None else math.nan,
+               "y": y_true, "y_in": np.asarray(self.servo.y_input, dtype=float), "y_hat": self._law_signal("y_hat", m),
+               "y_d": self._law_signal("y_d", m), "u": np.array(u, dtype=float), "tau": tau if tau.size == self.nu
+               else np.full(self.nu, np.nan), "q": q, "x": d.site_xpos[self._site].copy(), "y1p": y1p}
+        for key, val in row.items():
+            self._rows[key].append(np.array(val, dtype=float))
+        return err
+
+    def _close_goal(self, t: float, reached: bool) -> GoalResult:
+        """The result of the current goal at ``t`` (its segment of the log)."""
+        g, d = self.goals.current, self.data
+        y_true = self.truth.true_y(d)[0] if self.truth is not None else np.full(len(g.y), np.nan)
+        seg = self._rows["y"][self._seg_row:]
+        ys = np.array(seg) if seg else y_true[None]
+        direction = np.sign(g.y - ys[0])
+        over = np.maximum(0.0, np.max(direction * (ys - g.y), axis=0))
+        x = d.site_xpos[self._site]
+        ori = None
+        if g.rotation is not None:
+            ori = rotation_angle(d.site_xmat[self._site].reshape(3, 3), g.rotation)
+        steps = self.goals.steps_px(self._y_start)
+        res = GoalResult(self.goals.index + self.goals.offset, g.y.tolist(), t - self.goals.t_start, bool(reached),
+                         over.tolist(), float(np.linalg.norm(y_true - g.y)),
+                         None if g.point is None else float(np.linalg.norm(x - g.point[:3])), ori,
+                         self._seg_peak_u.tolist(), self._seg_peak_tau.tolist(), float(steps[self.goals.index]))
+        self.goal_results.append(res)
+        self._seg_row = len(self._rows["t"])
+        self._seg_peak_u[:] = 0.0
+        self._seg_peak_tau[:] = 0.0
+        if self.on_goal is not None:
+            self.on_goal(self, res)
+        return res
+
+    def step(self, *, last: bool = False) -> np.ndarray | None:
+        """One physics step of the closed loop (module docstring); ``last``: the final step of a
+        run (logged, not simulated). Returns the controls applied, or None when the run stopped."""
+        d = self.data
+        t = float(d.time)
+        q = d.qpos.copy()
+        frame = self.sense()
+        try:
+            u = self.servo.step(t, q, frame)
+        except ValueError as exc:  # a non-finite input reached the controller
+            self.stop_reason = f"controller input rejected at t = {t:.3f} s: {exc}"
+            return None
+        if not np.all(np.isfinite(u)):
+            self.stop_reason = f"non-finite control at t = {t:.3f} s"
+            return None
+        if self.stops.lost(self.servo.lost_time):
+            lost = [i for i in range(len(self.servo.last_seen)) if t - self.servo.last_seen[i] > self.stops.max_lost_s]
+            cams = sorted({"camera one" if i < 2 else "camera two" for i in lost})
+            self.stop_reason = (f"marker not seen by {' and '.join(cams)} for {self.servo.lost_time:.2f} s "
+                                f"(t = {t:.3f} s)")
+            return None
+        sat = np.abs(u) >= self._sat_level
+        if self.first_saturation is None and sat.any():
+            self.first_saturation = t
+        self._sat_since = np.where(sat, np.where(np.isnan(self._sat_since), t, self._sat_since), np.nan)
+        dur = np.where(sat, t - np.nan_to_num(self._sat_since, nan=t), 0.0)
+        if self.stops.max_saturated_s is not None and dur.max() > self.stops.max_saturated_s:
+            j = int(np.argmax(dur)) + 1
+            self.stop_reason = (f"joint {j} control saturated at ±{self._sat_level[j - 1] / (1 - 1e-9):g} for more "
+                                f"than {self.stops.max_saturated_s:g} s (t = {t:.3f} s): loss of control")
+            return None
+        au = np.abs(u)
+        np.maximum(self._peak, au, out=self._peak)
+        np.maximum(self._seg_peak_u, au, out=self._seg_peak_u)
+        law = getattr(self.servo, "law", None)
+        tau = getattr(law, "tau", None)
+        if tau is not None and np.size(tau) == self.nu:
+            np.maximum(self._seg_peak_tau, np.abs(tau), out=self._seg_peak_tau)
+        if self.log_every and (self._k % self.log_every == 0 or last):
+            err = self._log(t, q, u)
+            if not math.isfinite(err):
+                self.stop_reason = f"non-finite image point at t = {t:.3f} s"
+                return None
+            if err > self.bound:
+                self.stop_reason = f"‖ỹ‖ = {err:.0f} px exceeded the bound {self.bound:.0f} px at t = {t:.3f} s"
+                return None
+        if self.video is not None and t >= self._next_video - 1e-9:
+            self._video_frame(t)
+            self._next_video += 1.0 / self.video_fps
+        if self.goals is not None:
+            rot = d.site_xmat[self._site].reshape(3, 3) if self.goals.current.rotation is not None else None
+            event = self.goals.update(t, self.frame_time, self.frame_y, bool(np.all(self.frame_vis)), rot)
+            if event is not None and self.goals.advance_goals:
+                self._close_goal(t, event == "reached")
+                nxt = self.goals.next(t)
+                if nxt is not None:
+                    u = self.servo.retarget(nxt.y, **nxt.law_kwargs)
+        if last or (self.goals is not None and self.goals.done):
+            return u
+        d.ctrl[:] = u
+        self.physics(1)
+        self._k += 1
+        if self.progress is not None and self._k % 500 == 0:
+            self.progress(float(d.time))
+        return u
+
+    def _video_frame(self, t: float) -> None:
+        frames = self.sensor.render(self.data)
+        law = getattr(self.servo, "law", None)
+        yd = getattr(law, "y_d", None)
+        ms = getattr(self.sensor, "last", None)
+        u2 = math.nan
+        if ms is not None and np.isfinite(ms[1].centroid[0]):
+            u2 = float(ms[1].centroid[0])
+        elif self.truth is not None:
+            u2 = self.truth.true_y(self.data)[1]
+        desired = None if yd is None or len(yd) < 3 else [(yd[0], yd[1]), (u2, yd[2])]
+        self.video.add(frames, t, measurements=ms, desired=desired)
+
+    def run(self, until: float = math.inf) -> LoopResult:
+        """Step until simulated time ``until`` (that instant logged, not simulated), the end of the
+        goals, or a stop; the controls are zeroed at the end. Never raises for a diverging or lost
+        loop: :attr:`LoopResult.stop_reason` says why it stopped."""
+        if not self.started:
+            self.start()
+        n_steps = int(round((until - self.data.time) / self.dt)) if math.isfinite(until) else None
+        try:
+            while self.stop_reason is None:
+                last = n_steps is not None and self._k >= n_steps
+                try:
+                    u = self.step(last=last)
+                except SimulationDiverged as exc:
+                    self.stop_reason = str(exc)
+                    break
+                if u is None or last or (self.goals is not None and self.goals.done):
+                    break
+        finally:
+            self.data.ctrl[:] = 0.0
+        if self.goals is not None and not self.goals.advance_goals and self._rows["t"]:
+            t = float(self._rows["t"][-1])  # a goal pursued for a set time: its result at the end
+            self._close_goal(t, self.goals.reached(t))
+        return self.result()
+
+    def result(self) -> LoopResult:
+        log = {k: np.array(v) for k, v in self._rows.items()}
+        return LoopResult(log=log, goals=list(self.goal_results), stop_reason=self.stop_reason,
+                          first_saturation_s=self.first_saturation, peak_control=self._peak.copy(),
+                          max_error_px=self.max_error, error_bound_px=self.bound, sim_time_s=float(self.data.time),
+                          wall_time_s=time.perf_counter() - self._wall0, frames=getattr(self.servo, "frames", 0),
+                          updates=getattr(self.servo, "updates", 0))
+
+    def advance(self, t_end: float) -> None:
+        """Run the physics to ``t_end`` with the servo's held controls (an :class:`ExternalControl`),
+        taking the camera frames on their clock; between frames the physics runs in one
+        ``mj_step(nstep)`` call. Raises :class:`SimulationDiverged` (the environments' contract)."""
+        d, tol = self.data, 1e-6 * self.dt
+        while True:
+            t = float(d.time)
+            frame = self.sense()
+            u = self.servo.step(t, d.qpos, frame)
+            n_end = int(round((t_end - t) / self.dt))
+            if n_end <= 0 or t >= t_end - tol:
+                break
+            n = min(self.servo.steps_until_event(t), n_end)
+            d.ctrl[:] = u
+            self.physics(max(n, 1))
+        self._scene_now()
