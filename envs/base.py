@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from mjmanip.servo.loop import SimulationDiverged, step_physics
+from mjmanip.util.checks import number
 
 __all__ = ["MjManipEnv", "SimulationDiverged"]
 
@@ -32,11 +33,9 @@ class MjManipEnv(gym.Env):
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, model: mujoco.MjModel, *, frame_skip: int) -> None:
-        if int(frame_skip) != frame_skip or frame_skip < 1:
-            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        self.frame_skip = number(frame_skip, "frame_skip", whole=True, positive=True)
         self.model = model
         self.data = mujoco.MjData(model)
-        self.frame_skip = int(frame_skip)
         self._home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
 
     @property

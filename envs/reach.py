@@ -23,6 +23,7 @@ import numpy as np
 
 from mjmanip.model import robots
 from mjmanip.model.dh import DHRobot
+from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
 from .base import MjManipEnv
@@ -61,8 +62,7 @@ class ReachEnv(MjManipEnv):
     ) -> None:
         if action not in ("torque", "position"):
             raise ValueError(f"action must be 'torque' or 'position', got {action!r}")
-        if not (np.isfinite(goal_tolerance) and goal_tolerance > 0):
-            raise ValueError(f"goal_tolerance must be a positive distance in m, got {goal_tolerance}")
+        goal_tolerance = number(goal_tolerance, "goal_tolerance", positive=True, what="a positive distance in m")
         self.robot = robots.resolve("crs_a465_physical" if robot is None else robot)
         model = self.robot.to_model(scene=False, marker=False, gravcomp=(action == "position"))
         super().__init__(model, frame_skip=frame_skip)
@@ -91,10 +91,9 @@ class ReachEnv(MjManipEnv):
     def _torque_limits(self, torque_limit, servo_hz: float) -> np.ndarray:
         n = self.robot.n
         if torque_limit is not None:
-            lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)).copy()
-            if not np.all(np.isfinite(lim) & (lim > 0)):
-                raise ValueError(f"torque_limit must be positive and finite, got {torque_limit}")
-            return lim
+            lim = vector(torque_limit, "torque_limit", [(), (1,), n], positive=True,
+                         what="positive and finite: a number or one per joint")
+            return np.broadcast_to(lim, (n,)).copy()
         rng = np.random.default_rng(0)
         d = mujoco.MjData(self.model)
         worst = np.zeros(n)

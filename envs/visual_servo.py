@@ -43,7 +43,9 @@ import numpy as np
 from mjmanip.model import robots
 from mjmanip.model.dh import DHRobot
 from mjmanip.servo.loop import ExternalControl, Goal, GoalSchedule, ServoLoop, StopRules
+from mjmanip.util.checks import choice, number
 from mjmanip.vision.cameras import CameraRig, write_pose
+from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
@@ -103,10 +105,8 @@ class VisualServoEnv(MjManipEnv):
         render_mode: str | None = None,
         render_scale: float = 0.25,
     ) -> None:
-        if measurement not in _MEASUREMENTS:
-            raise ValueError(f"measurement must be one of {_MEASUREMENTS}, got {measurement!r}")
-        if obs_mode not in _OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {_OBS_MODES}, got {obs_mode!r}")
+        choice(measurement, "measurement", _MEASUREMENTS)
+        choice(obs_mode, "obs_mode", _OBS_MODES)
         if render_mode == "human" and not _HAS_DISPLAY:
             raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -114,10 +114,8 @@ class VisualServoEnv(MjManipEnv):
         for name, value in (("control_period", control_period), ("camera_fps", camera_fps),
                             ("goal_tolerance_px", goal_tolerance_px), ("hold_time", hold_time),
                             ("lost_timeout", lost_timeout), ("time_limit", time_limit)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if int(image_width) != image_width or image_width < 8:
-            raise ValueError(f"image_width must be an integer >= 8 px, got {image_width!r}")
+            number(value, name, positive=True)
+        number(image_width, "image_width", whole=True, minimum=8, what="an integer >= 8 px")
 
         self.robot = robots.resolve("crs_a465" if robot is None else robot)
         if rig is None:
@@ -282,7 +280,7 @@ class VisualServoEnv(MjManipEnv):
                 continue
             if self.measurement == "rendered" and not all(m.visible for m in self._sensor.measure(d, list(uv))):
                 continue
-            return np.array([uv[0, 0], uv[0, 1], uv[1, 1]])
+            return image_point(uv)
         raise RuntimeError("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
 
     def _apply_action(self, action: np.ndarray) -> None:

@@ -2,10 +2,11 @@
 [V Table 4.8], as diagonal matrices of any size."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+
+from ..util.checks import number, vector
 
 __all__ = ["Gains", "THESIS_GAINS", "THESIS_Y_INITIAL", "THESIS_Y_GOAL"]
 
@@ -15,15 +16,6 @@ THESIS_Y_GOAL = (1850.0, 100.0, 200.0)
 
 _DIAGONAL = ("lambda_y", "lambda_z", "k_gamma", "k_p", "k_beta")
 _SCALAR = ("k_d", "k", "k0", "k1", "eps")
-
-
-def _diag(name: str, value) -> tuple[float, ...]:
-    arr = np.asarray(value, dtype=float)
-    arr = np.full(3, float(arr)) if arr.ndim == 0 else arr
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"Gains: {name} must be a positive finite scalar or a sequence of positive diagonal entries, "
-                         f"got {value!r}")
-    return tuple(float(v) for v in arr)
 
 
 @dataclass(frozen=True)
@@ -59,16 +51,11 @@ class Gains:
 
     def __post_init__(self) -> None:
         for name in _DIAGONAL:
-            object.__setattr__(self, name, _diag(name, getattr(self, name)))
+            d = vector(getattr(self, name), name, [(), None], where="Gains", positive=True,
+                       what="a positive finite scalar or a sequence of positive diagonal entries")
+            object.__setattr__(self, name, tuple(float(v) for v in (np.full(3, d) if d.ndim == 0 else d)))
         for name in _SCALAR:
-            v = getattr(self, name)
-            try:
-                f = float(v)
-            except (TypeError, ValueError):
-                raise ValueError(f"Gains: {name} must be a positive finite number, got {v!r}") from None
-            if not (math.isfinite(f) and f > 0):
-                raise ValueError(f"Gains: {name} must be a positive finite number, got {f}")
-            object.__setattr__(self, name, f)
+            object.__setattr__(self, name, number(getattr(self, name), name, where="Gains", positive=True))
 
     def diagonal(self, name: str, size: int) -> np.ndarray:
         """The diagonal of gain ``name`` for a law with ``size`` image coordinates (or joints, for

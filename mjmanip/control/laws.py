@@ -17,6 +17,7 @@ import numpy as np
 
 from ..kinematics.site import SiteKinematics
 from ..model.dh import DHRobot
+from ..util.checks import number, vector
 from .gains import THESIS_GAINS, Gains
 from .observer_pid import ObserverPID, rotation_assumed
 
@@ -65,12 +66,7 @@ def thesis_law(robot: "DHRobot | SiteKinematics", gains: Gains = THESIS_GAINS, *
     constants (:func:`motor_constants`), or none with ``torque_out=True`` (the law's output is
     then the joint torque, for a law that adds terms before the motors, :class:`NullSpaceLaw`).
     """
-    try:
-        theta1 = float(theta1_assumed)
-    except (TypeError, ValueError):
-        theta1 = math.nan
-    if not math.isfinite(theta1):
-        raise ValueError(f"thesis_law: theta1_assumed must be a finite angle in radians, got {theta1_assumed!r}")
+    theta1 = number(theta1_assumed, "theta1_assumed", where="thesis_law", what="a finite angle in radians")
     kin, dh = _kinematics(robot)
     gear, vmax = (1.0, math.inf) if torque_out else motor_constants(dh)
     return ObserverPID(kin.position_jacobian, gains, image_map=rotation_assumed(theta1), output=output,
@@ -109,11 +105,9 @@ class NullSpaceLaw:
         self.kinematics = kinematics
         self.n = kinematics.n
         self.gear, self.v_max = motor_constants(kinematics.robot)
-        self.k_null = np.asarray(k_null, dtype=float)
-        self.d_null = np.zeros(self.n) if d_null is None else np.asarray(d_null, dtype=float)
-        for name, v in (("k_null", self.k_null), ("d_null", self.d_null)):
-            if v.shape != (self.n,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-                raise ValueError(f"NullSpaceLaw: {name} must be {self.n} finite values >= 0, got {v.tolist()}")
+        self.k_null = vector(k_null, "k_null", self.n, where="NullSpaceLaw", nonneg=True)
+        self.d_null = np.zeros(self.n) if d_null is None else vector(d_null, "d_null", self.n, where="NullSpaceLaw",
+                                                                     nonneg=True)
         self.k1 = float(image_law.gains.k1)
         self.image_map = image_law.image_map
         self.point = image_law.point

@@ -32,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..util.checks import choice, number, vector
 from .gains import THESIS_GAINS, Gains
 
 __all__ = ["velocity_field", "rotation_assumed", "expm", "ObserverPID"]
@@ -41,38 +42,6 @@ _OUTPUTS = ("torque", "volts")
 _NVAR = 5
 # input layout: u[m*w + axis] for w = y, c (field term), y_f, sgn(s1)
 _NIN = 4
-
-
-def _vec(where: str, name: str, value, m: int | None = None) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be finite numbers, got {value!r}") from None
-    if arr.ndim != 1 or arr.size == 0 or (m is not None and arr.shape != (m,)):
-        want = f"({m},)" if m is not None else "(m,), m >= 1"
-        raise ValueError(f"{where}: {name} must have shape {want}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{where}: {name} must be finite, got {arr.tolist()}")
-    return arr
-
-
-def _scalar(where: str, name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be a finite number, got {value!r}") from None
-    if not math.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
-        kind = "a positive" if positive else "a non-negative" if nonneg else "a"
-        raise ValueError(f"{where}: {name} must be {kind} finite number, got {v}")
-    return v
-
-
-def _positive_array(where: str, name: str, value, *, allow_inf: bool = False) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
-    ok = (arr > 0) & (np.isfinite(arr) | (allow_inf & (arr == np.inf)))
-    if arr.ndim != 1 or arr.size == 0 or not np.all(ok):
-        raise ValueError(f"{where}: {name} must be a positive number or one per joint, got {value!r}")
-    return arr
 
 
 def velocity_field(y, y_d, y_goal, gains: Gains = THESIS_GAINS) -> np.ndarray:
@@ -160,8 +129,7 @@ class ObserverPID:
             raise ValueError(f"{where}: jacobian must be a callable J(q) -> (d, n), got {type(jacobian).__name__}")
         if not isinstance(gains, Gains):
             raise ValueError(f"{where}: gains must be a mjmanip.control.Gains, got {type(gains).__name__}")
-        if output not in _OUTPUTS:
-            raise ValueError(f"{where}: output must be one of {_OUTPUTS}, got {output!r}")
+        choice(output, "output", _OUTPUTS, where=where)
         if image_map is not None:
             G = np.array(image_map, dtype=float)
             if G.ndim != 2 or G.size == 0 or not np.all(np.isfinite(G)):
@@ -174,11 +142,13 @@ class ObserverPID:
         self.gains = gains
         self.image_map = image_map
         self.output = output
-        self.boundary_layer = _scalar(where, "boundary_layer", boundary_layer, nonneg=True)
-        self.sgn_gain = _scalar(where, "sgn_gain", sgn_gain, nonneg=True)
-        self.max_substep = _scalar(where, "max_substep", max_substep, positive=True)
-        self.v_max = _positive_array(where, "v_max", v_max, allow_inf=True)
-        self.volt_to_torque = _positive_array(where, "volt_to_torque", volt_to_torque)
+        self.boundary_layer = number(boundary_layer, "boundary_layer", where=where, nonneg=True)
+        self.sgn_gain = number(sgn_gain, "sgn_gain", where=where, nonneg=True)
+        self.max_substep = number(max_substep, "max_substep", where=where, positive=True)
+        self.v_max = np.atleast_1d(vector(v_max, "v_max", [(), None], where=where, positive=True, finite=False,
+                                          what="a positive number or one per joint (inf: none)"))
+        self.volt_to_torque = np.atleast_1d(vector(volt_to_torque, "volt_to_torque", [(), None], where=where,
+                                                   positive=True, what="a positive finite number or one per joint"))
         self._out_scale = 1.0 / self.volt_to_torque if output == "torque" else np.ones(1)
         self.m: int | None = None if image_map is None else image_map.shape[0]
         self._t: float | None = None
@@ -260,15 +230,15 @@ class ObserverPID:
         s_d ≡ 0), σ(0) = 0, ∫z = 0; ``y_goal`` is y_f. The first call should be at ``t0``.
         The number of image coordinates m is that of ``y0``."""
         where = "ObserverPID.reset"
-        y0 = _vec(where, "y0", y0, self.m if self.image_map is not None else None)
+        y0 = vector(y0, "y0", self.m if self.image_map is not None else None, where=where)
         m = len(y0)
         if m != self.m:
             self._setup(m)
-        self.y_goal = _vec(where, "y_goal", y_goal, m)
-        t0 = _scalar(where, "t0", t0)
+        self.y_goal = vector(y_goal, "y_goal", m, where=where)
+        t0 = number(t0, "t0", where=where)
         x = np.zeros(_NVAR * m)
         opt = {"y_hat0": y_hat0, "y_d0": y_d0, "s_init": s_init, "sigma0": sigma0, "int_z0": int_z0}
-        vals = {k: (None if v is None else _vec(where, k, v, m)) for k, v in opt.items()}
+        vals = {k: (None if v is None else vector(v, k, m, where=where)) for k, v in opt.items()}
         x[0:m] = y0 if vals["y_hat0"] is None else vals["y_hat0"]
         x[3 * m:4 * m] = y0 if vals["y_d0"] is None else vals["y_d0"]
         x[4 * m:5 * m] = 0.0 if vals["s_init"] is None else vals["s_init"]
@@ -286,7 +256,7 @@ class ObserverPID:
         kept; y_d then travels to the new goal along the velocity field [V 3.3]."""
         if self._t is None:
             raise RuntimeError("ObserverPID: call reset(y0, y_goal) first")
-        self.y_goal = _vec("ObserverPID.set_goal", "y_goal", y_goal, self.m)
+        self.y_goal = vector(y_goal, "y_goal", self.m, where="ObserverPID.set_goal")
         self._u[2 * self.m:3 * self.m] = self.y_goal
 
     # -- stepping --------------------------------------------------------------------------------

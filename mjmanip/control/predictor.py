@@ -16,18 +16,9 @@ from typing import Callable
 
 import numpy as np
 
+from ..util.checks import number
+
 __all__ = ["FramePredictor"]
-
-
-def _positive(name: str, value, *, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"FramePredictor: {name} must be a finite number, got {value!r}") from None
-    if not math.isfinite(v) or (v < 0 if nonneg else v <= 0):
-        raise ValueError(f"FramePredictor: {name} must be a {'non-negative' if nonneg else 'positive'} finite "
-                         f"number, got {v}")
-    return v
 
 
 class FramePredictor:
@@ -48,8 +39,8 @@ class FramePredictor:
         if not callable(point):
             raise ValueError(f"FramePredictor: point must be a callable p(q) -> (d,), got {type(point).__name__}")
         self.point = point
-        self.gain = _positive("gain", gain)
-        self.min_step = _positive("min_step", min_step, nonneg=True)
+        self.gain = number(gain, "gain", where="FramePredictor", positive=True)
+        self.min_step = number(min_step, "min_step", where="FramePredictor", nonneg=True)
         if M0 is not None:
             M0 = np.array(M0, dtype=float)
             if M0.ndim != 2 or not np.isfinite(M0).all():
@@ -57,8 +48,8 @@ class FramePredictor:
         self.M0 = M0
         self.M = None if M0 is None else M0.copy()
         self.updates = 0
-        self.blend_time = _positive("blend_time", blend_time, nonneg=True)
-        dt = _positive("dt", dt)
+        self.blend_time = number(blend_time, "blend_time", where="FramePredictor", nonneg=True)
+        dt = number(dt, "dt", where="FramePredictor", positive=True)
         self._blend = 1.0 - math.exp(-dt / self.blend_time) if self.blend_time > 0 else 1.0
 
     def reset(self, q0, y0) -> None:

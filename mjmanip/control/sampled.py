@@ -2,11 +2,11 @@
 or predicted image input, the held output — driven once per physics step by the servo loop."""
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 
+from ..util.checks import number, vector
 from .predictor import FramePredictor
 from .sampling import Clock, Sampling, make_sampling
 
@@ -40,12 +40,7 @@ class SampledServo:
             raise ValueError(f"SampledServo: law must be a control law (ObserverPID or a law of mjmanip.control.laws), "
                              f"got {type(law).__name__}")
         self.sampling = make_sampling(sampling)
-        try:
-            self.dt = float(dt)
-        except (TypeError, ValueError):
-            self.dt = math.nan
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"SampledServo: dt must be a positive finite number, got {dt!r}")
+        self.dt = number(dt, "dt", where="SampledServo", positive=True)
         self.law = law
         law.max_substep = self.sampling.max_substep
         self.frame_clock = Clock(self.sampling.camera_period, self.dt)
@@ -72,11 +67,8 @@ class SampledServo:
     def reset(self, y0, y_goal, q0, t0: float = 0.0, **law_kwargs) -> None:
         """Start at time ``t0`` with the first frame ``y0`` and encoders ``q0``; the law is reset
         with ``y0, y_goal`` (keywords passed on) and evaluated at ``t0``."""
-        y0 = np.array(y0, dtype=float)
-        q0 = np.array(q0, dtype=float)
-        for name, v in (("y0", y0), ("q0", q0)):
-            if v.ndim != 1 or v.size == 0 or not np.isfinite(v).all():
-                raise ValueError(f"SampledServo.reset: {name} must be finite numbers, got {v.tolist()}")
+        y0 = vector(y0, "y0", None, where="SampledServo.reset")
+        q0 = vector(q0, "q0", None, where="SampledServo.reset")
         self.law.reset(y0, y_goal, t0, **law_kwargs)
         if self.predictor is not None:
             self.predictor.reset(q0, y0)

@@ -21,27 +21,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+from ..util.checks import number
+
 __all__ = ["Sampling", "SAMPLINGS", "make_sampling", "Clock"]
-
-
-def _positive(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"Sampling: {name} must be a positive finite number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"Sampling: {name} must be a positive finite number, got {v}")
-    return v
-
-
-def _nonneg(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"Sampling: {name} must be a non-negative finite number, got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"Sampling: {name} must be a non-negative finite number, got {v}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -78,13 +60,11 @@ class Sampling:
         for key in ("camera_period", "control_period"):
             val = getattr(self, key)
             if val is not None:
-                object.__setattr__(self, key, _positive(key, val))
-        _positive("max_substep", self.max_substep)
-        g = _positive("broyden_gain", self.broyden_gain)
-        if g > 1:
-            raise ValueError(f"Sampling: broyden_gain must be in (0, 1], got {g}")
+                object.__setattr__(self, key, number(val, key, where="Sampling", positive=True))
+        number(self.max_substep, "max_substep", where="Sampling", positive=True)
+        number(self.broyden_gain, "broyden_gain", where="Sampling", positive=True, maximum=1)
         for key in ("broyden_min_step", "blend_time", "broyden_prior"):
-            _nonneg(key, getattr(self, key))
+            number(getattr(self, key), key, where="Sampling", nonneg=True)
 
 
 #: The three named configurations (see the module docstring).
@@ -128,8 +108,8 @@ class Clock:
     """
 
     def __init__(self, period: float | None, dt: float) -> None:
-        self.dt = _positive("dt", dt)
-        self.period = self.dt if period is None else _positive("period", period)
+        self.dt = number(dt, "dt", where="Clock", positive=True)
+        self.period = self.dt if period is None else number(period, "period", where="Clock", positive=True)
         self._tol = 1e-6 * self.dt
         self.next = math.inf
 

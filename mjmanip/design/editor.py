@@ -18,8 +18,9 @@ from ..kinematics.site import jacobian_from_cdof
 from ..model.dh import DHRobot
 from ..model.layout import chain_layout, link_transforms
 from ..model.mjcf import to_mjcf, to_model
+from ..util.checks import number
 from ..util.compat import full_inertia
-from .space import DesignSpace, _check_int
+from .space import DesignSpace
 
 __all__ = ["ModelState", "ModelEditor", "SlotModel"]
 
@@ -218,10 +219,10 @@ class SlotModel:
 
     def __init__(self, space: DesignSpace, slots: int = 64) -> None:
         self.space = space
-        self.slots = S = _check_int("slots", slots, 1)
+        self.slots = S = number(slots, "slots", integer=True, minimum=1)
         self.model = m = _slots_model(space.robot(space._values), S)
         self.data = mujoco.MjData(m)
-        n, nb = space.n, space.n + 1
+        n = space.n
         self._check_layout(S, n)
 
         def per_slot(arr: np.ndarray) -> np.ndarray:  # (slots, -1) view of a per-body array

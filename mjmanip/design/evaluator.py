@@ -35,9 +35,10 @@ from ..kinematics.ik import IKSolver
 from ..kinematics.index_evaluator import IndexEvaluator
 from ..kinematics.indices import INDICES, THESIS_INDICES
 from ..model.dh import DHRobot
+from ..util.checks import choice, number
 from .editor import ModelEditor, ModelState, SlotModel
 from .fitness import DEFAULT_WEIGHTS, _log_score
-from .space import DesignSpace, _check_choice, _check_int, _check_pos
+from .space import DesignSpace
 
 __all__ = ["SLOTS", "DesignProblem", "Evaluation", "DesignEvaluator", "evaluate_population", "evaluate_robot"]
 
@@ -104,14 +105,14 @@ class DesignProblem:
         if not names or bad or len(set(names)) != len(names):
             raise ValueError(f"indices must be distinct names from INDICES ({', '.join(INDICES)}), got {list(names)}")
         object.__setattr__(self, "indices", names)
-        _check_choice("ik", self.ik, ("dls", "evonorm"))
-        _check_choice("branch", self.branch, ("first", "best"))
-        _check_choice("aggregate", self.aggregate, ("mean", "worst"))
-        _check_int("n_starts", self.n_starts, 1)
-        _check_int("max_iter", self.max_iter, 1)
-        _check_int("ik_seed", self.ik_seed, 0)
+        choice(self.ik, "ik", ("dls", "evonorm"))
+        choice(self.branch, "branch", ("first", "best"))
+        choice(self.aggregate, "aggregate", ("mean", "worst"))
+        number(self.n_starts, "n_starts", integer=True, minimum=1)
+        number(self.max_iter, "max_iter", integer=True, minimum=1)
+        number(self.ik_seed, "ik_seed", integer=True, minimum=0)
         for nm in ("tol_position", "tol_orientation", "qep_orientation_weight"):
-            _check_pos(nm, getattr(self, nm))
+            number(getattr(self, nm), nm, positive=True)
         w = dict(DEFAULT_WEIGHTS if self.branch_weights is None else self.branch_weights)
         for k, v in w.items():
             if k not in INDICES or not (isinstance(v, numbers.Real) and math.isfinite(v) and v >= 0):
@@ -398,7 +399,7 @@ def evaluate_population(problem: DesignProblem, X, Q0=None, *, executor: Executo
         return _evaluator_for(problem).evaluate(X, Q0)
     if n_chunks is None:
         n_chunks = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
-    n_chunks = _check_int("n_chunks", n_chunks, 1)
+    n_chunks = number(n_chunks, "n_chunks", integer=True, minimum=1)
     K = len(X)
     Q0 = None if Q0 is None else np.array(Q0, dtype=float)
     if Q0 is not None and Q0.ndim == 2:

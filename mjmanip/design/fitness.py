@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 
 from ..kinematics.indices import INDICES, THESIS_INDICES
-from .space import _check_pos
+from ..util.checks import number
 
 if TYPE_CHECKING:  # pragma: no cover
     from .evaluator import Evaluation
@@ -128,8 +128,8 @@ class WeightedSumFitness:
             if k not in INDICES or not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
                 raise ValueError(f"reference must map index names to finite values > 0, got {k!r}: {v!r}")
         self.weights, self.reference = w, ref
-        self.qep_scale = _check_pos("qep_scale", qep_scale)
-        self.cap = None if cap is None else _check_pos("cap", cap)
+        self.qep_scale = number(qep_scale, "qep_scale", positive=True)
+        self.cap = number(cap, "cap", positive=True, allow=(None,))
 
     @classmethod
     def from_evaluation(cls, ev: "Evaluation", row: int = 0, **kwargs) -> "WeightedSumFitness":

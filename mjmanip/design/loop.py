@@ -14,9 +14,9 @@ import numpy as np
 from ..kinematics.indices import INDICES
 from ..model.dh import DHRobot
 from ..optim.evonorm import EvoNorm, EvoNormHistory
+from ..util.checks import choice
 from .evaluator import DesignProblem, Evaluation, evaluate_population
 from .fitness import DiscriminantFitness, WeightedSumFitness, pareto_front
-from .space import _check_choice
 
 __all__ = ["DesignResult", "design"]
 
@@ -127,7 +127,7 @@ def design(
         else:
             X0 = np.atleast_2d(space.check(x0, "x0"))
     if isinstance(fitness, str):
-        _check_choice("fitness", fitness, ("discriminant", "weighted"))
+        choice(fitness, "fitness", ("discriminant", "weighted"))
         if fitness == "discriminant":
             fit: Any = DiscriminantFitness(problem.indices)
         else:

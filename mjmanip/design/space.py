@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import fnmatch
 import math
-import numbers
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
 from ..model.dh import DHRobot, Link
 from ..model.layout import link_transforms
+from ..util.checks import choice
 
 __all__ = ["LINK_FIELDS", "BASE_FIELDS", "INERTIA_MODELS", "DesignParameter", "DesignSpace"]
 
@@ -33,25 +33,6 @@ LINK_FIELDS = ("theta", "d", "a", "alpha", "mx", "my", "mz", "m")
 BASE_FIELDS = ("base_x", "base_y", "base_z")
 INERTIA_MODELS = ("point", "rod", "scaled")
 _UNITS = {"theta": "rad", "d": "m", "a": "m", "alpha": "rad", "mx": "m", "my": "m", "mz": "m", "m": "kg"}
-
-
-def _check_choice(name: str, value, allowed: Sequence) -> Any:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
-    return value
-
-
-def _check_int(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_pos(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
 
 
 @dataclass(frozen=True)
@@ -115,7 +96,7 @@ class DesignSpace:
         if not isinstance(template, DHRobot):
             raise ValueError(f"template must be a mjmanip.DHRobot, got {type(template).__name__}")
         self.template = template
-        self.inertia = _check_choice("inertia", inertia, INERTIA_MODELS)
+        self.inertia = choice(inertia, "inertia", INERTIA_MODELS)
         self.name = name or f"{template.name}_design"
         DHRobot([Link()], name=self.name)  # validates the name with DHRobot's own rule
         n = template.n

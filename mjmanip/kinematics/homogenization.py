@@ -9,7 +9,8 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .indices import SINGULAR_RTOL, _as_matrix, _cn2, _cnf, _task_sv, task_rows
+from ..util.checks import matrices
+from .indices import SINGULAR_RTOL, _cn2, _cnf, _task_sv, task_rows
 
 __all__ = ["CharacteristicLength", "characteristic_length", "thesis_condition_number"]
 
@@ -80,7 +81,7 @@ def characteristic_length(
     non-unimodal objective does not trap the search at a bound. Poses singular for the raw J
     are singular for every L (the scaling is invertible) and are left out of the aggregate.
     """
-    J = _as_matrix("J", J)
+    J = matrices(J, "J")
     if J.ndim == 2:
         J = J[None]
     if J.ndim != 3 or J.shape[1] != 6:
@@ -144,7 +145,7 @@ def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rto
 
     J : (k, 6, n) or (6, n) full Jacobians (geometric or analytic); returns (k,) or a scalar.
     """
-    J = _as_matrix("J", J)
+    J = matrices(J, "J")
     single = J.ndim == 2
     J = J[None] if single else J
     if J.ndim != 3 or J.shape[1] != 6:

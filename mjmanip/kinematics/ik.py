@@ -37,6 +37,7 @@ import numpy as np
 
 from ..model.dh import DHRobot
 from ..optim.evonorm import minimize as evonorm_minimize
+from ..util.checks import number
 from .dls import IKTarget, dls_solve, ik_target, pose_error
 from .site import serial_site_model, site_kinematics
 
@@ -95,14 +96,6 @@ class IKResult:
 # --------------------------------------------------------------------------------------------
 # solver
 # --------------------------------------------------------------------------------------------
-def _positive(name: str, value, *, integer: bool = False, allow_zero: bool = False) -> float | int:
-    ok_type = isinstance(value, numbers.Integral) if integer else isinstance(value, numbers.Real)
-    if isinstance(value, bool) or not ok_type or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        kind = "an integer" if integer else "a finite number"
-        raise ValueError(f"{name} must be {kind} {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return int(value) if integer else float(value)
-
-
 class IKSolver:
     """IK for one robot on one compiled MuJoCo model (no recompilation per call).
 
@@ -131,7 +124,8 @@ class IKSolver:
         self.n = m.nv
         self.data = mujoco.MjData(m)
         self._q_range_arg = q_range
-        self._weight_arg = None if orientation_weight is None else _positive("orientation_weight", orientation_weight)
+        self._weight_arg = (None if orientation_weight is None
+                            else number(orientation_weight, "orientation_weight", positive=True))
         self.refresh()
 
     def refresh(self) -> None:
@@ -307,11 +301,11 @@ class IKSolver:
 
     @staticmethod
     def _dls_options(n_starts, tol_position, tol_orientation, max_iter, dedupe_tol) -> dict:
-        return {"n_starts": _positive("n_starts", n_starts, integer=True),
-                "tol_position": _positive("tol_position", tol_position),
-                "tol_orientation": _positive("tol_orientation", tol_orientation),
-                "max_iter": _positive("max_iter", max_iter, integer=True),
-                "dedupe_tol": _positive("dedupe_tol", dedupe_tol)}
+        return {"n_starts": number(n_starts, "n_starts", integer=True, positive=True),
+                "tol_position": number(tol_position, "tol_position", positive=True),
+                "tol_orientation": number(tol_orientation, "tol_orientation", positive=True),
+                "max_iter": number(max_iter, "max_iter", integer=True, positive=True),
+                "dedupe_tol": number(dedupe_tol, "dedupe_tol", positive=True)}
 
     def _solve_dls(self, tgts: Sequence[IKTarget], starts: Sequence[np.ndarray], all_branches: bool, *,
                    tol_position: float, tol_orientation: float, max_iter: int, dedupe_tol: float) -> list[IKResult]:
@@ -413,14 +407,14 @@ class IKSolver:
         ``method="evonorm"`` and ``iterations`` = generations of the best run.
         """
         tgt = ik_target(target)
-        pop_size = _positive("pop_size", pop_size, integer=True)
-        generations = _positive("generations", generations, integer=True)
-        n_runs = _positive("n_runs", n_runs, integer=True)
-        tol_p = _positive("tol_position", tol_position)
-        tol_r = _positive("tol_orientation", tol_orientation)
-        dedupe_tol = _positive("dedupe_tol", dedupe_tol)
+        pop_size = number(pop_size, "pop_size", integer=True, positive=True)
+        generations = number(generations, "generations", integer=True, positive=True)
+        n_runs = number(n_runs, "n_runs", integer=True, positive=True)
+        tol_p = number(tol_position, "tol_position", positive=True)
+        tol_r = number(tol_orientation, "tol_orientation", positive=True)
+        dedupe_tol = number(dedupe_tol, "dedupe_tol", positive=True)
         if max_evals is not None:
-            max_evals = _positive("max_evals", max_evals, integer=True)
+            max_evals = number(max_evals, "max_evals", integer=True, positive=True)
         x0 = None
         if q0 is not None:
             x0, _ = self._as_q("q0", q0)
@@ -438,7 +432,7 @@ class IKSolver:
             e, _, _ = self._errors(tgt, P, R)
             return np.einsum("ki,ki->k", e, e)
 
-        Qs, pes, oes, its = [], [], [], []
+        Qs, its = [], []
         nfev = 0
         for r in range(n_runs):
             s = seed + r if isinstance(seed, numbers.Integral) and not isinstance(seed, bool) else seed

@@ -2,7 +2,6 @@
 configurations, the index algebra of :mod:`mjmanip.kinematics.indices` vectorised over a batch)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -11,12 +10,15 @@ import numpy as np
 
 from ..model.dh import DHRobot
 from ..model.transforms import rpy_from_matrix
+from ..util.checks import matrices, number, vector
 from .homogenization import CharacteristicLength, characteristic_length
-from .indices import (INDICES, _JACOBIANS, _as_matrix, _check_W, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
+from .indices import (INDICES, _JACOBIANS, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
                       homogenize, task_rows)
 from .site import serial_site_model, site_kinematics
 
 __all__ = ["IndexReport", "IndexEvaluator", "evaluate_indices"]
+
+_L_ALLOWED = "'fit' or a finite length > 0 (metres)"
 
 
 @dataclass(frozen=True)
@@ -119,8 +121,10 @@ class IndexEvaluator:
         if jacobian not in _JACOBIANS:
             raise ValueError(f"jacobian must be one of {_JACOBIANS}, got {jacobian!r}")
         self.jacobian_kind = jacobian
-        self.L = self._check_L(L)
-        self.W = _check_W(W, self.n)
+        self.L = number(L, "L", positive=True, allow=("fit",), what=_L_ALLOWED)
+        n, k = self.n, self.n * (self.n + 1) // 2
+        self.W = None if W is None else vector(
+            W, "W", [(k,), (k, k)], what=f"finite weights, one per upper-triangular entry of E for n = {n} joints")
         self.rtol = rtol
         self.prismatic = np.array([m.jnt_type[m.dof_jntid[i]] == mujoco.mjtJoint.mjJNT_SLIDE for i in range(self.n)])
         self._needs_mass = any(INDICES[n].needs_mass for n in self.names)
@@ -229,22 +233,17 @@ class IndexEvaluator:
         (..., k, len(names)) values in :attr:`names` order. :meth:`values` and :meth:`evaluate`
         are this on the evaluator's own MuJoCo J and M.
         """
-        J = _as_matrix("J", J)
+        J = matrices(J, "J")
         if J.ndim < 3 or J.shape[-2:] != (6, self.n):
             raise ValueError(f"J must have shape (..., k, 6, {self.n}) (full [v; ω] Jacobians), got {J.shape}")
         if self._needs_mass or M is not None:
             if M is None:
                 raise ValueError(f"M is needed for {', '.join(n for n in self.names if INDICES[n].needs_mass)}")
-            M = _as_matrix("M", M, square=True)
+            M = matrices(M, "M", square=True)
             if M.shape != J.shape[:-2] + (self.n, self.n):
                 raise ValueError(f"M must have shape {J.shape[:-2] + (self.n, self.n)} to match J, got {M.shape}")
-        return self._compute(J, M, self._check_L(self.L if L is None else L))[0]
-
-    @staticmethod
-    def _check_L(L):
-        if not (L == "fit" or (isinstance(L, (int, float)) and not isinstance(L, bool) and math.isfinite(L) and L > 0)):
-            raise ValueError(f"L must be 'fit' or a finite length > 0 (metres), got {L!r}")
-        return L
+        L = self.L if L is None else number(L, "L", positive=True, allow=("fit",), what=_L_ALLOWED)
+        return self._compute(J, M, L)[0]
 
     def values(self, q) -> np.ndarray:
         """The fast path: index values in :attr:`names` order, (len(names),) or (k, len(names))."""
@@ -258,7 +257,7 @@ class IndexEvaluator:
         ``L`` overrides the evaluator's characteristic length for this call.
         """
         Q, _ = self._as_Q(q)
-        L = self._check_L(self.L if L is None else L)
+        L = self.L if L is None else number(L, "L", positive=True, allow=("fit",), what=_L_ALLOWED)
         J6, M = self._fill(Q, self._needs_mass)
         out, lengths = self._compute(J6, M, L)
         return IndexReport(self.names, out, Q.copy(), self.rows, self.rows_label, self.description, lengths)

@@ -33,11 +33,12 @@ bounded minimisation). On a MuJoCo model: :class:`mjmanip.kinematics.index_evalu
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
+
+from ..util.checks import matrices, number, vector
 
 
 __all__ = [
@@ -95,20 +96,6 @@ def task_rows(rows: str | Sequence[int]) -> tuple[tuple[int, ...], str]:
         raise ValueError(f"rows must be distinct integers in 0..5 (0-2 = vx, vy, vz; 3-5 = ωx, ωy, ωz), got {rows!r}")
     idx = tuple(sorted(idx))
     return idx, "rows (" + ", ".join(ROW_NAMES[r] for r in idx) + ")"
-
-
-def _as_matrix(name: str, A, *, square: bool = False) -> np.ndarray:
-    try:
-        A = np.asarray(A, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a numeric array of shape (..., m, n), got {A!r}") from None
-    if A.ndim < 2 or A.shape[-1] == 0 or A.shape[-2] == 0:
-        raise ValueError(f"{name} must have shape (..., m, n) with m, n >= 1, got shape {A.shape}")
-    if square and A.shape[-1] != A.shape[-2]:
-        raise ValueError(f"{name} must be square (..., n, n), got shape {A.shape}")
-    if not np.all(np.isfinite(A)):
-        raise ValueError(f"{name} must be finite everywhere (no NaN or inf)")
-    return A
 
 
 # --------------------------------------------------------------------------------------------
@@ -180,20 +167,6 @@ def _triu_flat(n: int) -> np.ndarray:
     return i * n + j
 
 
-def _check_W(W, n: int) -> np.ndarray | None:
-    if W is None:
-        return None
-    k = n * (n + 1) // 2
-    try:
-        W = np.asarray(W, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"W must be a ({k},) vector of weights or a ({k}, {k}) matrix, got {W!r}") from None
-    if W.shape not in ((k,), (k, k)) or not np.all(np.isfinite(W)):
-        raise ValueError(f"W must be a finite ({k},) vector or ({k}, {k}) matrix for n = {n} joints "
-                         f"(one weight per upper-triangular entry of E), got shape {W.shape}")
-    return W
-
-
 def _j_minv(J: np.ndarray, M: np.ndarray) -> np.ndarray:
     """J M⁻¹ (batched) through a solve with the symmetric M."""
     try:
@@ -211,7 +184,7 @@ def singular_values(J, *, rtol: float | None = None) -> np.ndarray:
     Zero-padded when n < m; values below ``rtol · max(m, n) · σ_max`` are set to exactly 0
     (``rtol`` defaults to :data:`SINGULAR_RTOL`).
     """
-    return _task_sv(_as_matrix("J", J), rtol)
+    return _task_sv(matrices(J, "J"), rtol)
 
 
 def condition_number(J, *, norm: str = "2", rtol: float | None = None) -> np.ndarray:
@@ -219,29 +192,29 @@ def condition_number(J, *, norm: str = "2", rtol: float | None = None) -> np.nda
     ``norm="fro"`` → ‖J‖_F ‖J⁺‖_F / m. Both are >= 1, and +inf at a singularity."""
     if norm not in ("2", "fro"):
         raise ValueError(f"norm must be '2' or 'fro', got {norm!r}")
-    s = _task_sv(_as_matrix("J", J), rtol)
+    s = _task_sv(matrices(J, "J"), rtol)
     return _cn2(s) if norm == "2" else _cnf(s)
 
 
 def kinematic_manipulability(J, *, rtol: float | None = None) -> np.ndarray:
     """Yoshikawa's manipulability sqrt(det(J Jᵀ)) = Π σ_i (0 at a singularity)."""
-    return _km(_task_sv(_as_matrix("J", J), rtol))
+    return _km(_task_sv(matrices(J, "J"), rtol))
 
 
 def force_manipulability(J, *, rtol: float | None = None) -> np.ndarray:
     """Force manipulability 1 / sqrt(det(J Jᵀ)) (+inf at a singularity)."""
-    return _fm(_task_sv(_as_matrix("J", J), rtol))
+    return _fm(_task_sv(matrices(J, "J"), rtol))
 
 
 def min_singular_value(J, *, rtol: float | None = None) -> np.ndarray:
     """Smallest task-space singular value σ_min(J) (Klein; 0 at a singularity)."""
-    return _sv(_task_sv(_as_matrix("J", J), rtol))
+    return _sv(_task_sv(matrices(J, "J"), rtol))
 
 
 def dynamic_manipulability(J, M, *, rtol: float | None = None) -> np.ndarray:
     """Yoshikawa's dynamic manipulability sqrt(det(J (MᵀM)⁻¹ Jᵀ)) = Π σ_i(J M⁻¹) [D 2.4.2]."""
-    J = _as_matrix("J", J)
-    M = _as_matrix("M", M, square=True)
+    J = matrices(J, "J")
+    M = matrices(M, "M", square=True)
     if M.shape[-1] != J.shape[-1]:
         raise ValueError(f"M must be ({J.shape[-1]}, {J.shape[-1]}) to match J's {J.shape[-1]} columns, "
                          f"got {M.shape}")
@@ -254,21 +227,25 @@ def dynamic_isotropy(M, W=None) -> np.ndarray:
     σ = tr(M²)/tr(M), E = (M − σ1)/σ, e = the n(n+1)/2 upper-triangular entries of E (row-major,
     diagonal included); ``W`` is the identity by default, or a weight vector / matrix.
     """
-    M = _as_matrix("M", M, square=True)
+    M = matrices(M, "M", square=True)
     if np.any(np.trace(M, axis1=-2, axis2=-1) <= 0):
         raise ValueError("M must have a positive trace (a joint-space inertia matrix is positive definite)")
-    return _wi(M, _check_W(W, M.shape[-1]))
+    n = M.shape[-1]
+    k = n * (n + 1) // 2
+    if W is not None:
+        W = vector(W, "W", [(k,), (k, k)],
+                   what=f"finite weights, one per upper-triangular entry of E for n = {n} joints")
+    return _wi(M, W)
 
 
 def homogenize(J, L: float, prismatic: Sequence[bool] | None = None) -> np.ndarray:
     """Homogenised Jacobian [D §2.2.5]: translational rows (0–2) of the full ``[v; ω]`` Jacobian
     (..., 6, n) divided by L; columns of prismatic joints (``prismatic[i]`` true) multiplied by L,
     which makes every entry dimensionless (rotational entries of a prismatic column are 0)."""
-    J = _as_matrix("J", J)
+    J = matrices(J, "J")
     if J.shape[-2] != 6:
         raise ValueError(f"J must be the full 6-row [v; ω] Jacobian (..., 6, n), got shape {J.shape}")
-    if not (isinstance(L, (int, float, np.floating, np.integer)) and math.isfinite(L) and L > 0):
-        raise ValueError(f"L must be a finite length > 0 (metres), got {L!r}")
+    L = number(L, "L", positive=True, what="a finite length > 0 (metres)")
     Jh = J.copy()
     Jh[..., :3, :] /= L
     if prismatic is not None:

@@ -11,11 +11,13 @@ test-suite checks both against Pinocchio and Robotics Toolbox.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import KW_ONLY, dataclass, field, replace
 from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..util.checks import choice, fail, number, vector
 from .transforms import dh_matrix, is_homogeneous, rpy_from_matrix, rpy_rate_matrix
 
 __all__ = ["Link", "DHRobot", "repair_inertia", "rod_inertia", "check_inertia"]
@@ -23,32 +25,6 @@ __all__ = ["Link", "DHRobot", "repair_inertia", "rod_inertia", "check_inertia"]
 _KINDS = ("revolute", "prismatic")
 #: Relative tolerance of the inertia checks (positive definiteness, triangle inequality).
 INERTIA_RTOL = 1e-9
-
-
-# --------------------------------------------------------------------------------------------
-# validation helpers
-# --------------------------------------------------------------------------------------------
-def _finite_scalar(where: str, name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{where}: {name} must be a real number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ValueError(f"{where}: {name} must be finite, got {v}")
-    return v
-
-
-def _finite_array(where: str, name: str, value, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"{where}: {name} must be a numeric array of shape {shape}, got {value!r}") from None
-    if arr.shape != shape:
-        raise ValueError(f"{where}: {name} must have shape {shape}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{where}: {name} must be finite everywhere, got {arr.tolist()}")
-    arr.setflags(write=False)
-    return arr
 
 
 def _principal(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,10 +162,12 @@ class Link:
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731  (frozen dataclass)
         where = f"Link({self.name or self.kind})"
-        if self.kind not in _KINDS:
-            raise ValueError(f"{where}: kind must be one of {_KINDS}, got {self.kind!r}")
+        choice(self.kind, "kind", _KINDS, where=where)
         for key in ("theta", "d", "a", "alpha", "offset", "mass", "armature", "damping", "frictionloss", "gear"):
-            set_(key, _finite_scalar(where, key, getattr(self, key)))
+            v = number(getattr(self, key), key, where=where, finite=False, what="a real number", type_error=TypeError)
+            if not math.isfinite(v):
+                raise fail(where, key, "finite", v)
+            set_(key, v)
         if self.kind == "revolute" and self.theta != 0.0:
             raise ValueError(
                 f"{where}: a revolute joint's θ is the joint variable; theta={self.theta} is ambiguous "
@@ -202,20 +180,20 @@ class Link:
             )
         for key in ("mass", "armature", "damping", "frictionloss"):
             if getattr(self, key) < 0:
-                raise ValueError(f"{where}: {key} must be >= 0, got {getattr(self, key)}")
+                raise fail(where, key, ">= 0", getattr(self, key))
         if self.gear == 0.0:
             raise ValueError(f"{where}: gear must be non-zero, got 0")
         set_("flip", bool(self.flip))
         for key in ("qlim", "ctrlrange"):
             val = getattr(self, key)
             if val is not None:
-                lo, hi = _finite_array(where, key, val, (2,))
+                lo, hi = vector(val, key, 2, where=where, type_error=TypeError)
                 if lo > hi:
                     raise ValueError(f"{where}: {key} must have lower <= upper, got ({lo}, {hi})")
                 if key == "ctrlrange" and lo == hi:
                     raise ValueError(f"{where}: ctrlrange must have lower < upper, got ({lo}, {hi})")
                 set_(key, (float(lo), float(hi)))
-        set_("com", _finite_array(where, "com", self.com, (3,)))
+        set_("com", vector(self.com, "com", 3, where=where, readonly=True, type_error=TypeError))
         X = (dh_matrix(self.offset, self.d, self.a, self.alpha) if self.kind == "revolute"
              else dh_matrix(self.theta, self.offset, self.a, self.alpha))
         X.setflags(write=False)
@@ -336,7 +314,7 @@ class DHRobot:
         self.name = name
         self.base = self._transform("base", base)
         self.tool = self._transform("tool", tool)
-        self.gravity = _finite_array("DHRobot", "gravity", gravity, (3,))
+        self.gravity = vector(gravity, "gravity", 3, where="DHRobot", readonly=True, type_error=TypeError)
         names = [self.joint_name(i) for i in range(self.n)]
         if len(set(names)) != len(names):
             raise ValueError(f"DHRobot: joint names must be unique, got {names}")
@@ -345,7 +323,7 @@ class DHRobot:
             lim = self.qlim
             qh = np.clip(qh, lim[:, 0], lim[:, 1])
         else:
-            qh = np.array(_finite_array("DHRobot", "qhome", qhome, (self.n,)))
+            qh = vector(qhome, "qhome", self.n, where="DHRobot", type_error=TypeError)
             self._check_within_limits("qhome", qh)
         qh.setflags(write=False)
         self.qhome = qh
@@ -357,7 +335,7 @@ class DHRobot:
         if T is None:
             out = np.eye(4)
         else:
-            out = np.array(_finite_array("DHRobot", name, T, (4, 4)))
+            out = vector(T, name, (4, 4), where="DHRobot", type_error=TypeError)
             if not is_homogeneous(out):
                 raise ValueError(
                     f"DHRobot: {name} must be a rigid transform (orthonormal rotation with det +1, "

@@ -42,6 +42,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..util.checks import choice, fail, flag, known_keys, number
 from .dh import DHRobot, Link
 
 __all__ = ["RobotFileError", "load_mapping", "robot_from_mapping", "load_robot", "robot_to_toml",
@@ -97,42 +98,41 @@ def load_mapping(path: str | os.PathLike) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# field readers (each error names the field)
+# field readers: the checks of mjmanip.util.checks, with ``where`` the file and field path
 # --------------------------------------------------------------------------------------------
 def field_number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RobotFileError(f"{where}: must be a number, got {value!r}")
-    v = float(value)
+    """A finite number (``"{where}: must be a number, got 'ninety'"``; ``"…: must be finite, got inf"``)."""
+    v = number(value, "", where=where, finite=False, error=RobotFileError)
     if not math.isfinite(v):
-        raise RobotFileError(f"{where}: must be finite, got {value!r}")
+        raise fail(where, "", "finite", value, error=RobotFileError)
     return v
 
 
 def field_vector(where: str, value: Any, n: int | tuple[int, ...]) -> np.ndarray:
+    """A list of ``n`` numbers (any of the lengths when ``n`` is a tuple); an entry's error names it,
+    ``"{where}[2]: must be a number, …"``."""
     sizes = (n,) if isinstance(n, int) else n
     if not isinstance(value, (list, tuple)) or len(value) not in sizes:
-        want = " or ".join(str(s) for s in sizes)
-        raise RobotFileError(f"{where}: must be a list of {want} numbers, got {value!r}")
+        raise fail(where, "", f"a list of {' or '.join(str(s) for s in sizes)} numbers", value, error=RobotFileError)
     return np.array([field_number(f"{where}[{i}]", v) for i, v in enumerate(value)])
 
 
 def field_choice(where: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value.lower() not in allowed:
-        raise RobotFileError(f"{where}: must be one of {', '.join(repr(a) for a in allowed)}, got {value!r}")
-    return value.lower()
+    """One of ``allowed`` (lower-case strings), case-insensitively; returned lower-cased."""
+    return choice(value, "", allowed, where=where, ignore_case=True, error=RobotFileError)
 
 
 def check_fields(where: str, table: Mapping, known: tuple[str, ...]) -> None:
-    unknown = [k for k in table if k not in known]
-    if unknown:
-        raise RobotFileError(f"{where}{unknown[0]}: unknown field; known fields: {', '.join(known)}")
+    """Refuse unknown keys (``where`` ends in ``": "`` or ``"."``: ``"{where}{key}: unknown field; …"``)."""
+    known_keys(table, known, where=where, error=RobotFileError)
 
 
 def field_base(where: str, value: Any) -> np.ndarray:
+    """A base position (3 numbers) as a 4x4 transform, or a 4x4 matrix given as 4 rows of 4."""
     if isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
         rows = [field_vector(f"{where}[{i}]", r, 4) for i, r in enumerate(value)]
         if len(rows) != 4:
-            raise RobotFileError(f"{where}: a base matrix must have 4 rows, got {len(rows)}")
+            raise fail(where, "", "a 4x4 matrix (4 rows of 4 numbers)", value, error=RobotFileError)
         return np.array(rows)
     T = np.eye(4)
     T[:3, 3] = field_vector(where, value, 3)
@@ -171,9 +171,7 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             if key in row:
                 kw[key] = field_number(f"{w}.{key}", row[key]) * scale
         if "flip" in row:
-            if not isinstance(row["flip"], bool):
-                raise RobotFileError(f"{w}.flip: must be true or false, got {row['flip']!r}")
-            kw["flip"] = row["flip"]
+            kw["flip"] = flag(row["flip"], "", where=f"{w}.flip", error=RobotFileError)
         if "qlim" in row:
             lim = field_vector(f"{w}.qlim", row["qlim"], 2) * (ka if rev else kl)
             if lim[0] > lim[1]:
@@ -198,7 +196,7 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             kw["name"] = row["name"]
         for key in ("mass", "armature", "damping", "frictionloss"):
             if key in kw and kw[key] < 0:
-                raise RobotFileError(f"{w}.{key}: must be >= 0, got {row[key]!r}")
+                raise fail(f"{w}.{key}", "", ">= 0", row[key], error=RobotFileError)
         try:
             links.append(Link(kind, **kw))
         except (TypeError, ValueError) as exc:

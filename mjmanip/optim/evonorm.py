@@ -30,6 +30,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..util.checks import choice, number
+
 __all__ = ["EvoNorm", "EvoNormHistory", "EvoNormResult", "minimize"]
 
 SIGMA_MODES = ("std", "thesis")
@@ -82,22 +84,6 @@ class EvoNormResult:
     stop_reason: str
     message: str
     n_nonfinite: int
-
-
-def _check_int(name: str, value: Any, minimum: int, *, allow_none: bool = False) -> int | None:
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
-    return value
 
 
 def _as_bounds(bounds: ArrayLike) -> np.ndarray:
@@ -177,10 +163,8 @@ class EvoNorm:
         self.bounds = _as_bounds(bounds)
         self.low, self.high = self.bounds[:, 0].copy(), self.bounds[:, 1].copy()
         self.dim = self.bounds.shape[0]
-        self.pop_size = _check_int("pop_size", pop_size, 2)
-        if not isinstance(select_frac, numbers.Real) or not 0.0 < select_frac <= 1.0:
-            raise ValueError(f"select_frac must be a number in (0, 1], got {select_frac!r}")
-        self.select_frac = float(select_frac)
+        self.pop_size = number(pop_size, "pop_size", integer=True, minimum=2)
+        self.select_frac = number(select_frac, "select_frac", positive=True, maximum=1)
         self.n_select = int(math.floor(self.select_frac * self.pop_size + 1e-9))
         if self.n_select < 2:
             raise ValueError(
@@ -188,13 +172,11 @@ class EvoNorm:
                 f"spread; pop_size={self.pop_size}, select_frac={self.select_frac} selects "
                 f"{self.n_select} (need pop_size >= {math.ceil(2 / self.select_frac - 1e-9)})"
             )
-        self.sigma_mode = _check_choice("sigma_mode", sigma_mode, SIGMA_MODES)
-        self.boundary = _check_choice("boundary", boundary, BOUNDARY_MODES)
-        if not isinstance(sigma_min, numbers.Real) or not 0.0 < sigma_min < math.inf:
-            raise ValueError(f"sigma_min must be a finite number > 0, got {sigma_min!r}")
-        self.sigma_min = float(sigma_min)
-        self.generations = _check_int("generations", generations, 1, allow_none=True)
-        self.max_evals = _check_int("max_evals", max_evals, 1, allow_none=True)
+        self.sigma_mode = choice(sigma_mode, "sigma_mode", SIGMA_MODES)
+        self.boundary = choice(boundary, "boundary", BOUNDARY_MODES)
+        self.sigma_min = number(sigma_min, "sigma_min", positive=True)
+        self.generations = number(generations, "generations", integer=True, minimum=1, allow=(None,))
+        self.max_evals = number(max_evals, "max_evals", integer=True, minimum=1, allow=(None,))
         if target is not None and (not isinstance(target, numbers.Real) or math.isnan(target)):
             raise ValueError(f"target must be a number or None, got {target!r}")
         self.target = None if target is None else float(target)

@@ -28,6 +28,7 @@ from ..control.sampled import SampledServo
 from ..control.sampling import Sampling, make_sampling
 from ..kinematics.site import SiteKinematics
 from ..model.crs_a465 import Q_HOME, crs_a465
+from ..util.checks import choice, number, vector
 from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
 from ..vision.sensors import ClosedFormSensor, PerturbedSensor, RenderedSensor
@@ -94,30 +95,20 @@ class ServoConfig:
     control_period: float | None = None
 
     def __post_init__(self) -> None:
-        if self.test not in TESTS:
-            raise ValueError(f"ServoConfig: test must be one of {tuple(TESTS)}, got {self.test!r}")
-        if self.mode not in ("rendered", "fast"):
-            raise ValueError(f"ServoConfig: mode must be 'rendered' or 'fast', got {self.mode!r}")
-        if self.output not in ("torque", "volts"):
-            raise ValueError(f"ServoConfig: output must be 'torque' or 'volts', got {self.output!r}")
+        where = "ServoConfig"
+        choice(self.test, "test", TESTS, where=where)
+        choice(self.mode, "mode", ("rendered", "fast"), where=where)
+        choice(self.output, "output", ("torque", "volts"), where=where)
         make_sampling(self.sampling)  # raises for an unknown name
-        for key in ("seconds", "timestep", "max_lost_s", "error_bound_px", "max_saturated_s"):
-            v = getattr(self, key)
-            if v is None and key == "error_bound_px":
-                continue
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"ServoConfig: {key} must be a positive finite number, got {v!r}")
+        for key in ("seconds", "timestep", "max_lost_s", "max_saturated_s"):
+            number(getattr(self, key), key, where=where, positive=True)
+        number(self.error_bound_px, "error_bound_px", where=where, positive=True, allow=(None,))
         if self.timestep > 1e-3 + 1e-12:
             raise ValueError(f"ServoConfig: timestep must be ≤ 1 ms, got {self.timestep}")
-        for key in ("noise_px", "drop_prob"):
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0) or (key == "drop_prob" and v >= 1):
-                raise ValueError(f"ServoConfig: {key} must be ≥ 0 (drop_prob < 1), got {v!r}")
-        y = np.asarray(self.y_goal, dtype=float)
-        if y.shape != (3,) or not np.isfinite(y).all():
-            raise ValueError(f"ServoConfig: y_goal must be 3 finite pixel coordinates, got {self.y_goal!r}")
-        if not (isinstance(self.log_every, int) and self.log_every >= 1):
-            raise ValueError(f"ServoConfig: log_every must be a positive integer, got {self.log_every!r}")
+        number(self.noise_px, "noise_px", where=where, nonneg=True)
+        number(self.drop_prob, "drop_prob", where=where, nonneg=True, below=1)
+        vector(self.y_goal, "y_goal", 3, where=where, what="3 finite pixel coordinates")
+        number(self.log_every, "log_every", where=where, integer=True, positive=True)
 
     @property
     def theta1_physical(self) -> float:

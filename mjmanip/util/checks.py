@@ -1,9 +1,21 @@
 """Argument checks shared by every module: one place for "which parameter, what was wrong, what is
 allowed".
 
-Every check raises ``error`` (``ValueError`` by default; the file readers pass their own subclass)
-with a message ``"{where}: {name} must be {what is allowed}, got {value}"`` (``where`` may be
-empty), and returns the value in canonical form (``float``, ``int``, a fresh numpy array).
+Every check raises ``error`` (``ValueError`` by default; the file readers of
+:mod:`mjmanip.model.robot_file` pass their own subclass, ``type_error`` may differ for a value that
+is not a number at all) with a message ``"{where}: {name} must be {what is allowed}, got {value}"``.
+``where`` (the class or function, e.g. ``"Camera(cam1)"``) may be empty; so may ``name`` when
+``where`` already names the field (``"arm.toml: link[2].alpha: must be a number, got 'ninety'"``).
+``what`` replaces the generated description of what is allowed (``"a positive finite length in
+metres"``). Arrays say which part failed: ``"… must have shape (3,) …"``, ``"… must be finite …"``.
+
+Each check returns the value in canonical form: :func:`number` a ``float`` (an ``int`` for
+integers), :func:`vector` a fresh float array, :func:`matrices` a float array, :func:`choice` the
+choice, :func:`flag` a ``bool``, :func:`resolution` ``(int, int)``. ``bool`` is never a number.
+``finite=False`` skips only the finiteness test; any bound still refuses NaN.
+
+:func:`fail` builds the same message for a rule no check covers (``raise fail(where, name,
+"lower < upper", value)``).
 """
 from __future__ import annotations
 
@@ -19,71 +31,120 @@ __all__ = ["number", "vector", "matrices", "choice", "flag", "resolution", "know
 def _head(where: str, name: str) -> str:
     if where and name:
         return f"{where}: {name}"
-    return where or name
+    return f"{where}:" if where else name
 
 
 def _show(value: Any) -> str:
+    if isinstance(value, np.generic):
+        value = value.item()
     text = repr(value.tolist() if isinstance(value, np.ndarray) and value.size <= 16 else value)
     return text if len(text) <= 120 else text[:117] + "..."
 
 
 def fail(where: str, name: str, requirement: str, value: Any = None, *, error: type[Exception] = ValueError,
          show: bool = True) -> Exception:
-    """The exception for a bad value (to ``raise``): ``"{where}: {name} must be {requirement}, got …"``."""
+    """The exception (to ``raise``) for a bad value: ``"{where}: {name} must be {requirement}, got
+    {value}"``; ``show=False`` leaves out ``", got …"``."""
     tail = f", got {_show(value)}" if show else ""
     return error(f"{_head(where, name)} must be {requirement}{tail}")
 
 
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _bounds_text(kind: str, lo: float | None, lo_open: bool, hi: float | None, hi_open: bool) -> str:
+    """``"a positive finite number"``, ``"an integer >= 1"``, ``"a finite number in (0, 1]"``, ..."""
+    noun = kind.split(" ", 1)[1]
+    if lo is not None and hi is not None:
+        return f"{kind} in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo == 0 and hi is None:
+        return f"a {'positive' if lo_open else 'non-negative'} {noun}"
+    if lo is not None:
+        return f"{kind} {'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"{kind} {'<' if hi_open else '<='} {hi:g}"
+    return kind
+
+
 def number(value: Any, name: str, *, where: str = "", positive: bool = False, nonneg: bool = False,
-           integer: bool = False, minimum: float | None = None, maximum: float | None = None,
-           finite: bool = True, error: type[Exception] = ValueError) -> float | int:
-    """A real number (``bool`` is refused), optionally an integer, > 0, >= 0 or within
-    [``minimum``, ``maximum``]; finite unless ``finite=False``."""
-    kind = "an integer" if integer else ("a finite number" if finite else "a number")
-    if positive:
-        kind += " > 0"
-    elif nonneg:
-        kind += " >= 0"
-    if minimum is not None and maximum is not None:
-        kind += f" in [{minimum:g}, {maximum:g}]"
-    elif minimum is not None:
-        kind += f" >= {minimum:g}"
-    elif maximum is not None:
-        kind += f" <= {maximum:g}"
-    ok_type = numbers.Integral if integer else numbers.Real
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, ok_type):
-        if integer and isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) \
-                and math.isfinite(value) and float(value).is_integer():
-            value = int(value)
-        else:
-            raise fail(where, name, kind, value, error=error)
-    v = int(value) if integer else float(value)
-    if (finite and not math.isfinite(v)) or (positive and not v > 0) or (nonneg and not v >= 0) or \
-            (minimum is not None and not v >= minimum) or (maximum is not None and not v <= maximum):
-        raise fail(where, name, kind, value, error=error)
+           minimum: float | None = None, maximum: float | None = None, below: float | None = None,
+           integer: bool = False, whole: bool = False, finite: bool = True, allow: tuple = (),
+           what: str | None = None, type_error: type[Exception] | None = None,
+           error: type[Exception] = ValueError) -> Any:
+    """A real number: > 0 (``positive``), >= 0 (``nonneg``) or >= ``minimum``; <= ``maximum`` or
+    < ``below``; finite unless ``finite=False``. ``integer``: an ``int`` (numpy's included);
+    ``whole``: any number with an integral value (``640`` or ``640.0``, e.g. a pixel count); both
+    return an ``int``. Values in ``allow`` (e.g. ``None``, ``"fit"``) are returned as they are.
+    ``type_error`` is raised for a value that is not a number at all (default ``error``)."""
+    if any(value is a or (type(value) is type(a) and value == a) for a in allow):
+        return value
+    lo, lo_open = (0.0, True) if positive else (0.0, False) if nonneg else (minimum, False)
+    hi, hi_open = (below, True) if below is not None else (maximum, False)
+    kind = "an integer" if integer or whole else "a finite number" if finite else "a number"
+    requirement = what or " or ".join([repr(a) for a in allow] + [_bounds_text(kind, lo, lo_open, hi, hi_open)])
+    if not _is_real(value) or (integer and not isinstance(value, numbers.Integral)):
+        raise fail(where, name, requirement, value, error=type_error or error)
+    if whole and not (math.isfinite(value) and float(value).is_integer()):
+        raise fail(where, name, requirement, value, error=error)
+    v = int(value) if integer or whole else float(value)
+    if ((finite and not math.isfinite(v)) or (lo is not None and not (v > lo if lo_open else v >= lo))
+            or (hi is not None and not (v < hi if hi_open else v <= hi))):
+        raise fail(where, name, requirement, value, error=error)
     return v
 
 
-def vector(value: Any, name: str, shape: int | tuple[int, ...], *, where: str = "", what: str | None = None,
-           finite: bool = True, error: type[Exception] = ValueError) -> np.ndarray:
-    """A float array of exactly ``shape`` (an int means a vector of that length), finite unless
-    ``finite=False``; ``what`` describes it in the message (default "{shape} numbers")."""
-    shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    desc = what or (f"{shape[0]} finite numbers" if len(shape) == 1 else f"a finite array of shape {shape}")
+def _shapes(shape: Any) -> list:
+    """The accepted shapes of :func:`vector`: an int n is (n,), None a vector of any length >= 1."""
+    alts = shape if isinstance(shape, list) else [shape]
+    return [(int(s),) if isinstance(s, numbers.Integral) else s if s is None else tuple(s) for s in alts]
+
+
+def _shape_text(s: tuple | None) -> str:
+    return "(m,) with m >= 1" if s is None else str(s)
+
+
+def _describe(s: tuple | None, elem: str) -> str:
+    if s is None:
+        return f"one or more {elem}s"
+    if s == ():
+        return f"a {elem}"
+    return f"{s[0]} {elem}s" if len(s) == 1 else f"an array of shape {s} of {elem}s"
+
+
+def vector(value: Any, name: str, shape: Any, *, where: str = "", positive: bool = False, nonneg: bool = False,
+           finite: bool = True, what: str | None = None, readonly: bool = False,
+           type_error: type[Exception] | None = None, error: type[Exception] = ValueError) -> np.ndarray:
+    """A fresh float array of ``shape``: an int n (n numbers), a tuple (exactly that shape; ``()`` is
+    a single number), None (one or more numbers), or a list of those (any one of them). Every entry
+    finite unless ``finite=False``, and > 0 (``positive``) or >= 0 (``nonneg``). ``readonly`` makes
+    the result read-only; ``type_error`` is raised for a value that is not numbers at all (default
+    ``error``)."""
+    shapes = _shapes(shape)
+    elem = "finite number" if finite else "number"
+    requirement = what or (" or ".join(_describe(s, elem) for s in shapes)
+                           + (", each > 0" if positive else ", each >= 0" if nonneg else ""))
+    note = f" ({what})" if what else ""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise fail(where, name, desc, value, error=error) from None
-    if arr.shape != shape:
-        raise error(f"{_head(where, name)} must be {desc} (shape {shape}), got shape {arr.shape}")
+        raise fail(where, name, requirement, value, error=type_error or error) from None
+    if not any(arr.shape == s if s is not None else (arr.ndim == 1 and arr.size >= 1) for s in shapes):
+        want = " or ".join(_shape_text(s) for s in shapes)
+        raise error(f"{_head(where, name)} must have shape {want}{note}, got shape {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
-        raise fail(where, name, desc + " (no NaN or inf)", arr, error=error)
+        raise fail(where, name, f"finite{note or ' (no NaN or inf)'}", value, error=error)
+    if (positive and not np.all(arr > 0)) or (nonneg and not np.all(arr >= 0)):
+        raise fail(where, name, requirement, value, error=error)
+    if readonly:
+        arr.setflags(write=False)
     return arr
 
 
 def matrices(value: Any, name: str, *, square: bool = False, where: str = "",
              error: type[Exception] = ValueError) -> np.ndarray:
-    """A finite float array of matrices, shape (..., m, n) with m, n >= 1 (square if asked)."""
+    """A finite float array of matrices, shape (..., m, n) with m, n >= 1 (square if asked); not
+    copied when it already is one (the index functions' hot path)."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -97,20 +158,23 @@ def matrices(value: Any, name: str, *, square: bool = False, where: str = "",
     return arr
 
 
-def choice(value: Any, name: str, allowed: Iterable, *, where: str = "", error: type[Exception] = ValueError):
-    """``value`` if it is one of ``allowed``."""
+def choice(value: Any, name: str, allowed: Iterable, *, where: str = "", ignore_case: bool = False,
+           error: type[Exception] = ValueError) -> Any:
+    """``value`` if it is one of ``allowed``; with ``ignore_case`` a string is compared (and returned)
+    lower-cased."""
     allowed = tuple(allowed)
+    key = value.lower() if ignore_case and isinstance(value, str) else value
     try:
-        ok = value in allowed
-    except TypeError:
+        ok = key in allowed
+    except (TypeError, ValueError):  # e.g. an array
         ok = False
     if not ok:
         raise fail(where, name, f"one of {', '.join(repr(a) for a in allowed)}", value, error=error)
-    return value
+    return key
 
 
 def flag(value: Any, name: str, *, where: str = "", error: type[Exception] = ValueError) -> bool:
-    """A ``bool`` (numpy's included)."""
+    """A ``bool`` (numpy's included); numbers and strings are refused."""
     if not isinstance(value, (bool, np.bool_)):
         raise fail(where, name, "true or false", value, error=error)
     return bool(value)
@@ -118,22 +182,17 @@ def flag(value: Any, name: str, *, where: str = "", error: type[Exception] = Val
 
 def resolution(value: Any, name: str = "resolution", *, where: str = "",
                error: type[Exception] = ValueError) -> tuple[int, int]:
-    """Two positive integers (width, height) in pixels."""
-    allowed = "two positive integers (width, height) in pixels"
+    """Two positive integers (width, height) in pixels; integral floats (``640.0``) are accepted."""
     try:
-        w, h = value
-    except (TypeError, ValueError):
-        raise fail(where, name, allowed, value, error=error) from None
-    out = []
-    for v in (w, h):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not float(v).is_integer() or v <= 0:
-            raise fail(where, name, allowed, tuple(value), error=error)
-        out.append(int(v))
-    return out[0], out[1]
+        w, h = (number(v, name, whole=True, positive=True) for v in tuple(value))
+    except (TypeError, ValueError):  # not iterable, not two values, or not positive integers
+        raise fail(where, name, "two positive integers (width, height) in pixels", value, error=error) from None
+    return w, h
 
 
 def known_keys(table: Mapping, known: Sequence[str], *, where: str, error: type[Exception] = ValueError) -> None:
-    """Refuse keys of ``table`` that are not in ``known`` (``"{where}.{key}: unknown field"``)."""
+    """Refuse keys of ``table`` that are not in ``known``: ``"{where}.{key}: unknown field; known
+    fields: …"`` (no ``.`` is added when ``where`` ends in a space or a dot)."""
     unknown = [k for k in table if k not in known]
     if unknown:
         sep = "" if where.endswith((" ", ".")) else "."

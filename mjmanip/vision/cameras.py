@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from ..util.checks import number, resolution, vector
+
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
@@ -64,56 +66,6 @@ THESIS_OC1 = (0.406, 1.8, 0.305)
 THESIS_OC2 = (0.5, 0.0, 1.8)
 #: θ2 as printed in [V Table 4.3] (deg); not used by default — see SPEC §6 and :meth:`CameraRig.thesis`.
 THESIS_THETA2_TABLE = 75.0
-
-
-# --------------------------------------------------------------------------------------------
-# validation helpers
-# --------------------------------------------------------------------------------------------
-def _vec(where: str, name: str, value, n: int, allowed: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be {allowed}, got {value!r}") from None
-    if arr.shape != (n,):
-        raise ValueError(f"{where}: {name} must be {allowed} (shape ({n},)), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{where}: {name} must be finite ({allowed}), got {arr.tolist()}")
-    arr.setflags(write=False)
-    return arr
-
-
-def _positive(where: str, name: str, value, allowed: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be {allowed}, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{where}: {name} must be {allowed}, got {v}")
-    return v
-
-
-def _finite(where: str, name: str, value, allowed: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be {allowed}, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{where}: {name} must be {allowed}, got {v}")
-    return v
-
-
-def _resolution(where: str, value) -> tuple[int, int]:
-    allowed = "two positive integers (width, height) in pixels"
-    try:
-        w, h = value
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: resolution must be {allowed}, got {value!r}") from None
-    out = []
-    for v in (w, h):
-        if isinstance(v, (bool, np.bool_)) or not float(v).is_integer() or v <= 0:
-            raise ValueError(f"{where}: resolution must be {allowed}, got {tuple(value)!r}")
-        out.append(int(v))
-    return out[0], out[1]
 
 
 def _fmt(values: Iterable[float]) -> str:
@@ -166,9 +118,10 @@ class Camera:
                 f"Camera: name must be a non-empty string of letters, digits, '_' or '-', got {self.name!r}"
             )
         where = f"Camera({self.name})"
-        set_("position", _vec(where, "position", self.position, 3, "3 finite coordinates in metres"))
-        d = _vec(where, "direction", self.direction, 3, "a finite non-zero 3-vector")
-        up = _vec(where, "up", self.up, 3, "a finite non-zero 3-vector")
+        set_("position", vector(self.position, "position", 3, where=where, what="3 finite coordinates in metres",
+                                 readonly=True))
+        d = vector(self.direction, "direction", 3, where=where, what="a finite non-zero 3-vector")
+        up = vector(self.up, "up", 3, where=where, what="a finite non-zero 3-vector", readonly=True)
         if np.linalg.norm(d) < 1e-12:
             raise ValueError(f"{where}: direction must be a finite non-zero 3-vector, got {d.tolist()}")
         if np.linalg.norm(up) < 1e-12:
@@ -183,15 +136,16 @@ class Camera:
         d.setflags(write=False)
         set_("direction", d)
         set_("up", up)
-        set_("roll", _finite(where, "roll", self.roll, "a finite angle in radians"))
-        set_("focal_length", _positive(where, "focal_length", self.focal_length, "a positive finite length in metres"))
-        set_("pixel_density", _positive(where, "pixel_density", self.pixel_density,
-                                        "a positive finite number of pixels per metre"))
-        set_("resolution", _resolution(where, self.resolution))
+        set_("roll", number(self.roll, "roll", where=where, what="a finite angle in radians"))
+        set_("focal_length", number(self.focal_length, "focal_length", where=where, positive=True,
+                                    what="a positive finite length in metres"))
+        set_("pixel_density", number(self.pixel_density, "pixel_density", where=where, positive=True,
+                                     what="a positive finite number of pixels per metre"))
+        set_("resolution", resolution(self.resolution, where=where))
         W, H = self.resolution
         pp = (W / 2.0, H / 2.0) if self.principal_point is None else self.principal_point
-        set_("principal_point", _vec(where, "principal_point", pp, 2,
-                                     "2 finite continuous image coordinates (cx, cy) in pixels"))
+        set_("principal_point", vector(pp, "principal_point", 2, where=where, readonly=True,
+                                       what="2 finite continuous image coordinates (cx, cy) in pixels"))
         x0 = x0 / np.linalg.norm(x0)
         y0 = np.cross(x0, d)
         c, s = math.cos(self.roll), math.sin(self.roll)
@@ -297,7 +251,8 @@ class Camera:
         The difference to :meth:`project` of the centre is ≈ 0.05 px at the corners of the thesis
         images for its 20 mm marker (depth 1.5–1.8 m), zero on the optical axis.
         """
-        radius = _positive(f"Camera({self.name})", "radius", radius, "a positive finite length in metres")
+        radius = number(radius, "radius", where=f"Camera({self.name})", positive=True,
+                        what="a positive finite length in metres")
         pc = self.to_camera(centre)
         dist = float(np.linalg.norm(pc))
         if dist <= radius or -pc[2] <= 0:
@@ -324,13 +279,13 @@ class Camera:
         rendering): same pose and focal length, resolution ``(width, height)``, principal point
         ``(cx − x0, cy − y0)``.
         """
-        for key, val in (("x0", x0), ("y0", y0), ("width", width), ("height", height)):
-            if isinstance(val, (bool, np.bool_)) or not float(val).is_integer():
-                raise ValueError(f"Camera({self.name}).window: {key} must be an integer pixel index, got {val!r}")
+        x0, y0, width, height = (number(v, k, where=f"Camera({self.name}).window", whole=True,
+                                        what="an integer pixel index")
+                                 for k, v in (("x0", x0), ("y0", y0), ("width", width), ("height", height)))
         cx, cy = self.principal_point
         return Camera(self.name, self.position, self.direction, up=self.up, roll=self.roll,
                       focal_length=self.focal_length, pixel_density=self.pixel_density,
-                      resolution=(int(width), int(height)), principal_point=(cx - int(x0), cy - int(y0)))
+                      resolution=(width, height), principal_point=(cx - x0, cy - y0))
 
     def replace(self, **changes) -> "Camera":
         """A copy with some parameters changed (re-validated). A new resolution without a new
@@ -531,11 +486,12 @@ class CameraRig(Sequence[Camera]):
         (SPEC §6; :data:`THESIS_THETA2_TABLE` keeps the printed value).
         """
         where = "CameraRig.thesis"
-        _finite(where, "theta1", theta1, "a finite angle in radians")
-        _finite(where, "theta2", theta2, "a finite angle in radians")
-        oc1 = _vec(where, "oc1", oc1, 3, "3 finite coordinates in metres")
-        oc2 = _vec(where, "oc2", oc2, 3, "3 finite coordinates in metres")
-        lam = _positive(where, "focal_length", focal_length, "a positive finite length in metres")
+        theta1, theta2 = (number(v, k, where=where, what="a finite angle in radians")
+                          for k, v in (("theta1", theta1), ("theta2", theta2)))
+        oc1, oc2 = (vector(v, k, 3, where=where, what="3 finite coordinates in metres")
+                    for k, v in (("oc1", oc1), ("oc2", oc2)))
+        lam = number(focal_length, "focal_length", where=where, positive=True,
+                     what="a positive finite length in metres")
         common = dict(focal_length=lam, pixel_density=pixel_density, resolution=resolution)
         n1, n2 = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0])
         cam1 = Camera(names[0], oc1 + lam * n1, n1, up=(0, 0, 1), roll=theta1, **common)

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .cameras import (THESIS_FOCAL_LENGTH, THESIS_PIXEL_DENSITY, THESIS_RESOLUTION, CameraRig, _finite, _positive,
-                      _vec)
+from ..util.checks import number
+from .cameras import THESIS_FOCAL_LENGTH, THESIS_PIXEL_DENSITY, THESIS_RESOLUTION, CameraRig
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..model.dh import DHRobot
@@ -215,13 +215,12 @@ def thesis_placement(
     (reach 0.711 m → 1.8 m).
     """
     where = "thesis_placement"
-    _finite(where, "clearance", clearance, "a finite distance in metres")
-    if clearance <= 0:
-        raise ValueError(f"{where}: clearance must be a positive distance in metres, got {clearance}")
+    clearance = number(clearance, "clearance", where=where, positive=True, what="a positive finite distance in metres")
     x0 = robot.fk(np.asarray(q0, dtype=float))[:3, 3]
     reach_ = reach(robot)
     base = robot.base[:3, 3]
-    ox2 = x0[0] if camera_two_x is None else _finite(where, "camera_two_x", camera_two_x, "a finite x in metres")
+    ox2 = x0[0] if camera_two_x is None else number(camera_two_x, "camera_two_x", where=where,
+                                                    what="a finite x in metres")
     oc1 = (x0[0], base[1] + reach_ + clearance, x0[2])
     oc2 = (ox2, 0.0, base[2] + reach_ + clearance)
     return CameraRig.thesis(theta1, theta2, resolution, oc1=oc1, oc2=oc2,
