@@ -10,7 +10,6 @@ A goal counts as reached when the environment terminates with ``goal_reached`` (
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from collections import Counter
@@ -21,6 +20,7 @@ import numpy as np
 
 import mjmanip  # noqa: F401  (registers the environments)
 from mjmanip.envs.policies import ThesisServo, env_kwargs
+from mjmanip.util.jsonio import write_json
 
 
 def run(sampling: str, episodes: int, measurement: str) -> dict:
@@ -72,7 +72,7 @@ def main() -> None:
     text = "\n".join(lines)
     print(text)
     if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+        write_json(args.json, results)
     if args.markdown:
         args.markdown.write_text(text + "\n")
 

@@ -22,7 +22,6 @@ Fast mode (closed-form projection) by default; ``--rendered`` uses the segmented
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -31,6 +30,7 @@ from pathlib import Path
 
 import mjmanip  # noqa: F401
 from mjmanip.servo.experiments import ServoConfig, run_servo
+from mjmanip.util.jsonio import write_json
 
 STUDIES = ("angle", "roll2", "position", "noise", "drops", "view")
 
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / f"{study}.md").write_text(_table(rows))
         _plot(study, rows, xs, args.out / f"robustness_{study}.png")
         results[study] = dict(rows=rows, wall_time_s=time.perf_counter() - t0)
-    (args.out / "robustness.json").write_text(json.dumps(results, indent=2, ensure_ascii=False) + "\n")
+    write_json(args.out / "robustness.json", results, indent=2)
     print(f"wrote {args.out}")
     return 0
 

@@ -9,7 +9,8 @@ import pytest
 
 from mjmanip.model import crs_a465 as crs
 from mjmanip.util.compat import full_inertia
-from mjmanip.model.mjcf import check_model, to_model
+from mjmanip.model.mjcf import to_model
+from mjmanip.servo.open_loop import check_model
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 RNG = np.random.default_rng(20090)

@@ -1,4 +1,4 @@
-"""Inverse kinematics (mjmanip.ik): DLS/LM and EvoNorm on the thesis robots and tasks.
+"""Inverse kinematics (mjmanip.kinematics.ik, .dls): DLS/LM and EvoNorm on the thesis robots and tasks.
 
 Task A (weld line, positions, [D] Table 4.2.1) and Task B (tube weld, poses, [D] Table 4.4.22,
 converted to metres and radians) as in SPEC §4. Every solution is checked against the closed-form

@@ -1,4 +1,4 @@
-"""Performance indices (mjmanip.indices) against Robotics Toolbox, Pinocchio and closed forms.
+"""Performance indices (mjmanip.kinematics.indices, .index_evaluator) against Robotics Toolbox, Pinocchio and closed forms.
 
 * kinematic indices vs roboticstoolbox ``manipulability`` (yoshikawa, invcondition, minsingular)
   on its Puma 560 and on random chains (tests/oracles.py), for position and pose rows;

@@ -10,7 +10,8 @@ import pytest
 from mjmanip import DHRobot, Link
 from mjmanip.model import robots
 from mjmanip.util.compat import full_inertia, warning_counts
-from mjmanip.model.mjcf import MARKER_RADIUS, MARKER_RGBA, check_model, save_mjcf, to_mjcf
+from mjmanip.model.mjcf import MARKER_RADIUS, MARKER_RGBA, save_mjcf, to_mjcf
+from mjmanip.servo.open_loop import check_model
 from mjmanip.benchmarks.oracles import random_robot
 
 PREDEFINED = ["angular3", "scara", "angular6", "fanuc_arc_mate_100", "puma560", "crs_a465"]

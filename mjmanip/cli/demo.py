@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 
 from ..model import crs_a465
-from ..model.mjcf import check_model
 from ..pipeline import run_pipeline
+from ..servo.open_loop import check_model, run_controls
 from ..util.compat import full_inertia, warning_counts
 from ..util.jsonio import write_json
 from ..vision import gl
@@ -45,29 +45,13 @@ def _crs_model_check(out: Path, seconds: float) -> dict:
             "mass_matrix_rel_error_vs_thesis_H": float(np.linalg.norm(M - H) / np.linalg.norm(H)),
             "gravity_home_nm": data.qfrc_bias.tolist(),
             "gravity_rel_error_vs_thesis_g": float(np.linalg.norm(data.qfrc_bias - g) / np.linalg.norm(g)),
-            "zero_voltage_drop": _simulate_voltages(model, seconds, np.zeros(3)),
-            "five_volt_step": _simulate_voltages(model, seconds, np.array([5.0, 5.0, 5.0])),
+            "zero_voltage_drop": run_controls(model, seconds, np.zeros(3)),
+            "five_volt_step": run_controls(model, seconds, np.array([5.0, 5.0, 5.0])),
             "menagerie_check": {"warnings": check["warnings"], "nan": check["nan"]},
             "warnings": warning_counts(data),
             "wall_time_s": time.perf_counter() - t0,
         }
     return report
-
-
-def _simulate_voltages(model, seconds: float, voltages: np.ndarray) -> dict:
-    """Step from the home keyframe under constant voltages; return a trace summary."""
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.ctrl[:] = voltages
-    sid = model.site("ee").id
-    mujoco.mj_forward(model, data)
-    start = data.site_xpos[sid].copy()
-    for _ in range(int(round(seconds / model.opt.timestep))):
-        mujoco.mj_step(model, data)
-        if not np.all(np.isfinite(data.qpos)):
-            raise RuntimeError(f"simulation produced non-finite joint positions at t = {data.time:.3f} s")
-    return {"voltages_v": voltages.tolist(), "seconds": seconds, "q_final_rad": data.qpos.tolist(),
-            "ee_start_m": start.tolist(), "ee_final_m": data.site_xpos[sid].tolist()}
 
 
 def cmd_demo(args: argparse.Namespace) -> dict:
@@ -104,7 +88,7 @@ def cmd_demo(args: argparse.Namespace) -> dict:
                      f"{v['menagerie_check']['warnings'] or 'none'} |")
     pm = (pipe_out / "report.md").read_text()
     comparison = pm.split("## Comparison", 1)[-1].split("\n### ", 1)[0].strip()
-    lines += ["", f"## Design-then-servo on the weld line (quick): [pipeline/report.md](pipeline/report.md)", "",
+    lines += ["", "## Design-then-servo on the weld line (quick): [pipeline/report.md](pipeline/report.md)", "",
               comparison, "", f"Total wall time {report['wall_time_s']:.0f} s."]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     say("\n".join(lines))

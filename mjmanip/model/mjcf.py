@@ -22,7 +22,6 @@ from typing import TYPE_CHECKING, Iterable
 import mujoco
 import numpy as np
 
-from ..util.compat import warning_counts
 from .layout import robot_layout
 from .transforms import quat_from_matrix
 
@@ -35,8 +34,6 @@ __all__ = [
     "to_mjcf",
     "to_model",
     "save_mjcf",
-    "check_model",
-    "ModelCheck",
     "link_inertial_in_body",
 ]
 
@@ -286,36 +283,3 @@ def save_mjcf(robot: DHRobot, path: str | os.PathLike, **kwargs) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(to_mjcf(robot, **kwargs))
     return path
-
-
-class ModelCheck(dict):
-    """Result of :func:`check_model`: ``ok``, ``warnings`` (MuJoCo counters), ``nan``, ``steps``."""
-
-    @property
-    def ok(self) -> bool:
-        return not self["warnings"] and not self["nan"]
-
-
-def check_model(model: mujoco.MjModel, *, seconds: float = 1.0, seed: int = 0, torque_scale: float = 1.0) -> ModelCheck:
-    """Menagerie-style check: step ``seconds`` under random controls; count warnings and NaN.
-
-    Controls are drawn uniformly in each actuator's ``ctrlrange``; unlimited actuators get
-    ``±torque_scale``. The model starts from its ``home`` keyframe when it has one.
-    """
-    rng = np.random.default_rng(seed)
-    data = mujoco.MjData(model)
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-    if key >= 0:
-        mujoco.mj_resetDataKeyframe(model, data, key)
-    lo = np.where(model.actuator_ctrllimited.astype(bool), model.actuator_ctrlrange[:, 0], -torque_scale)
-    hi = np.where(model.actuator_ctrllimited.astype(bool), model.actuator_ctrlrange[:, 1], torque_scale)
-    steps = int(round(seconds / model.opt.timestep))
-    nan = False
-    for k in range(steps):
-        if k % 10 == 0:
-            data.ctrl[:] = rng.uniform(lo, hi)
-        mujoco.mj_step(model, data)
-        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            nan = True
-            break
-    return ModelCheck(warnings=warning_counts(data), nan=nan, steps=k + 1)

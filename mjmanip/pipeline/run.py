@@ -92,7 +92,8 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
     loop; never raises for a bad run: it stops (controls zeroed) and says why in
     ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
     ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
-    ``error_bound_px`` — default 1.5 × the largest step + 50 px —, anything non-finite)."""
+    ``error_bound_px`` — default 1.5 × the largest step + 100 px: a pose task's image steps are
+    small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite)."""
     if setup.refused is not None or setup.Q is None:
         raise ValueError(f"servo_waypoints: {setup.name} was refused: {setup.refused}")
     model = mujoco.MjModel.from_xml_string(setup.xml)
@@ -120,7 +121,7 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
 
     loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
                      stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
-                                     error_bound_px=error_bound_px),
+                                     error_bound_px=error_bound_px, bound_margin_px=100.0),
                      log_every=log_every, latency_steps=1, video=writer, video_fps=video_fps,
                      progress=None if progress is None else progress.update, on_goal=on_goal)
     try:

@@ -11,8 +11,6 @@ overlaid) and DIR/views_motion.mp4 (a sinusoidal joint motion about home, measur
 """
 from __future__ import annotations
 
-import time
-from pathlib import Path
 from typing import Sequence
 
 import mujoco
