@@ -62,7 +62,7 @@ def test_thesis_model_equals_closed_form_projection(theta1):
     y = thesis_image_coords(X, rig)
     uv1, uv2 = rig[0].project(X), rig[1].project(X)
     err = np.abs(y - np.column_stack([uv1[:, 0], uv1[:, 1], uv2[:, 1]]))
-    assert err.max() < 1e-9  # the same model: (2.43) is the pinhole with the SPEC §6 mapping
+    assert err.max() < 1e-9  # the same model: (2.43) is the pinhole with the mapping of docs/vision.md §1
     np.testing.assert_allclose(thesis_y1_prime(X, rig), uv2[:, 0], atol=1e-9)
     # compact form (2.51) through R_θ and A
     p = ThesisCameraParams.from_rig(rig)
@@ -92,7 +92,7 @@ def test_y1_prime_printed_sign_is_a_mirror():
 
 
 def test_physical_theta2_roll_mixes_x_into_y3():
-    """Table 4.3's θ2 = 75°: (2.41) keeps y3 independent of x; a real roll does not (SPEC §6)."""
+    """Table 4.3's θ2 = 75°: (2.41) keeps y3 independent of x; a real roll does not (docs/vision.md §4)."""
     rig = CameraRig.thesis(theta2=math.radians(75.0))
     x = np.array([0.406, 0.0, 0.305])
     J = rig[1].image_jacobian(x)

@@ -90,7 +90,7 @@ def test_limits_and_home():
 
 
 # ---------------------------------------------------------------------------------------------
-# source defects [SPEC §5]
+# source defects (docs/crs_a465.md §2)
 # ---------------------------------------------------------------------------------------------
 def test_resolved_forms_are_the_printed_ones_with_q3_offset():
     Q = random_q(30)

@@ -1,7 +1,7 @@
 """Inverse kinematics (mjmanip.kinematics.ik, .dls): DLS/LM and EvoNorm on the thesis robots and tasks.
 
 Task A (weld line, positions, [D] Table 4.2.1) and Task B (tube weld, poses, [D] Table 4.4.22,
-converted to metres and radians) as in SPEC §4. Every solution is checked against the closed-form
+converted to metres and radians) as in [D ch. 4]. Every solution is checked against the closed-form
 DH forward kinematics (DHRobot.fk), independent of MuJoCo.
 
 Reachability found (and asserted below):

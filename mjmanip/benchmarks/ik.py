@@ -1,4 +1,4 @@
-"""Benchmark: damped-least-squares IK vs EvoNorm IK on the thesis tasks (SPEC §4).
+"""Benchmark: damped-least-squares IK vs EvoNorm IK on the thesis tasks ([D ch. 4]).
 
 For every (robot, task) case and seed, each task point is solved by
 

@@ -9,7 +9,7 @@ The dynamic model [V A.1], with the motor dynamics folded in and the voltage as 
 
     H(q) q'' + C(q, q') q' + D q' + f_c(q') + g(q) = (r Ka / Ra) v
 
-is printed with three defects, resolved here (SPEC §5, derivations in the doc):
+is printed with three defects, resolved here (derivations in docs/crs_a465.md §2):
 
 * ``aux7`` [V Table A.2] is printed equal to ``aux6``; it is ``1/2 - 1/2 cos 2q2`` (C11 and C12
   are its derivative, and with the printed value p7 would not be identifiable apart from p6).
@@ -48,7 +48,7 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 # constants
 # --------------------------------------------------------------------------------------------
-#: Upper-arm and forearm(+wrist) lengths, m (SPEC §5: from the camera placement, Table 4.3).
+#: Upper-arm and forearm(+wrist) lengths, m (docs/crs_a465.md §1: from the camera placement, Table 4.3).
 A2, A3 = 0.305, 0.406
 #: Transmission ratio r, armature resistance Ra (ohm), torque constant Ka (N·m/A) [V App. A].
 GEAR_RATIO, R_ARMATURE, K_TORQUE = 100.0, 0.84, 0.1424
@@ -382,7 +382,7 @@ def _masses_and_coms(variant: str) -> tuple[float, np.ndarray, np.ndarray]:
 
     g [V A.1] fixes m3·c3 = p18/G and m2·c2 + m3·a2 = p17/G (c_i the COM distance from joint i along
     the link). Thesis: H fixes m3·c3 = p3/a2, hence G = p18·a2/p3; with the COMs at mid-link
-    (the SPEC §1 rule for links without data) the masses follow. Physical: assumed masses at 9.81.
+    (the rule of docs/design.md for links without data) the masses follow. Physical: assumed masses at 9.81.
     """
     if variant == "thesis":
         G = G_THESIS

@@ -15,9 +15,9 @@ Deviations from / decisions on the printed thesis (see ``docs/evonorm.md``):
 * sigma is the standard deviation (1/n inside the root) by default; the printed form
   ``sqrt(sum((PS - mu)^2))`` [D 3.2.3], which is sqrt(n) times larger, is ``sigma_mode="thesis"``.
 * The second coin side is N(x_best, sigma_sel): the thesis writes N(mu_best, sigma_best), but a
-  single individual has no spread of its own (SPEC §3).
+  single individual has no spread of its own ([D 3.2.2 step 5, §3.3.3]; docs/evonorm.md).
 * Normal deviates are exact (numpy), not the sum-of-uniforms approximation of [D 3.2.1].
-* Elitism (not in the thesis, required by SPEC §3): the best-so-far individual joins every
+* Elitism (not in the thesis, a decision of docs/evonorm.md): the best-so-far individual joins every
   generation's selection pool with its stored fitness, without being re-evaluated.
 """
 from __future__ import annotations

@@ -15,8 +15,8 @@ A point at camera coordinates ``(X, Y, Z)`` with depth ``d = −Z > 0`` projects
 ``u = cx + f X / d``, ``v = cy − f Y / d`` with ``f = α λ`` (pixels) and principal point
 ``(cx, cy)``.
 
-Thesis mapping (SPEC §6)
-------------------------
+Thesis mapping (docs/vision.md §1)
+----------------------------------
 The thesis' denominators ``o_c12 − y − λ`` / ``o_c23 − z − λ`` [V 2.19, 2.36] put the pinhole λ in
 front of the point ``o_c`` it tabulates (the image plane), so a thesis camera at ``o_c`` looking
 along ``n`` has its pinhole (:attr:`Camera.position`) at ``o_c + λ n``. Camera one's column is
@@ -64,7 +64,7 @@ THESIS_RESOLUTIONS = ((640, 480), (2452, 1026), (1224, 1026))
 #: o_c of camera one and camera two, m [V Table 4.3].
 THESIS_OC1 = (0.406, 1.8, 0.305)
 THESIS_OC2 = (0.5, 0.0, 1.8)
-#: θ2 as printed in [V Table 4.3] (deg); not used by default — see SPEC §6 and :meth:`CameraRig.thesis`.
+#: θ2 as printed in [V Table 4.3] (deg); not used by default — docs/vision.md §4, :meth:`CameraRig.thesis`.
 THESIS_THETA2_TABLE = 75.0
 
 
@@ -178,7 +178,7 @@ class Camera:
 
     @property
     def image_plane_point(self) -> np.ndarray:
-        """The thesis' ``o_c``: the point λ behind the pinhole on the optical axis (SPEC §6)."""
+        """The thesis' ``o_c``: the point λ behind the pinhole on the optical axis (docs/vision.md §1)."""
         return self.position - self.focal_length * self.direction
 
     @property
@@ -473,7 +473,7 @@ class CameraRig(Sequence[Camera]):
         pixel_density: float = THESIS_PIXEL_DENSITY,
         names: tuple[str, str] = ("cam1", "cam2"),
     ) -> "CameraRig":
-        """The two cameras of [V Tables 4.1–4.4], placed as SPEC §6 explains.
+        """The two cameras of [V Tables 4.1–4.4], placed as docs/vision.md §1 explains.
 
         Camera one looks along −y with its image plane parallel to xz, image up = +z, rolled by
         ``theta1`` (rad; 0 in the thesis' first test, 22.5° in its second); camera two looks down
@@ -483,7 +483,7 @@ class CameraRig(Sequence[Camera]):
 
         ``theta2`` defaults to 0, not the 75° of Table 4.3: model (2.38) makes y3 independent of θ2
         and the text says θ2 "plays no role", whereas a physical roll of camera two mixes x into y3
-        (SPEC §6; :data:`THESIS_THETA2_TABLE` keeps the printed value).
+        (docs/vision.md §4; :data:`THESIS_THETA2_TABLE` keeps the printed value).
         """
         where = "CameraRig.thesis"
         theta1, theta2 = (number(v, k, where=where, what="a finite angle in radians")

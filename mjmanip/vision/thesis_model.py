@@ -123,7 +123,7 @@ def thesis_image_coords(x, params: "CameraRig | ThesisCameraParams") -> np.ndarr
     y3: camera two's row).
 
     Uses the matrix form (2.43), whose y2 row has ``−α_λ1 cθ1 (z − o_c13)``; the scalar (2.40)
-    prints ``+`` there, which is inconsistent with (2.43) and with the geometry (SPEC §6).
+    prints ``+`` there, which is inconsistent with (2.43) and with the geometry (docs/vision.md §4).
     """
     p = _params(params)
     x = _points(x, "thesis_image_coords")
