@@ -69,7 +69,7 @@ def _segment_distance(p, a, b):
 
 @pytest.mark.parametrize("name", ["crs_a465", "angular3", "puma560"])
 def test_link_geometry_stays_clear_of_the_marker(name):
-    """A visual capsule reaching into the marker shifts its segmented centroid (SPEC §6)."""
+    """A visual capsule reaching into the marker shifts its segmented centroid (docs/vision.md §4)."""
     robot = robots.get(name)
     model = robot.to_model()
     data = mujoco.MjData(model)
@@ -90,7 +90,7 @@ def test_link_geometry_stays_clear_of_the_marker(name):
 def test_massless_link_is_refused_for_a_dynamic_model_but_fine_for_kinematics():
     r = DHRobot([Link(a=1.0, mass=1.0), Link(a=1.0)])
     assert r.fk([0.0, 0.0])[0, 3] == 2.0
-    with pytest.raises(ValueError, match=r"link 2 \(joint2\) has mass 0.0"):
+    with pytest.raises(ValueError, match=r"link 2 \(joint2\) mass: 0 kg"):
         r.to_mjcf()
 
 

@@ -19,6 +19,7 @@ error). Bad files, fields or parameters end with exit status 2 and a message nam
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Sequence
 
 from .common import CliError, emit
@@ -44,8 +45,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         result = args.func(args)
-    except CliError as exc:
-        print(f"mjmanip: error: {exc}", file=__import__("sys").stderr)
+    except (CliError, ValueError) as exc:  # a bad file, field or parameter (the message names it)
+        print(f"mjmanip: error: {exc}", file=sys.stderr)
         return 2
     emit(args, result or {})
     return 0

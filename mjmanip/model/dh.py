@@ -81,7 +81,7 @@ def repair_inertia(inertia: np.ndarray, *, min_moment: float = 1e-9) -> np.ndarr
 def rod_inertia(mass: float, p0: np.ndarray, p1: np.ndarray, *, radius: float | None = None) -> np.ndarray:
     """Inertia about its centroid of a solid cylinder from ``p0`` to ``p1`` (frame coordinates).
 
-    The default inertia of a link whose source gives only mass and COM (SPEC §1): the link is a
+    The default inertia of a link whose source gives only mass and COM (docs/design.md): the link is a
     solid cylinder between the origins of frames i-1 and i, radius ``L/20`` (at least 5 mm). A link
     of zero length is a solid sphere of radius 5 cm.
     """
@@ -203,7 +203,14 @@ class Link:
     def _resolve_inertia(self, where: str) -> np.ndarray:
         if self.inertia is None:
             object.__setattr__(self, "inertia_default", True)
-            I = rod_inertia(self.mass, self.parent_origin(), np.zeros(3))
+            with np.errstate(over="ignore", invalid="ignore"):
+                I = rod_inertia(self.mass, self.parent_origin(), np.zeros(3))
+            if not np.all(np.isfinite(I)):
+                length = float(np.hypot.reduce(self.parent_origin()))
+                raise ValueError(
+                    f"{where}: inertia: the default solid rod's (mass {self.mass:g} kg, length {length:g} m) "
+                    "overflows to a non-finite value; give the link realistic dimensions and mass or an "
+                    "explicit inertia")
         else:
             raw = np.asarray(self.inertia, dtype=float) if not isinstance(self.inertia, str) else None
             if raw is None or raw.shape not in ((3, 3), (6,)):
@@ -290,6 +297,8 @@ class DHRobot:
     name : model name (letters, digits, ``_`` and ``-``).
     gravity : gravity vector of the emitted MuJoCo model, m/s².
     qhome : the home configuration (``home`` keyframe); default zeros, clipped into the limits.
+    source : where the robot was described (a robot file's path), or None; errors about its links
+        name it (``"arm.toml: link[2].mass: ..."``).
     """
 
     def __init__(
@@ -301,6 +310,7 @@ class DHRobot:
         name: str = "robot",
         gravity: Sequence[float] = (0.0, 0.0, -9.81),
         qhome: Sequence[float] | None = None,
+        source: str | None = None,
     ) -> None:
         links = list(links)
         if not links:
@@ -312,6 +322,7 @@ class DHRobot:
             raise ValueError(f"DHRobot: name must be a non-empty string of letters, digits, '_' or '-', got {name!r}")
         self.links: tuple[Link, ...] = tuple(links)
         self.name = name
+        self.source = None if source is None else str(source)
         self.base = self._transform("base", base)
         self.tool = self._transform("tool", tool)
         self.gravity = vector(gravity, "gravity", 3, where="DHRobot", readonly=True, type_error=TypeError)
@@ -367,6 +378,13 @@ class DHRobot:
         """Joint limits, shape (n, 2); unlimited joints give ±inf."""
         return np.array([l.qlim if l.qlim is not None else (-np.inf, np.inf) for l in self.links])
 
+    def link_field(self, i: int, field: str) -> str:
+        """How an error names field ``field`` of link ``i`` (0-based): ``"arm.toml: link[2].mass"``
+        for a robot read from a file, ``"arm: link 2 (joint2) mass"`` otherwise."""
+        if self.source is not None:
+            return f"{self.source}: link[{i + 1}].{field}"
+        return f"{self.name}: link {i + 1} ({self.joint_name(i)}) {field}"
+
     def joint_name(self, i: int) -> str:
         return self.links[i].name or f"joint{i + 1}"
 
@@ -378,7 +396,8 @@ class DHRobot:
         if len(links) == self.n:  # keep the home pose, clipped into the new limits
             lim = np.array([l.qlim if l.qlim is not None else (-np.inf, np.inf) for l in links])
             qhome = np.clip(self.qhome, lim[:, 0], lim[:, 1])
-        args = dict(base=self.base, tool=self.tool, name=self.name, gravity=self.gravity, qhome=qhome)
+        args = dict(base=self.base, tool=self.tool, name=self.name, gravity=self.gravity, qhome=qhome,
+                    source=self.source)
         args.update(kw)
         return DHRobot(links, **args)
 

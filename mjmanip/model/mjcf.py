@@ -34,12 +34,13 @@ __all__ = [
     "to_mjcf",
     "to_model",
     "save_mjcf",
+    "MIN_MASS_INERTIA",
     "link_inertial_in_body",
 ]
 
 #: Colour of the end-effector marker (pure magenta: no other material in the scene has it).
 MARKER_RGBA = (1.0, 0.0, 1.0, 1.0)
-#: Radius of the marker sphere, m (a 20 mm sphere, as in the thesis set-up check of SPEC §6).
+#: Radius of the marker sphere, m (a 20 mm sphere, as in the set-up check of docs/vision.md §4).
 MARKER_RADIUS = 0.01
 
 
@@ -54,6 +55,30 @@ def link_inertial_in_body(robot: DHRobot, i: int) -> tuple[np.ndarray, np.ndarra
     in body i+1 (:func:`mjmanip.model.layout.robot_layout`)."""
     lay = robot_layout(robot)
     return lay.ipos[0, i], lay.iquat[0, i], lay.inertia[0, i]
+
+
+#: MuJoCo's smallest mass and principal moment of inertia of a moving body (``mjMINVAL``).
+MIN_MASS_INERTIA = 1e-15
+
+
+def _check_masses(robot: "DHRobot") -> None:
+    """The compiler's rule, with the link and the field named: every moving body needs mass and
+    principal moments of inertia of at least ``mjMINVAL`` (1e-15)."""
+    for i, link in enumerate(robot.links):
+        if link.mass <= 0:
+            raise ValueError(
+                f"{robot.link_field(i, 'mass')}: {link.mass:g} kg; a moving link of a MuJoCo model needs mass > 0 "
+                "(a massless link is not a rigid body: give a pure wrist a small mass, e.g. 0.001 kg; "
+                "kinematics alone — fk, jacobian — accept 0)")
+        if link.mass < MIN_MASS_INERTIA:
+            raise ValueError(
+                f"{robot.link_field(i, 'mass')}: {link.mass:g} kg is below MuJoCo's smallest mass of a moving "
+                f"body, {MIN_MASS_INERTIA:g} kg (mjMINVAL)")
+        w = np.linalg.eigvalsh(0.5 * (link.inertia + link.inertia.T))
+        if w.min() < MIN_MASS_INERTIA:
+            raise ValueError(
+                f"{robot.link_field(i, 'inertia')}: principal moments {w.tolist()} kg·m² include one below "
+                f"MuJoCo's smallest, {MIN_MASS_INERTIA:g} kg·m² (mjMINVAL){' (the default rod of a tiny mass)' if link.inertia_default else ''}")
 
 
 def _place(el: ET.Element, pos: np.ndarray, quat: np.ndarray) -> None:
@@ -108,12 +133,7 @@ def to_mjcf(
     ------
     ValueError : a link has no mass (MuJoCo needs mass on every moving body), or bad options.
     """
-    for i, link in enumerate(robot.links):
-        if link.mass <= 0:
-            raise ValueError(
-                f"{robot.name}: link {i + 1} ({robot.joint_name(i)}) has mass {link.mass}; a moving link "
-                "of a dynamic model needs mass > 0 (kinematics alone — fk, jacobian — accept 0)"
-            )
+    _check_masses(robot)
     if not (np.isfinite(timestep) and timestep > 0):
         raise ValueError(f"to_mjcf: timestep must be a positive finite number of seconds, got {timestep}")
     if integrator not in ("Euler", "RK4", "implicit", "implicitfast"):

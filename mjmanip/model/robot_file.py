@@ -4,8 +4,9 @@ Robot file (``mjmanip model my_arm.toml``)::
 
     name = "my_arm"            # letters, digits, _ and -
     angles = "deg"             # unit of alpha, offset and revolute qlim: "rad" (default) or "deg"
-    lengths = "m"              # unit of d, a, com, prismatic qlim/offset: "m" (default) or "mm"
-    base = [0.0, 0.0, 0.5]     # optional: base position (m), or a 4x4 homogeneous matrix
+    lengths = "m"              # unit of every length — d, a, com, base, prismatic qlim/offset/qhome,
+                               # and inertia (kg·unit²): "m" (default) or "mm"
+    base = [0.0, 0.0, 0.5]     # optional: base position, or a 4x4 homogeneous matrix
     gravity = [0, 0, -9.81]    # optional
     qhome = [0, 90, -90]       # optional, in the units above
 
@@ -28,7 +29,8 @@ Robot file (``mjmanip model my_arm.toml``)::
     ctrlrange = [-70, 70]
 
 Every error is a :class:`RobotFileError` (a ``ValueError``) that names the file and the field,
-e.g. ``my_arm.toml: link[2].alpha: must be a number, got 'ninety'``.
+e.g. ``my_arm.toml: link[2].alpha: must be a number, got 'ninety'``. The robot remembers its file
+(:attr:`DHRobot.source`), so what MuJoCo later refuses (a link of zero mass) names it too.
 
 Task files (waypoints and an optional ``[design]`` table) are read by :mod:`mjmanip.design.task_file`
 with the same field readers.
@@ -184,12 +186,12 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             kw["ctrlrange"] = tuple(cr)
         if "com" in row:
             kw["com"] = field_vector(f"{w}.com", row["com"], 3) * kl
-        if "inertia" in row:
+        if "inertia" in row:  # kg·(length unit)²
             val = row["inertia"]
             if isinstance(val, list) and val and isinstance(val[0], list):
-                kw["inertia"] = np.array([field_vector(f"{w}.inertia[{r}]", v, 3) for r, v in enumerate(val)])
+                kw["inertia"] = np.array([field_vector(f"{w}.inertia[{r}]", v, 3) for r, v in enumerate(val)]) * kl ** 2
             else:
-                kw["inertia"] = field_vector(f"{w}.inertia", val, 6)
+                kw["inertia"] = field_vector(f"{w}.inertia", val, 6) * kl ** 2
         if "name" in row:
             if not isinstance(row["name"], str) or not row["name"]:
                 raise RobotFileError(f"{w}.name: must be a non-empty string, got {row['name']!r}")
@@ -203,8 +205,8 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             # Link's own checks (inertia not physical, θ on a revolute joint, ...)
             msg = str(exc).split(": ", 1)[-1].replace(" (pass repair_inertia=True to repair it explicitly)", "")
             head = msg.split(" ", 1)
-            if head[0] in LINK_FIELDS and len(head) == 2:
-                raise RobotFileError(f"{w}.{head[0]}: {head[1]}") from None
+            if head[0].rstrip(":") in LINK_FIELDS and len(head) == 2:
+                raise RobotFileError(f"{w}.{head[0].rstrip(':')}: {head[1]}") from None
             raise RobotFileError(f"{w}: {msg}") from None
     kw = {}
     if "name" in doc:
@@ -212,14 +214,16 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
     else:
         kw["name"] = Path(source).stem if source != "robot" else "robot"
     if "base" in doc:
-        kw["base"] = field_base(f"{source}: base", doc["base"])
+        base = field_base(f"{source}: base", doc["base"])
+        base[:3, 3] *= kl  # the position (or the matrix's translation) is a length; the rotation is not
+        kw["base"] = base
     if "gravity" in doc:
         kw["gravity"] = field_vector(f"{source}: gravity", doc["gravity"], 3)
     if "qhome" in doc:
         qh = field_vector(f"{source}: qhome", doc["qhome"], len(links))
         kw["qhome"] = [v * (ka if l.is_revolute else kl) for v, l in zip(qh, links)]
     try:
-        return DHRobot(links, **kw)
+        return DHRobot(links, source=source, **kw)
     except (TypeError, ValueError) as exc:
         msg = str(exc).replace("DHRobot: ", "")
         field = next((f for f in ("name", "base", "gravity", "qhome") if msg.startswith(f)), None)
