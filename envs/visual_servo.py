@@ -23,8 +23,12 @@ Observation (Dict; the keys are fixed):
   ``image_width`` px wide (height by the cameras' aspect ratio).
 
 Action: the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS A465), or in
-[−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, latest frame, the three thesis
-coordinates). ``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
+[−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, the latest frame, the three
+thesis coordinates) when both cameras see the marker in it; while a camera does not (before the
+first sighting too) a fixed penalty, −``lost_penalty_px`` (default: the image diagonal of camera
+one, larger than any image error) — ``info["reward_kind"]`` says which (``"pixel_error"`` or
+``"marker_lost_penalty"``); held coordinates never make a reward.
+``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
 s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
 rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
 its :class:`~mjmanip.servo.loop.StopRules` rule); ``truncated`` after ``time_limit`` simulated seconds
@@ -75,9 +79,13 @@ class VisualServoEnv(MjManipEnv):
     rig : the :class:`~mjmanip.cameras.CameraRig` (two cameras: front, overhead). Default: the
         thesis rig for the CRS A465, else the thesis' placement rule for ``robot`` at its home.
     measurement : ``"rendered"`` (render and segment each frame; region-of-interest rendering
-        keeps it fast) or ``"projection"`` (the closed-form projection of the marker centre; a
-        marker outside an image is not visible, occlusion is not modelled).
+        keeps it fast) or ``"projection"`` (the closed-form projection of the marker centre; the
+        marker is visible when its whole disc lies inside an image with a pixel to spare —
+        :func:`mjmanip.vision.features.marker_in_frame`, the rule the rendered segmentation agrees
+        with — and occlusion is not modelled).
     control_period, camera_fps : environment step and camera frame rate.
+    lost_penalty_px : the reward while a camera does not see the marker is −this (default: the
+        diagonal of camera one's image, px).
     obs_mode, image_width : add the camera images to the observation.
     time_limit : episode length, simulated s.
     render_mode : ``"rgb_array"`` (both views side by side with overlays) or ``"human"``.
@@ -104,6 +112,7 @@ class VisualServoEnv(MjManipEnv):
         time_limit: float = 30.0,
         render_mode: str | None = None,
         render_scale: float = 0.25,
+        lost_penalty_px: float | None = None,
     ) -> None:
         choice(measurement, "measurement", _MEASUREMENTS)
         choice(obs_mode, "obs_mode", _OBS_MODES)
@@ -137,6 +146,8 @@ class VisualServoEnv(MjManipEnv):
         self.goal_tolerance_px, self.hold_time, self.lost_timeout = goal_tolerance_px, hold_time, lost_timeout
         self.goal_margin_px = float(goal_margin_px)
         self.time_limit = float(time_limit)
+        self.lost_penalty_px = (math.hypot(*rig[0].resolution) if lost_penalty_px is None
+                                else number(lost_penalty_px, "lost_penalty_px", nonneg=True))
         self.normalize_action = bool(normalize_action)
         self._marker = model.geom("ee_marker").id
         self._cam_ids = [model.camera(c.name).id for c in rig]
@@ -331,13 +342,14 @@ class VisualServoEnv(MjManipEnv):
             termination = "marker_lost"
         info = {
             "pixel_error": err,
+            "reward_kind": "pixel_error" if both else "marker_lost_penalty",
             "visible": both,
             "frame_age": t - self.loop.frame_time,
             "voltage": self.data.ctrl.copy(),
             "termination": termination,
             "is_success": termination == "goal_reached",
         }
-        return -err, termination is not None, info
+        return (-err if both else -self.lost_penalty_px), termination is not None, info
 
     def _reset_info(self) -> dict:
         return {"pixel_error": self._error(), "visible": bool(self._visible.all()), "termination": None}

@@ -105,6 +105,18 @@ def test_marker_lost_terminates_and_says_why():
             break
     assert terminated and info["termination"] == "marker_lost" and not info["is_success"]
     assert not obs["visible"].all()
+    # a lost marker is a fixed, documented penalty (the image diagonal), not an error of held coordinates
+    assert r == -np.hypot(2452, 1026) and info["reward_kind"] == "marker_lost_penalty"
+    env.close()
+
+
+def test_reward_is_the_pixel_error_while_both_cameras_see_the_marker():
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", lost_penalty_px=1e4)
+    obs, info = env.reset(options={"preset": "test-one"})
+    obs, r, *_, info = env.step(np.zeros(3))
+    assert obs["visible"].all() and info["reward_kind"] == "pixel_error" and r == -info["pixel_error"]
+    with pytest.raises(ValueError, match="lost_penalty_px"):
+        gym.make("mjmanip/VisualServo-v0", lost_penalty_px=-1.0)
     env.close()
 
 
@@ -143,9 +155,11 @@ def test_close_frees_renderers_and_200_cycles_do_not_leak():
         e.reset(seed=i, options={"preset": "test-one"})
         e.step(np.zeros(3))
         e.close()
-        if i in (20, 199):
+        if i in (60, 199):
             rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
-    assert rss[1] - rss[0] < 100_000  # KiB: no growth beyond noise over 180 cycles
+    # peak RSS, KiB: measured +19.6 MB over cycles 20–60 (allocator warm-up), then +0 KiB from 60 to 199;
+    # an environment left alive (e.g. by a reference cycle) costs ~3.8 MB a cycle, 500 MB here
+    assert rss[1] - rss[0] < 16_000
 
 
 def _make_rendered():

@@ -224,6 +224,7 @@ def test_roi_fallback(small):
     assert m.roi is None and not m.fallback and m.visible
 
 
+@pytest.mark.benchmark  # a wall-clock ratio: not in the default run (mjmanip bench vision measures it too)
 def test_roi_is_20x_faster(thesis_scenes):
     s = thesis_scenes[0.0]
     sensor = s.sensor[0]
@@ -425,3 +426,40 @@ def test_snapshot_and_video(tmp_path, small):
         reader.close()
     with pytest.raises(ValueError, match="must end in .png"):
         snapshot(tmp_path / "x.jpg", frames)
+
+
+# --------------------------------------------------------------------------------------------
+# (5) one visibility rule: the closed-form sensors agree with the rendered, segmented one
+# --------------------------------------------------------------------------------------------
+def test_closed_form_and_rendered_visibility_agree_across_the_image_border(small):
+    """Sweeping the marker across the borders of both images (joint 1 turns it through camera
+    one's left border and camera two's top and bottom ones): wherever the closed-form
+    disc is more than a pixel away from the rule's margin and the robot does not hide the marker,
+    the closed-form sensor's visibility (:func:`mjmanip.vision.features.marker_in_frame`) is the
+    rendered segmentation's."""
+    from mjmanip.vision.sensors import ClosedFormSensor
+
+    s = small
+    closed = ClosedFormSensor(s.model, s.rig)
+    agree = disagree_far = 0
+    seen = {True: 0, False: 0}
+    for q1 in np.linspace(-1.2, 1.2, 241):
+        s.pose(s.robot.qhome + [q1, 0.0, 0.0])
+        ms = s.sensor.measure(s.data)
+        uv, vis = closed.project(s.data.geom_xpos[closed.gid])
+        for k, cam in enumerate(s.rig):
+            d = cam.depth(s.data.geom_xpos[closed.gid])
+            r = cam.focal_pixels * closed.radius / d
+            W, H = cam.resolution
+            edge = min(uv[k, 0] - r, W - uv[k, 0] - r, uv[k, 1] - r, H - uv[k, 1] - r)  # disc to the border, px
+            if abs(edge - 1.0) <= 1.0:
+                continue  # within a pixel of the rule's margin: antialiasing decides
+            if ms[k].reason.startswith(("occluded", "split")):
+                continue  # the robot hides the marker: the closed form does not model occlusion
+            if bool(ms[k].visible) == bool(vis[k]):
+                agree += 1
+            else:
+                disagree_far += 1
+            seen[bool(vis[k])] += 1
+    assert disagree_far == 0 and agree > 300
+    assert seen[True] > 50 and seen[False] > 50  # both sides of the border were visited
