@@ -3,6 +3,7 @@ a message naming the field or option)."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -184,3 +185,21 @@ def test_scripts_are_thin_wrappers_that_still_work(tmp_path):
 def test_console_entry_point_runs_as_module():
     out = subprocess.run([sys.executable, "-m", "mjmanip", "--version"], capture_output=True, text=True, check=True)
     assert out.stdout.startswith("mjmanip ")
+
+
+def test_design_on_an_unreachable_task_warns_and_says_reached_false(tmp_path, capsys):
+    far = tmp_path / "far.toml"
+    far.write_text("name = 'far'\nwaypoints = [[100, 100, 100], [101, 100, 100]]\n")
+    assert main(["design", "--task", str(far), "--quick", "--workers", "1", "--no-render", "--no-progress",
+                 "--out", str(tmp_path / "d")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: no robot reaches waypoint 1" in err and "warning: no robot reaches waypoint 2" in err
+    doc = json.loads((tmp_path / "d" / "results.json").read_text())
+    assert doc["reached"] is False and doc["robots"]
+    for r in doc["robots"]:
+        assert r["reached"] is False and min(r["miss_m"]) > 100.0
+        assert all(v is None for v in r["indices_mean"].values())  # no index of an unreached pose is averaged
+        assert f"warning: {r['label']} does not reach waypoint(s) 1 by" in err
+    tables = (tmp_path / "d" / "tables.md").read_text()
+    pose_rows = [ln for ln in tables.splitlines() if re.match(r"\| [^|]*\| [12] \|", ln)]
+    assert len(pose_rows) >= 2 * len(doc["robots"]) and all("not reached: misses by" in ln for ln in pose_rows)

@@ -14,7 +14,7 @@ from mjmanip.design.fitness import _log_score as log_score
 from mjmanip.model import robots
 from mjmanip.kinematics.site import site_kinematics
 from mjmanip.kinematics.index_evaluator import IndexEvaluator
-from mjmanip.kinematics.indices import THESIS_INDICES
+from mjmanip.kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from mjmanip.model.mjcf import to_model
 from mjmanip.model.tasks import TUBE_WELD, WELD_LINE
 
@@ -228,11 +228,17 @@ def test_known_robot_matches_index_evaluator():
     ref = IndexEvaluator(r, rows="position", indices=THESIS_INDICES).values(ev.q[0])
     np.testing.assert_allclose(ev.values[0], ref, rtol=1e-10)
     np.testing.assert_allclose([r.fk(q)[:3, 3] for q in ev.q[0]], WELD_LINE, atol=1e-7)
-    # pose task: the FANUC reaches the tube poses, 6 rows of J
+    assert ev.names == THESIS_INDICES  # all-revolute position task: units do not mix, raw indices
+    # pose task: the FANUC reaches the tube poses, 6 rows of J; translation and rotation rows mix
+    # units, so the problem's indices are the homogenised ones, L fitted over the task
     evf = D.evaluate_robot(robots.fanuc_arc_mate_100(), TUBE_WELD)
     assert evf.success.all() and evf.qep[0] < 1e-12
-    ref = IndexEvaluator(robots.fanuc_arc_mate_100(), rows="pose", indices=THESIS_INDICES).values(evf.q[0])
+    assert evf.names == HOMOGENIZED_INDICES
+    ref = IndexEvaluator(robots.fanuc_arc_mate_100(), rows="pose", indices=HOMOGENIZED_INDICES).values(evf.q[0])
     np.testing.assert_allclose(evf.values[0], ref, rtol=1e-10)
+    raw = D.evaluate_robot(robots.fanuc_arc_mate_100(), TUBE_WELD, indices=THESIS_INDICES)
+    ref = IndexEvaluator(robots.fanuc_arc_mate_100(), rows="pose", indices=THESIS_INDICES).values(raw.q[0])
+    np.testing.assert_allclose(raw.values[0], ref, rtol=1e-10)
 
 
 def test_best_branch_scores_no_worse_than_first():

@@ -414,3 +414,114 @@ def test_thesis_condition_number_reproduces_table_4_2_6():
     np.testing.assert_allclose(thesis_condition_number(J), [1.1878, 1.158, 1.148, 1.158, 1.187], rtol=7e-3)
     # and it is not a condition number: it drops below 1, down to 1/2 for three joints
     assert np.all(thesis_condition_number(J) < condition_number(J[:, :3]))
+
+
+def test_thesis_condition_number_against_table_4_2_10():
+    """The 6-DOF arm at [D] Table 4.2.9's joint solutions, analytic Jacobian: [D] Table 4.2.10's CN
+    column within 4.2 % (measured: 0.86, 1.39, 4.15, 3.51, 0.29 % at points 1–5)."""
+    from mjmanip.kinematics.homogenization import thesis_condition_number
+
+    q = np.deg2rad([[237.071, 337.103, 20.412, 16.82, 136.49, 0], [353.4604, 23.378, 156.13, 188.58, 179.707, 334.599],
+                    [252.34, 158.48, 150.7, 171.6, 17.74, 359.8], [267.39, 158.59, 152.61, 4.46, 340.05, 2.01],
+                    [285.12, 155.70, 156.69, 290.09, 66.78, 122.8]])
+    printed = np.array([1.7743, 179.98, 3.691, 3.519, 1.88])
+    J = IndexEvaluator(robots.angular6(), rows="pose", jacobian="analytic").jacobian(q)
+    rel = np.abs(thesis_condition_number(J) - printed) / printed
+    assert rel.max() < 0.042 and rel.argmax() == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# unit consistency: every length × 1000
+# ---------------------------------------------------------------------------------------------
+def _scaled(robot, s: float):
+    """The robot with every length × s and the masses kept: DH lengths, prismatic offsets and
+    limits, COMs, base and tool translations; inertias and revolute armatures × s²."""
+    links = []
+    for l in robot.links:
+        rev = l.is_revolute
+        links.append(l.with_(d=l.d * s, a=l.a * s, offset=l.offset if rev else l.offset * s,
+                             qlim=l.qlim if (rev or l.qlim is None) else (l.qlim[0] * s, l.qlim[1] * s),
+                             com=np.asarray(l.com) * s, inertia=np.asarray(l.inertia) * s * s,
+                             armature=l.armature * (s * s if rev else 1.0)))
+    base, tool = robot.base.copy(), robot.tool.copy()
+    base[:3, 3] *= s
+    tool[:3, 3] *= s
+    return robot.replace(links=links, base=base, tool=tool)
+
+
+@pytest.mark.parametrize("case", ["weld-line", "tube-weld"])
+def test_scaling_every_length_by_1000_leaves_the_verdict_indices_unchanged(case):
+    """Robots and task in millimetres instead of metres: the indices a comparison rests on do not
+    change (to 1e-9), but for dm_h, which is (kg·m²)^−m and changes by exactly s^−2m for every
+    robot alike. On an all-revolute position task the raw indices are the verdict ones; they
+    change by the documented powers of s; where units mix the raw ones do not follow any power."""
+    from mjmanip.design import evaluate_robot
+    from mjmanip.kinematics.indices import HOMOGENIZED_INDICES, mixes_units, verdict_indices
+    from mjmanip.model.tasks import TUBE_WELD, WELD_LINE
+
+    s = 1000.0
+    task, rows, names = ((WELD_LINE, "position", ("angular3", "scara", "angular6")) if case == "weld-line"
+                         else (TUBE_WELD, "pose", ("fanuc_arc_mate_100", "puma560")))
+    m = 3 if rows == "position" else 6
+    chain = {nm: robots.get(nm) for nm in names}
+    mixed = any(mixes_units(rows, [not l.is_revolute for l in r.links]) for r in chain.values())
+    verdict = verdict_indices(rows, mixed=mixed)
+    assert verdict == HOMOGENIZED_INDICES  # the SCARA's prismatic joint, or the pose rows
+    powers = {nm: 0.0 for nm in verdict} | {"dm_h": -2.0 * m}
+    best = {}
+    for nm, robot in chain.items():
+        q = evaluate_robot(robot, task, n_starts=4).q[0]
+        big = _scaled(robot, s)
+        qs = q * np.where([l.is_revolute for l in robot.links], 1.0, s)
+        np.testing.assert_allclose(big.fk(qs)[:, :3, 3], robot.fk(q)[:, :3, 3] * s, rtol=1e-12, atol=1e-9)
+        names_all = verdict + THESIS_INDICES
+        a = IndexEvaluator(robot, rows=rows, indices=names_all).evaluate(q)
+        b = IndexEvaluator(big, rows=rows, indices=names_all).evaluate(qs)
+        for ix in verdict:
+            np.testing.assert_allclose(b[ix], a[ix] * s ** powers[ix], rtol=1e-9, err_msg=f"{nm} {ix}")
+            assert b.lengths[ix].L == pytest.approx(a.lengths[ix].L * (s if a.lengths[ix].how != "no effect" else 1),
+                                                    rel=1e-9)
+        best[nm] = {ix: (a[ix], b[ix]) for ix in verdict}
+        if rows == "position" and robot.kinds == "R" * robot.n:  # raw indices: pure powers of s
+            for ix, pw in {"cn": 0, "wi": 0, "km": m, "fm": -m, "sv": 1, "dm": -m}.items():
+                np.testing.assert_allclose(b[ix], a[ix] * s ** pw, rtol=1e-9, err_msg=f"{nm} raw {ix}")
+        elif "P" in robot.kinds:  # the raw CN of the SCARA changes with the unit: not a verdict index
+            assert np.max(np.abs(b["cn"] / a["cn"] - 1.0)) > 0.01
+    # and so the verdict — the best robot per pose and index — is the same in metres and millimetres
+    for ix in verdict:
+        pick = np.argmin if INDICES[ix].better == "lower" else np.argmax
+        A = np.array([best[nm][ix][0] for nm in names])
+        B = np.array([best[nm][ix][1] for nm in names])
+        np.testing.assert_array_equal(pick(A, axis=0), pick(B, axis=0))
+
+
+def test_homogenised_indices_use_jbar_and_mbar_with_one_length():
+    from mjmanip.kinematics.indices import (HOMOGENIZED_INDICES, dynamic_manipulability, homogenize_mass,
+                                            kinematic_manipulability, mixes_units, verdict_indices)
+
+    assert not mixes_units("position", [False] * 3) and not mixes_units("orientation")
+    assert mixes_units("pose") and mixes_units("position", [False, False, False, True])
+    assert mixes_units("orientation", [False, True])  # M mixes kg·m² and kg
+    assert verdict_indices("position", [False] * 6) == THESIS_INDICES
+    assert verdict_indices("position", [False] * 6, mixed=True) == HOMOGENIZED_INDICES
+    assert verdict_indices("pose") == HOMOGENIZED_INDICES
+    scara = robots.scara()
+    rng = np.random.default_rng(11)
+    Q = np.column_stack([rng.uniform(-2, 2, (6, 3)), rng.uniform(0.5, 2.5, 6)])
+    ev = IndexEvaluator(scara, rows="position", indices=HOMOGENIZED_INDICES + ("wi",))
+    rep = ev.evaluate(Q)
+    L = rep.lengths["km_h"]
+    assert L.how == "fitted" and L.index == "cn_fro" and rep.mixed_units
+    assert all(rep.lengths[nm] is L for nm in ("fm_h", "sv_h", "dm_h", "wi_h"))  # one L for J̄ and M̄
+    J, M = ev.jacobian(Q), ev.mass_matrix(Q)
+    Jh, Mh = homogenize(J, L.L, ev.prismatic)[:, :3], homogenize_mass(M, L.L, ev.prismatic)
+    np.testing.assert_allclose(Mh[:, 3, 3], M[:, 3, 3] * L.L ** 2)  # the slide's kg → kg·m²
+    np.testing.assert_allclose(Mh[:, :3, 3], M[:, :3, 3] * L.L)
+    np.testing.assert_allclose(rep["km_h"], kinematic_manipulability(Jh), rtol=1e-12)
+    np.testing.assert_allclose(rep["dm_h"], dynamic_manipulability(Jh, Mh), rtol=1e-12)
+    np.testing.assert_allclose(rep["wi_h"], dynamic_isotropy(Mh), rtol=1e-12)
+    assert np.all(np.abs(rep["wi_h"] / rep["wi"] - 1) > 1e-3)  # the raw WI mixes kg and kg·m²
+    # all-revolute position rows: no L changes any CN, so J̄ uses the RMS lever arm (dimensionless KM)
+    a3 = IndexEvaluator(robots.angular3(), rows="position", indices=("km", "km_h", "cn_h")).evaluate(Q[:, :3])
+    assert a3.lengths["km_h"].how == "lever arm" and a3.lengths["cn_h"].how == "no effect"
+    np.testing.assert_allclose(a3["km_h"], a3["km"] / a3.lengths["km_h"].L ** 3, rtol=1e-12)

@@ -19,11 +19,15 @@ Cases:
   from the file's ``[design]`` table, or by default the thesis' seed and bounds for the task kind
   (:func:`default_design`): the 3-DOF angular arm for a position task, the FANUC for a pose task.
 
-Writes DIR/results.json (every robot: DH table, QEP per pose and total, the six indices per pose,
-the IK solutions, and for designed robots the fitness history and evaluation count), DIR/tables.md
-(thesis layout, best per pose in bold), DIR/*.png (fitness history, index bars, each robot rendered
-at every task pose) and DIR/mjcf/*.xml (every designed robot; each is reloaded with MuJoCo).
-All robots of a comparison are reported at their best IK branch per pose (the thesis' choice).
+Writes DIR/results.json (every robot: DH table, whether it reaches the task and its miss per
+waypoint, QEP per pose and total, the indices per pose — raw and homogenised — with the lengths L
+used, the IK solutions, and for designed robots the fitness history and evaluation count),
+DIR/tables.md (thesis layout, best per pose in bold), DIR/*.png (fitness history, index bars, each
+robot rendered at every task pose) and DIR/mjcf/*.xml (every designed robot; each is reloaded with
+MuJoCo). All robots of a comparison are reported at their best IK branch per pose (the thesis'
+choice), by the same six indices: the raw ones when units are homogeneous, else the homogenised
+ones (:func:`comparison_indices`). Indices at a waypoint a robot does not reach are never shown as
+numbers or ranked, and standard error warns of every waypoint no robot reaches.
 """
 from __future__ import annotations
 
@@ -38,14 +42,15 @@ import numpy as np
 
 import mujoco
 
-from ..kinematics.homogenization import thesis_condition_number
-from ..kinematics.indices import INDICES, THESIS_INDICES
+from ..kinematics.homogenization import characteristic_length, homogenizing_length, thesis_condition_number
+from ..kinematics.indices import HOMOGENIZED_INDICES, INDICES, THESIS_INDICES, mixes_units, verdict_indices
 from ..model import robots
 from ..model.mjcf import to_model
 from ..model.tasks import TUBE_WELD, WELD_LINE
 from ..util.jsonio import to_jsonable, write_json
 from ..util.progress import Progress
 from .evaluator import DesignProblem, Evaluation, evaluate_population
+from .fitness import default_weights
 from .loop import DesignResult, design
 from .space import DesignSpace
 from .task_file import DesignSpec, Task, load_task
@@ -53,6 +58,9 @@ from .task_file import DesignSpec, Task, load_task
 PI = np.pi
 #: Table headers in the thesis' order and symbols (Table 4.2.11: NC, MF, MC, MVS, DM, DI).
 SYMBOLS = {"cn": "NC", "fm": "MF", "km": "MC", "sv": "MVS", "dm": "DM", "wi": "DI"}
+SYMBOLS.update({n + "_h": SYMBOLS[n] + "_h" for n in THESIS_INDICES})
+#: Every record carries both sets; a comparison shows one (:func:`comparison_indices`).
+RECORD_INDICES = THESIS_INDICES + HOMOGENIZED_INDICES
 
 # Bounds follow the ranges of the thesis' designed robots [D Tables 4.3.12, 4.3.15, 4.3.18, 4.4.24]
 # (lengths 0–3 m and masses ~1–3 kg on the weld line; 10–600 mm and 0.5–7 kg on the tube), widened
@@ -83,15 +91,36 @@ def dh_table(robot) -> list[dict]:
     return rows
 
 
-def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, **extra) -> dict:
+def comparison_indices(rows: str, robots_: list) -> tuple[str, ...]:
+    """The six indices every robot of a comparison is judged by: raw where no robot's indices mix
+    units on these task rows, homogenised for all of them otherwise."""
+    return verdict_indices(rows, mixed=any(mixes_units(rows, [k == "P" for k in r.kinds]) for r in robots_))
+
+
+def task_rows_of(task) -> str:
+    """``"position"`` for a (P, 3) task, ``"pose"`` for a (P, 6) one."""
+    return "position" if np.shape(task)[1] == 3 else "pose"
+
+
+def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, rows: str, **extra) -> dict:
     e = ev.row(0) if len(ev) > 1 else ev
+    reached = e.success[0]
+    J, prism = e.jacobian[0], [k == "P" for k in robot.kinds]
     rec = {
         "name": name, "label": label, "kind": kind, "joints": robot.kinds,
         "base": np.asarray(robot.base[:3, 3]).tolist(), "dh": dh_table(robot),
+        # reached: the IK met the tolerances at every waypoint; the miss is what it did not meet
+        "reached": bool(reached.all()), "reached_per_pose": reached, "miss_m": e.position_error[0],
+        "miss_rad": e.orientation_error[0],
         "qep_total": float(e.qep[0]), "qep_per_pose": e.qep_pose[0], "position_error": e.position_error[0],
         "orientation_error": e.orientation_error[0], "ik_success": e.success[0],
         "ik_solutions_rad": e.q[0], "indices": {nm: e.values[0, :, c] for c, nm in enumerate(e.names)},
-        "indices_mean": {nm: float(e.aggregate[0, c]) for c, nm in enumerate(e.names)},
+        # over the waypoints reached (None when none is): an unreached pose's indices describe nothing
+        "indices_mean": {nm: (float(np.mean(e.values[0, reached, c])) if reached.any() else None)
+                         for c, nm in enumerate(e.names)},
+        "mixed_units": mixes_units(rows, prism),
+        "lengths": {"cn_h": characteristic_length(J, rows=rows, prismatic=prism).describe(),
+                    "J_bar": homogenizing_length(J, rows=rows, prismatic=prism).describe()},
         # the thesis' own CN formula, for side-by-side tables only (mjmanip.indices.thesis_condition_number)
         "cn_thesis": thesis_condition_number(e.jacobian[0]),
     }
@@ -100,9 +129,11 @@ def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, **extr
     return rec
 
 
-def report_problem(space, task, quick: bool) -> DesignProblem:
-    """The evaluation used for every table: best IK branch per pose among many starts."""
-    return DesignProblem(space, task, branch="best", n_starts=16 if quick else 32)
+def report_problem(space, task, quick: bool, verdict: tuple[str, ...]) -> DesignProblem:
+    """The evaluation used for every table: best IK branch per pose among many starts, ranked by
+    the comparison's indices ``verdict``; raw and homogenised indices both recorded."""
+    return DesignProblem(space, task, indices=RECORD_INDICES, branch_weights=default_weights(verdict),
+                         branch="best", n_starts=16 if quick else 32)
 
 
 def fmt(v: float) -> str:
@@ -111,43 +142,94 @@ def fmt(v: float) -> str:
     return f"{v:.4g}" if 1e-3 <= abs(v) < 1e4 or v == 0 else f"{v:.3e}"
 
 
-def thesis_table(records: list[dict], title: str) -> str:
-    """Robot × pose × indices, best robot per pose and index in bold ([D Table 4.2.11] layout)."""
-    P = len(records[0]["qep_per_pose"])
-    head = ["R", "Pos", "QEP (m²)"] + [f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})"
-                                       for n in THESIS_INDICES]
-    lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+def _header(n: str) -> str:
+    return f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})"
+
+
+def _best_per_pose(records: list[dict], names: tuple[str, ...], P: int) -> dict[str, np.ndarray]:
+    """Per index, the record that is best at each pose among those that reach it (-1: none does)."""
     best = {}
-    for n in THESIS_INDICES:
+    for n in names:
         vals = np.array([[r["indices"][n][p] for p in range(P)] for r in records], float)
-        best[n] = np.nanargmin(vals, axis=0) if INDICES[n].better == "lower" else np.nanargmax(vals, axis=0)
+        ok = np.array([r["reached_per_pose"] for r in records], bool) & ~np.isnan(vals)
+        worst = np.inf if INDICES[n].better == "lower" else -np.inf
+        vals = np.where(ok, vals, worst)
+        pick = np.argmin(vals, axis=0) if INDICES[n].better == "lower" else np.argmax(vals, axis=0)
+        best[n] = np.where(ok.any(axis=0), pick, -1)
+    return best
+
+
+def index_note(records: list[dict], names: tuple[str, ...]) -> str:
+    """The line under a table saying which indices it shows, and the lengths L of each robot."""
+    if names == THESIS_INDICES:
+        return ("Raw indices: on these task rows no robot's Jacobian or inertia mixes units, so a change of "
+                "unit of length scales every robot's KM, FM, SV and DM alike and leaves the ranking.")
+    ls = "; ".join(f"{r['label']}: J̄ at {r['lengths']['J_bar']}, NC_h at {r['lengths']['cn_h']}" for r in records)
+    return ("Homogenised indices (units mix on these rows for at least one robot): J̄ = J with translational "
+            "rows ÷ L and prismatic columns × L, M̄ = S M S; NC_h at the L minimising its mean over the task, "
+            "the others at the Frobenius characteristic length (or the RMS lever arm where no L changes a CN). "
+            f"Dimensionless, but DM_h ∝ (kg·m²)^−m. {ls}.")
+
+
+def thesis_table(records: list[dict], title: str, names: tuple[str, ...]) -> str:
+    """Robot × pose × indices, best robot per pose and index in bold ([D Table 4.2.11] layout).
+    A waypoint a robot does not reach shows its miss instead of indices, and is never ranked."""
+    P = len(records[0]["qep_per_pose"])
+    head = ["R", "Pos", "QEP (m²)"] + [_header(n) for n in names]
+    lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    best = _best_per_pose(records, names, P)
     for i, r in enumerate(records):
         for p in range(P):
             cells = [r["label"] if p == 0 else "", str(p + 1), fmt(r["qep_per_pose"][p])]
-            for n in THESIS_INDICES:
-                s = fmt(r["indices"][n][p])
-                cells.append(f"**{s}**" if best[n][p] == i and len(records) > 1 else s)
+            if not r["reached_per_pose"][p]:
+                miss = f"not reached: misses by {fmt(r['miss_m'][p])} m"
+                if r["miss_rad"][p] > 0:
+                    miss += f", {fmt(r['miss_rad'][p])} rad"
+                cells += [miss] + ["—"] * (len(names) - 1)
+            else:
+                for n in names:
+                    s = fmt(r["indices"][n][p])
+                    cells.append(f"**{s}**" if best[n][p] == i and len(records) > 1 else s)
             lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", index_note(records, names)]
     if len(records) > 1:
-        lines += ["", wins_table(records, best, P)]
+        lines += ["", wins_table(records, best, P, names)]
     return "\n".join(lines)
 
 
-def wins_table(records, best, P) -> str:
-    head = ["robot"] + [SYMBOLS[n] for n in THESIS_INDICES] + ["total (of %d)" % (P * len(THESIS_INDICES))]
-    lines = ["Poses won per index:", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+def wins_table(records, best, P, names) -> str:
+    head = ["robot"] + [SYMBOLS[n] for n in names] + ["total (of %d)" % (P * len(names))]
+    lines = ["Poses won per index (among the robots that reach the pose):", "", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
     for i, r in enumerate(records):
-        w = [int(np.sum(best[n] == i)) for n in THESIS_INDICES]
+        w = [int(np.sum(best[n] == i)) for n in names]
         lines.append("| " + " | ".join([r["label"]] + [str(v) for v in w] + [str(sum(w))]) + " |")
     return "\n".join(lines)
 
 
-def pairwise(designed: dict, seed: dict) -> dict:
-    """Per index: poses where the designed robot is strictly better than its seed."""
+def pairwise(designed: dict, seed: dict, names: tuple[str, ...]) -> dict:
+    """Per index: poses both reach where the designed robot is strictly better than its seed."""
+    both = np.asarray(designed["reached_per_pose"], bool) & np.asarray(seed["reached_per_pose"], bool)
     out = {}
-    for n in THESIS_INDICES:
+    for n in names:
         a, b = np.array(designed["indices"][n], float), np.array(seed["indices"][n], float)
-        out[n] = int(np.sum(a < b) if INDICES[n].better == "lower" else np.sum(a > b))
+        out[n] = int(np.sum(both & (a < b)) if INDICES[n].better == "lower" else np.sum(both & (a > b)))
+    return out
+
+
+def unreached_warnings(records: list[dict], task) -> list[str]:
+    """One line per robot that misses waypoints, and per waypoint that no robot reaches."""
+    out = []
+    for r in records:
+        if not r["reached"]:
+            miss = ", ".join(f"{p + 1} by {fmt(m)} m" for p, (ok, m) in enumerate(zip(r["reached_per_pose"], r["miss_m"]))
+                             if not ok)
+            out.append(f"warning: {r['label']} does not reach waypoint(s) {miss}")
+    for p in range(len(task)):
+        if not any(r["reached_per_pose"][p] for r in records):
+            m = min(float(r["miss_m"][p]) for r in records)
+            out.append(f"warning: no robot reaches waypoint {p + 1} {np.round(np.asarray(task[p]), 4).tolist()} "
+                       f"(closest miss {fmt(m)} m)")
     return out
 
 
@@ -220,19 +302,20 @@ def plot_history(runs: list[dict], path: Path) -> Path:
     return path
 
 
-def plot_indices(records: list[dict], path: Path) -> Path:
+def plot_indices(records: list[dict], path: Path, names: tuple[str, ...] = THESIS_INDICES) -> Path:
+    """Bars of each index's mean over the waypoints each robot reaches (none: no bar)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(THESIS_INDICES), figsize=(2.3 * len(THESIS_INDICES), 3.0), dpi=80)
+    fig, axes = plt.subplots(1, len(names), figsize=(2.3 * len(names), 3.0), dpi=80)
     x = np.arange(len(records))
-    for ax, n in zip(axes, THESIS_INDICES):
-        v = np.array([r["indices_mean"][n] for r in records], float)
+    for ax, n in zip(axes, names):
+        v = np.array([np.nan if r["indices_mean"][n] is None else r["indices_mean"][n] for r in records], float)
         v = np.where(np.isfinite(v) & (v > 0), v, np.nan)
         ax.bar(x, v, color=[f"C{i}" for i in range(len(records))])
         ax.set_yscale("log")
-        ax.set_title(f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})", fontsize=9)
+        ax.set_title(_header(n), fontsize=9)
         ax.set_xticks(x)
         ax.set_xticklabels([str(i + 1) for i in x], fontsize=7)
     fig.suptitle("  ".join(f"{i + 1}: {r['label']}" for i, r in enumerate(records)), fontsize=7)
@@ -245,14 +328,16 @@ def plot_indices(records: list[dict], path: Path) -> Path:
 # --------------------------------------------------------------------------------------------
 # cases
 # --------------------------------------------------------------------------------------------
-def case_predefined(args) -> tuple[list[dict], list[dict], list[str]]:
+def case_predefined(args) -> tuple[list[dict], list[dict], list[str], tuple[str, ...]]:
+    chain = {name: robots.get(name) for name in ("angular3", "scara", "angular6")}
+    verdict = comparison_indices("position", list(chain.values()))
     records = []
-    for name in ("angular3", "scara", "angular6"):
-        r = robots.get(name)
+    for name, r in chain.items():
         space = DesignSpace(r, {}, inertia="scaled", name=name)  # the robot as built, nothing free
-        ev = evaluate_population(report_problem(space, WELD_LINE, args.quick), np.zeros((1, 0)))
-        records.append(robot_record(name, LABEL[name], "predefined", r, ev))
-    return records, [], [thesis_table(records, "Predefined robots on the weld line (layout of [D] Table 4.2.11)")]
+        ev = evaluate_population(report_problem(space, WELD_LINE, args.quick, verdict), np.zeros((1, 0)))
+        records.append(robot_record(name, LABEL[name], "predefined", r, ev, "position"))
+    title = "Predefined robots on the weld line (layout of [D] Table 4.2.11)"
+    return records, [], [thesis_table(records, title, verdict)], verdict
 
 
 def default_design(task: Task) -> DesignSpec:
@@ -290,7 +375,7 @@ def _budget(args) -> tuple[int, int]:
     return (40, 25) if args.quick else (100, 100)
 
 
-def _design_one(args, name, robot, task, free, executor, fitness, *, pin=None,
+def _design_one(args, name, robot, task, free, executor, fitness, verdict, *, pin=None,
                 label: str | None = None) -> tuple[dict, dict, DesignResult]:
     label = label or LABEL.get(name, name)
     pop, gens = _budget(args)
@@ -299,10 +384,11 @@ def _design_one(args, name, robot, task, free, executor, fitness, *, pin=None,
                      name=f"{name}_evonorm_{fitness[:4]}", progress=not getattr(args, "no_progress", False),
                      label=f"  {label} ({fitness})")
     space = res.problem.space
-    ev = evaluate_population(report_problem(space, task, args.quick), res.x[None])
+    rows = task_rows_of(task)
+    ev = evaluate_population(report_problem(space, task, args.quick, verdict), res.x[None])
     front = res.pareto()
-    rec = robot_record(space.name, f"{label}, EvoNorm ({fitness})", "designed", res.robot, ev,
-                       seed_robot=name, fitness=fitness, nfev=res.nfev, generations=res.nit, pop_size=pop,
+    rec = robot_record(space.name, f"{label}, EvoNorm ({fitness})", "designed", res.robot, ev, rows,
+                       design_indices=list(res.problem.indices), seed_robot=name, fitness=fitness, nfev=res.nfev, generations=res.nit, pop_size=pop,
                        evonorm_seed=args.seed, seconds=res.seconds, stop_reason=res.stop_reason,
                        fun=res.fun, seed_clipped=res.seed_clipped,
                        history={"best_f": res.history.best_f, "mean_f": res.history.mean_f,
@@ -311,12 +397,13 @@ def _design_one(args, name, robot, task, free, executor, fitness, *, pin=None,
                        inertia_model=space.inertia, pareto_size=int(front.size),
                        feasible_evaluated=int(np.sum(res.archive_qep <= 1e-10)),
                        final_best_values=(dict(res.fitness.best) if fitness == "discriminant" else None))
-    seed_ev = evaluate_population(report_problem(space, task, args.quick), space.encode(robot, clip=True)[None])
+    seed_ev = evaluate_population(report_problem(space, task, args.quick, verdict),
+                                  space.encode(robot, clip=True)[None])
     seed_rec = robot_record(f"{name}_seed", f"{label} (seed, {space.inertia} inertia)", "seed",
-                            space.decode(space.encode(robot, clip=True), name=f"{name}_seed"), seed_ev)
-    cells = len(task) * len(THESIS_INDICES)
+                            space.decode(space.encode(robot, clip=True), name=f"{name}_seed"), seed_ev, rows)
+    cells = len(task) * len(verdict)
     _say(args, f"  {rec['label']}: {res.nfev} evaluations in {res.seconds:.1f} s, QEP {rec['qep_total']:.3g} m², "
-               f"beats the seed on {sum(pairwise(rec, seed_rec).values())}/{cells} (pose, index) cells")
+               f"beats the seed on {sum(pairwise(rec, seed_rec, verdict).values())}/{cells} (pose, index) cells")
     return rec, seed_rec, res
 
 
@@ -325,8 +412,9 @@ def _say(args, text: str) -> None:
     print(text, file=sys.stderr if getattr(args, "json", False) else sys.stdout, flush=True)
 
 
-def _design_case(args, specs, task, title, combined: bool = False) -> tuple[list[dict], list[dict], list[str]]:
+def _design_case(args, specs, task, title, combined: bool = False, extra_robots=()):
     fits = ["discriminant", "weighted"] if args.fitness == "both" else [args.fitness]
+    verdict = comparison_indices(task_rows_of(task), [row[1] for row in specs] + list(extra_robots))
     workers = args.workers
     executor = ProcessPoolExecutor(workers) if workers > 1 else None
     designed, seeds, tables = {f: [] for f in fits}, [], []
@@ -336,23 +424,23 @@ def _design_case(args, specs, task, title, combined: bool = False) -> tuple[list
             extra = spec_row[3] if len(spec_row) > 3 else {}
             seed_rec = None
             for fit in fits:
-                rec, seed_rec, _ = _design_one(args, name, robot, task, free, executor, fit, **extra)
-                rec["pairwise_wins_vs_seed"] = pairwise(rec, seed_rec)
+                rec, seed_rec, _ = _design_one(args, name, robot, task, free, executor, fit, verdict, **extra)
+                rec["pairwise_wins_vs_seed"] = pairwise(rec, seed_rec, verdict)
                 designed[fit].append(rec)
             seeds.append(seed_rec)
     finally:
         if executor is not None:
             executor.shutdown()
     if combined:  # predefined and designed side by side ([D] Table 4.4.29)
-        tables.append(thesis_table(seeds + [r for fit in fits for r in designed[fit]], title))
+        tables.append(thesis_table(seeds + [r for fit in fits for r in designed[fit]], title, verdict))
     else:  # the designed robots side by side ([D] Table 4.3.21)
         for fit in fits:
-            tables.append(thesis_table(designed[fit], f"{title}: EvoNorm-designed robots, {fit} fitness"))
+            tables.append(thesis_table(designed[fit], f"{title}: EvoNorm-designed robots, {fit} fitness", verdict))
     for fit in fits:
         for rec, seed in zip(designed[fit], seeds):
-            tables.append(thesis_table([seed, rec], f"{rec['label']} against its seed"))
+            tables.append(thesis_table([seed, rec], f"{rec['label']} against its seed", verdict))
     runs = [r for fit in fits for r in designed[fit]]
-    return seeds + runs, runs, tables
+    return seeds + runs, runs, tables, verdict
 
 
 def case_evonorm_weld(args):
@@ -362,14 +450,15 @@ def case_evonorm_weld(args):
 
 def case_tube(args):
     specs = [("fanuc_arc_mate_100", robots.fanuc_arc_mate_100(), TUBE_FREE)]
-    records, runs, tables = _design_case(args, specs, TUBE_WELD, "Tube weld (layout of [D] Table 4.4.29)",
-                                         combined=True)
-    # the FANUC as mjmanip.robots builds it (thesis point-mass convention), for reference
     r = robots.fanuc_arc_mate_100()
+    records, runs, tables, verdict = _design_case(args, specs, TUBE_WELD, "Tube weld (layout of [D] Table 4.4.29)",
+                                                  combined=True, extra_robots=[r])
+    # the FANUC as mjmanip.robots builds it (thesis point-mass convention), for reference
     space = DesignSpace(r, {}, inertia="scaled")
-    ev = evaluate_population(report_problem(space, TUBE_WELD, args.quick), np.zeros((1, 0)))
-    records.insert(0, robot_record("fanuc_arc_mate_100", "FANUC Arc Mate 100 (thesis point masses)", "predefined", r, ev))
-    return records, runs, tables
+    ev = evaluate_population(report_problem(space, TUBE_WELD, args.quick, verdict), np.zeros((1, 0)))
+    records.insert(0, robot_record("fanuc_arc_mate_100", "FANUC Arc Mate 100 (thesis point masses)", "predefined",
+                                   r, ev, "pose"))
+    return records, runs, tables, verdict
 
 
 def case_task(args):
@@ -398,7 +487,9 @@ def run(args) -> dict:
         label, case = f"case {args.case}", CASES[args.case]
         task = WELD_LINE if args.case != "tube-weld" else TUBE_WELD
     _say(args, f"{label}{' (quick)' if args.quick else ''}, seed {args.seed}")
-    records, runs, tables = case(args)
+    records, runs, tables, verdict = case(args)
+    for line in unreached_warnings(records, task):
+        print(line, file=sys.stderr, flush=True)
 
     mjcf_dir = out / "mjcf"
     for rec, robot in _robots_of(records, args):
@@ -410,15 +501,17 @@ def run(args) -> dict:
     figures = []
     if runs:
         figures.append(plot_history(runs, out / "fitness_history.png"))
-    figures.append(plot_indices(records, out / "indices.png"))
+    figures.append(plot_indices(records, out / "indices.png", verdict))
     if not args.no_render:
         for rec, robot in _robots_of(records, args):
             figures.append(render_robot(robot, np.array(rec["ik_solutions_rad"]), task, out / f"render_{rec['name']}.png"))
     elapsed = time.perf_counter() - t0
     doc = {"case": args.case, "task_name": None if args.task is None else args.task_obj.name,
            "quick": args.quick, "seed": args.seed, "fitness": args.fitness,
-           "workers": args.workers, "seconds": elapsed, "task": task, "indices": list(THESIS_INDICES),
-           "index_definitions": {n: INDICES[n].description for n in THESIS_INDICES},
+           "workers": args.workers, "seconds": elapsed, "task": task, "indices": list(verdict),
+           "indices_note": index_note(records, verdict),
+           "index_definitions": {n: INDICES[n].description for n in RECORD_INDICES},
+           "reached": all(r["reached"] for r in records),
            "ik": "DLS, best branch per pose (index score) among the starts; QEP = sum of squared errors",
            "robots": records, "figures": [str(Path(f).relative_to(out)) for f in figures]}
     doc["robots"] = [{k: v for k, v in r.items() if not k.startswith("_")} for r in records]

@@ -17,6 +17,9 @@ Decisions (see ``docs/design.md``):
   mejores índices de desempeño"); the case-study tables use ``"best"``.
 * QEP = Σ_poses ‖p* − p‖² (+ (w_o·φ)² for pose tasks, φ the rotation angle of R* Rᵀ, w_o = 1 m/rad).
 * Index aggregate over the poses (the AV/BV of the thesis): the arithmetic mean by default.
+* Units: by default the thesis' six indices, on the homogenised J̄ and M̄ (``cn_h`` … ``wi_h``,
+  L fitted per design over the task) wherever the task rows or the template's joints mix units
+  (:func:`mjmanip.kinematics.indices.verdict_indices`), so no fitness depends on the unit of length.
 """
 from __future__ import annotations
 
@@ -33,11 +36,11 @@ import numpy as np
 from ..kinematics.dls import dls_solve, ik_target
 from ..kinematics.ik import IKSolver
 from ..kinematics.index_evaluator import IndexEvaluator
-from ..kinematics.indices import INDICES, THESIS_INDICES
+from ..kinematics.indices import INDICES, verdict_indices
 from ..model.dh import DHRobot
 from ..util.checks import choice, number
 from .editor import ModelEditor, ModelState, SlotModel
-from .fitness import DEFAULT_WEIGHTS, _log_score
+from .fitness import _log_score, default_weights
 from .space import DesignSpace
 
 __all__ = ["SLOTS", "DesignProblem", "Evaluation", "DesignEvaluator", "evaluate_population", "evaluate_robot"]
@@ -56,7 +59,9 @@ class DesignProblem:
     space : the :class:`DesignSpace`.
     task : (P, 3) positions (orientation free) or (P, 6) poses (x, y, z, μ, β, γ), m and rad
         (:mod:`mjmanip.tasks`). Position tasks use the 3 position rows of J, pose tasks all 6.
-    indices : index names from :data:`mjmanip.indices.INDICES` (default the thesis' six).
+    indices : index names from :data:`mjmanip.kinematics.indices.INDICES`; default the thesis'
+        six, homogenised where the task rows or the template's joints mix units
+        (:func:`~mjmanip.kinematics.indices.verdict_indices`).
     ik : ``"dls"`` (default; damped least squares, vectorised) or ``"evonorm"`` (the thesis' IK,
         :meth:`mjmanip.ik.IKSolver.solve_evonorm` on the edited model, ``evonorm_ik`` keywords).
     branch : ``"first"`` or ``"best"`` (see the module docstring).
@@ -68,13 +73,13 @@ class DesignProblem:
     aggregate : ``"mean"`` or ``"worst"`` of each index over the poses (the thesis' AV).
     qep_orientation_weight : w_o, m/rad, of the orientation term of the QEP.
     branch_weights : weights of the index score that ranks branches (default
-        :data:`DEFAULT_WEIGHTS`).
+        :data:`~mjmanip.design.fitness.DEFAULT_WEIGHTS` on ``indices``).
     evonorm_ik : keywords of :meth:`~mjmanip.ik.IKSolver.solve_evonorm` for ``ik="evonorm"``.
     """
 
     space: DesignSpace
     task: np.ndarray
-    indices: tuple[str, ...] = THESIS_INDICES
+    indices: tuple[str, ...] | None = None
     ik: str = "dls"
     branch: str = "first"
     n_starts: int = 8
@@ -100,7 +105,9 @@ class DesignProblem:
                              f"P >= 1, got shape {task.shape}")
         task.setflags(write=False)
         object.__setattr__(self, "task", task)
-        names = tuple(self.indices)
+        prismatic = [k == "P" for k in self.space.kinds]
+        names = (verdict_indices("position" if task.shape[1] == 3 else "pose", prismatic)
+                 if self.indices is None else tuple(self.indices))
         bad = [nm for nm in names if nm not in INDICES]
         if not names or bad or len(set(names)) != len(names):
             raise ValueError(f"indices must be distinct names from INDICES ({', '.join(INDICES)}), got {list(names)}")
@@ -113,7 +120,7 @@ class DesignProblem:
         number(self.ik_seed, "ik_seed", integer=True, minimum=0)
         for nm in ("tol_position", "tol_orientation", "qep_orientation_weight"):
             number(getattr(self, nm), nm, positive=True)
-        w = dict(DEFAULT_WEIGHTS if self.branch_weights is None else self.branch_weights)
+        w = default_weights(names) if self.branch_weights is None else dict(self.branch_weights)
         for k, v in w.items():
             if k not in INDICES or not (isinstance(v, numbers.Real) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"branch_weights must map index names to finite weights >= 0, got {k!r}: {v!r}")

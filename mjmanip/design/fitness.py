@@ -8,17 +8,24 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from ..kinematics.indices import INDICES, THESIS_INDICES
+from ..kinematics.indices import INDICES
 from ..util.checks import number
 
 if TYPE_CHECKING:  # pragma: no cover
     from .evaluator import Evaluation
 
-__all__ = ["DEFAULT_WEIGHTS", "DiscriminantFitness", "WeightedSumFitness", "pareto_front"]
+__all__ = ["DEFAULT_WEIGHTS", "default_weights", "DiscriminantFitness", "WeightedSumFitness", "pareto_front"]
 
-#: Default weights of the weighted-sum fitness and of the ``branch="best"`` score. FM ≡ 1/KM, so
-#: ranking both "higher is better" (as the thesis does) cancels exactly in log space: FM gets 0.
-DEFAULT_WEIGHTS = {"cn": 1.0, "fm": 0.0, "km": 1.0, "sv": 1.0, "dm": 1.0, "wi": 1.0}
+#: Default weights of the weighted-sum fitness and of the ``branch="best"`` score, for the raw
+#: indices and their homogenised twins. FM ≡ 1/KM, so ranking both "higher is better" (as the
+#: thesis does) cancels exactly in log space: FM gets 0.
+DEFAULT_WEIGHTS = {"cn": 1.0, "fm": 0.0, "km": 1.0, "sv": 1.0, "dm": 1.0, "wi": 1.0,
+                   "cn_h": 1.0, "fm_h": 0.0, "km_h": 1.0, "sv_h": 1.0, "dm_h": 1.0, "wi_h": 1.0}
+
+
+def default_weights(names: Sequence[str]) -> dict[str, float]:
+    """:data:`DEFAULT_WEIGHTS` for the indices ``names`` (0 for an index it does not list)."""
+    return {nm: DEFAULT_WEIGHTS.get(nm, 0.0) for nm in names}
 _LOG_CLAMP = 1e-300
 
 
@@ -40,7 +47,7 @@ def _log_score(values: np.ndarray, names: Sequence[str], weights: Mapping[str, f
 
 
 class DiscriminantFitness:
-    """The thesis' fitness with the discriminant method [D 3.3.1–3.3.2] (SPEC §3)::
+    """The thesis' fitness with the discriminant method [D 3.3.1–3.3.2] (docs/design.md)::
 
         MetDisc(err, BV, AV) = err if AV is not better than BV, else 0
         fe = QEP + Σ_k MetDisc(err, BV_k, AV_k),   err = QEP / 6 (the thesis) or a constant
@@ -52,7 +59,8 @@ class DiscriminantFitness:
 
     Parameters
     ----------
-    indices : names (default the thesis' six: CN, FM, KM, SV, Wd, WI).
+    indices : names, or None (default) for every index of the evaluation — the problem's, normally
+        the thesis' six (CN, FM, KM, SV, Wd, WI), homogenised where units mix.
     penalty : ``"qep"`` — err = QEP / len(indices), as printed; or a constant err >= 0. With the
         thesis' form the penalty vanishes with the QEP: once designs reach the task, the indices
         only scale a near-zero number (see ``docs/design.md``).
@@ -60,9 +68,9 @@ class DiscriminantFitness:
 
     name = "discriminant"
 
-    def __init__(self, indices: Sequence[str] = THESIS_INDICES, *, penalty: str | float = "qep") -> None:
-        names = tuple(indices)
-        if not names or any(nm not in INDICES for nm in names):
+    def __init__(self, indices: Sequence[str] | None = None, *, penalty: str | float = "qep") -> None:
+        names = None if indices is None else tuple(indices)
+        if names is not None and (not names or any(nm not in INDICES for nm in names)):
             raise ValueError(f"indices must be names from INDICES ({', '.join(INDICES)}), got {list(names)}")
         if not (penalty == "qep" or (isinstance(penalty, numbers.Real) and not isinstance(penalty, bool)
                                      and math.isfinite(penalty) and penalty >= 0)):
@@ -75,13 +83,18 @@ class DiscriminantFitness:
         self.best = {}
 
     def __call__(self, ev: "Evaluation") -> np.ndarray:
-        cols = [ev.names.index(nm) for nm in self.indices]
+        names = ev.names if self.indices is None else self.indices
+        missing = [nm for nm in names if nm not in ev.names]
+        if missing:
+            raise ValueError(f"indices name indices the evaluation does not have: {missing} "
+                             f"(it has {', '.join(ev.names)})")
+        cols = [ev.names.index(nm) for nm in names]
         out = np.empty(len(ev))
         for i in range(len(ev)):  # in order: BV_k changes as individuals improve it
             qep = float(ev.qep[i])
-            err = qep / len(self.indices) if self.penalty == "qep" else float(self.penalty)
+            err = qep / len(names) if self.penalty == "qep" else float(self.penalty)
             f = qep
-            for nm, c in zip(self.indices, cols):
+            for nm, c in zip(names, cols):
                 av = float(ev.aggregate[i, c])
                 bv = self.best.get(nm)
                 if math.isnan(av):  # an undefined index never improves anything
@@ -109,7 +122,8 @@ class WeightedSumFitness:
 
     Parameters
     ----------
-    weights : ``{index: weight >= 0}``, default :data:`DEFAULT_WEIGHTS` (FM gets 0: FM ≡ 1/KM).
+    weights : ``{index: weight >= 0}``, or None (default) for :data:`DEFAULT_WEIGHTS` on the
+        evaluation's indices (FM gets 0: FM ≡ 1/KM).
     reference : ``{index: value}`` (default 1 for every index).
     qep_scale : m², default 1e-6.
     cap : bound of each |s_k| (natural log units), or None for no bound.
@@ -119,7 +133,7 @@ class WeightedSumFitness:
 
     def __init__(self, weights: Mapping[str, float] | None = None, *, reference: Mapping[str, float] | None = None,
                  qep_scale: float = 1e-6, cap: float | None = math.log(10.0)) -> None:
-        w = dict(DEFAULT_WEIGHTS if weights is None else weights)
+        w = {} if weights is None else dict(weights)
         for k, v in w.items():
             if k not in INDICES or isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"weights must map names from INDICES to finite weights >= 0, got {k!r}: {v!r}")
@@ -127,7 +141,8 @@ class WeightedSumFitness:
         for k, v in ref.items():
             if k not in INDICES or not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
                 raise ValueError(f"reference must map index names to finite values > 0, got {k!r}: {v!r}")
-        self.weights, self.reference = w, ref
+        self.weights = None if weights is None else w
+        self.reference = ref
         self.qep_scale = number(qep_scale, "qep_scale", positive=True)
         self.cap = number(cap, "cap", positive=True, allow=(None,))
 
@@ -138,11 +153,13 @@ class WeightedSumFitness:
         return cls(reference=ref, **kwargs)
 
     def __call__(self, ev: "Evaluation") -> np.ndarray:
-        missing = [nm for nm, w in self.weights.items() if w and nm not in ev.names]
+        weights = default_weights(ev.names) if self.weights is None else self.weights
+        missing = [nm for nm, w in weights.items() if w and nm not in ev.names]
         if missing:
-            raise ValueError(f"weights name indices the evaluation does not have: {missing}")
+            raise ValueError(f"weights name indices the evaluation does not have: {missing} "
+                             f"(it has {', '.join(ev.names)})")
         ref = np.array([self.reference.get(nm, 1.0) for nm in ev.names])
-        return ev.qep / self.qep_scale + _log_score(ev.aggregate, ev.names, self.weights, ref, self.cap)
+        return ev.qep / self.qep_scale + _log_score(ev.aggregate, ev.names, weights, ref, self.cap)
 
 
 def pareto_front(F) -> np.ndarray:

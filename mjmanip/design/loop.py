@@ -55,11 +55,13 @@ class DesignResult:
     archive_f: np.ndarray
     seed_clipped: dict
 
-    def pareto(self, indices: Sequence[str] = ("cn", "km", "sv", "dm", "wi"), *, qep_max: float = 1e-10) -> np.ndarray:
+    def pareto(self, indices: Sequence[str] | None = None, *, qep_max: float = 1e-10) -> np.ndarray:
         """Archive rows that reach the task (QEP <= qep_max) and are non-dominated on ``indices``
-        (each turned into a minimisation). FM is left out by default: FM ≡ 1/KM, so with both every
-        design with a different KM would be non-dominated."""
+        (each turned into a minimisation); default: the problem's indices but FM. FM is left out
+        because FM ≡ 1/KM, so with both every design with a different KM would be non-dominated."""
         names = self.problem.indices
+        if indices is None:
+            indices = tuple(nm for nm in names if nm not in ("fm", "fm_h"))
         bad = [nm for nm in indices if nm not in names]
         if bad or not indices:
             raise ValueError(f"indices must be evaluated indices ({', '.join(names)}), got {list(indices)}")

@@ -2,17 +2,19 @@
 condition-number formula (for side-by-side tables only)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from ..util.checks import matrices
 from .indices import SINGULAR_RTOL, _cn2, _cnf, _task_sv, task_rows
 
-__all__ = ["CharacteristicLength", "characteristic_length", "thesis_condition_number"]
+__all__ = ["CharacteristicLength", "characteristic_length", "lever_arm", "homogenizing_length",
+           "thesis_condition_number"]
 
 _GRID = 25  # points of the coarse log-grid of characteristic_length (6 decades, 4 per decade)
 
@@ -32,6 +34,9 @@ class CharacteristicLength:
         an all-revolute or all-prismatic chain, or rotational rows only): scaling by L cannot
         change the condition number, and L = 1 is reported.
     n_singular : poses singular at every L (they are excluded from the aggregate).
+    how : how L was chosen: ``"fitted"`` (minimises ``index`` over the task), ``"no effect"``
+        (L = 1 because it cannot change ``index``), ``"lever arm"`` (the RMS lever arm, see
+        :func:`homogenizing_length`) or ``"fixed"`` (given by the caller).
     """
 
     L: float
@@ -41,6 +46,11 @@ class CharacteristicLength:
     bounds: tuple[float, float]
     effective: bool
     n_singular: int
+    how: str = "fitted"
+
+    def describe(self) -> str:
+        """E.g. ``"L = 0.412 m (fitted)"``."""
+        return f"L = {self.L:.4g} m ({self.how})"
 
 
 def _homogenization_matters(rows: tuple[int, ...], prismatic: np.ndarray) -> bool:
@@ -76,10 +86,16 @@ def characteristic_length(
 
     Notes
     -----
-    The objective is evaluated on a 25-point logarithmic grid, then refined with a bounded
-    Brent search (``scipy.optimize.minimize_scalar``) in log L around the best grid point, so a
-    non-unimodal objective does not trap the search at a bound. Poses singular for the raw J
-    are singular for every L (the scaling is invertible) and are left out of the aggregate.
+    The objective is evaluated on a 25-point logarithmic grid; around the best grid point L is
+    then the root of the objective's slope in log L (``scipy.optimize.brentq``), from the exact
+    derivative of each singular value, d ln σ_i / d ln L = ‖P_p v_i‖² − ‖P_t u_i‖² (u_i, v_i the
+    singular vectors of J̄, P_t the translational rows, P_p the prismatic columns). That fixes L
+    to round-off — a search on the values alone (the fallback, ``minimize_scalar``, where the
+    slope has no sign change in the bracket) only finds it to √ε ≈ 1e-8, which KM, SV and Wd of
+    J̄ inherit at first order, and which would let them change with the unit of length. Starting
+    from the grid keeps a non-unimodal objective from trapping the search at a bound. Poses
+    singular for the raw J are singular for every L (the scaling is invertible) and are left out
+    of the aggregate.
     """
     J = matrices(J, "J")
     if J.ndim == 2:
@@ -108,29 +124,86 @@ def characteristic_length(
     regular = np.isfinite(raw)
     n_singular = int(np.count_nonzero(~regular))
     if bounds is None:
-        rev = ~p
-        arm = float(np.mean(np.linalg.norm(J[:, :3, rev], axis=(1, 2)))) / math.sqrt(rev.sum()) if rev.any() else 0.0
-        scale = arm if arm > 0 else 1.0
+        scale = lever_arm(J, p)
         bounds = (scale * 1e-3, scale * 1e3)
     lo, hi = (float(b) for b in bounds)
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
         raise ValueError(f"bounds must be finite lengths 0 < lower < upper, got {bounds!r}")
     if not _homogenization_matters(idx, p) or not regular.any():
         value = float(agg(raw[regular])) if regular.any() else math.inf
-        return CharacteristicLength(1.0, value, index, aggregate, (lo, hi), False, n_singular)
+        return CharacteristicLength(1.0, value, index, aggregate, (lo, hi), False, n_singular, "no effect")
     Jr = J[regular]
 
     def objective(logL: np.ndarray) -> np.ndarray:
         return agg(per_pose(Jr, np.exp(np.atleast_1d(logL))), axis=1)
 
+    trans = np.array([r < 3 for r in idx])
+
+    def slope(x: float) -> float:
+        """d(aggregate)/d(log L) from the singular vectors (see Notes)."""
+        L = math.exp(x)
+        Jh = Jr.copy()
+        Jh[:, :3, :] /= L
+        Jh[:, :, p] *= L
+        U, s, Vt = np.linalg.svd(Jh[:, idx, :], full_matrices=False)
+        g = np.sum(Vt[:, :, p] ** 2, axis=2) - np.sum(U[:, trans, :] ** 2, axis=1)  # d ln σ_i / d ln L
+        if index == "cn":
+            val = s[:, 0] / s[:, -1]
+            d = val * (g[:, 0] - g[:, -1])
+        else:
+            A, B = np.sum(s * s, axis=1), np.sum(s ** -2.0, axis=1)
+            val = np.sqrt(A * B) / len(idx)
+            d = val * (np.sum(s * s * g, axis=1) / A - np.sum(s ** -2.0 * g, axis=1) / B)
+        return float(np.mean(d)) if aggregate == "mean" else float(d[int(np.argmax(val))])
+
     grid = np.linspace(math.log(lo), math.log(hi), _GRID)
     vals = objective(grid)
     i = int(np.argmin(vals))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    res = minimize_scalar(lambda x: float(objective(np.array([x]))[0]), bounds=(a, b), method="bounded",
-                          options={"xatol": 1e-9})
-    best_logL, best = (float(res.x), float(res.fun)) if res.fun <= vals[i] else (float(grid[i]), float(vals[i]))
+    ga, gb = slope(a), slope(b)
+    if ga < 0 < gb:  # the stationary point, to round-off (an argmin found from values is only √ε-exact)
+        x = brentq(slope, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+        fx = float(objective(np.array([x]))[0])
+    else:  # the minimum is at a bound of the bracket or a kink: minimise the values
+        res = minimize_scalar(lambda x: float(objective(np.array([x]))[0]), bounds=(a, b), method="bounded",
+                              options={"xatol": 1e-9})
+        x, fx = float(res.x), float(res.fun)
+    best_logL, best = (x, fx) if fx <= vals[i] else (float(grid[i]), float(vals[i]))
     return CharacteristicLength(math.exp(best_logL), best, index, aggregate, (lo, hi), True, n_singular)
+
+
+def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
+    """RMS lever arm of the revolute joints over the poses, m: mean over the poses of
+    ‖J_v,R‖_F / √n_R (J_v,R the translational rows of the revolute columns). A length of the
+    robot that scales with it; 1.0 when there is no revolute joint (or every lever arm is 0)."""
+    J = matrices(J, "J")
+    if J.ndim == 2:
+        J = J[None]
+    p = np.zeros(J.shape[-1], bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
+    rev = ~p
+    if not rev.any():
+        return 1.0
+    arm = float(np.mean(np.linalg.norm(J[:, :3, rev], axis=(1, 2)))) / math.sqrt(rev.sum())
+    return arm if arm > 0 and math.isfinite(arm) else 1.0
+
+
+def homogenizing_length(J, *, rows: str | Sequence[int] = "pose", prismatic: Sequence[bool] | None = None,
+                        rtol: float | None = None) -> CharacteristicLength:
+    """The L of J̄ and M̄ for the homogenised indices other than ``cn_h``: Angeles' characteristic
+    length with the Frobenius condition number (the mean of ‖J̄‖_F ‖J̄⁺‖_F over the poses is a
+    log-convex function of log L — for a square J both factors are sums of exponentials in log L —
+    so its minimiser is unique), where L can change it (:func:`characteristic_length`);
+    elsewhere — every CN is then independent of L — the RMS lever arm (:func:`lever_arm`), so
+    that KM, SV and Wd of J̄ are still dimensionless. Either L scales with the robot.
+
+    The 2-norm CN is not used to fix L because its mean can be flat in L over a whole interval
+    (e.g. a SCARA on a position task, whose prismatic singular value stays between the two planar
+    ones): its minimum value is well defined, its minimiser is not, and KM of J̄ ∝ L⁻ᵐ would then
+    depend on where in that interval a search happens to stop."""
+    cl = characteristic_length(J, rows=rows, prismatic=prismatic, index="cn_fro", rtol=rtol)
+    if cl.effective:
+        return cl
+    return dataclasses.replace(cl, L=lever_arm(J, prismatic), how="lever arm")
 
 
 def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rtol: float | None = None) -> np.ndarray:
@@ -140,7 +213,7 @@ def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rto
     prismatic columns untouched), L minimised per pose within ``bounds``. Dividing by the 6 rows
     whatever the number of joints is what lets it drop below 1 (down to 1/2 for a 3-joint arm).
     At the thesis' own IK solutions this reproduces [D] Table 4.2.6 (3-DOF arm) to the 4 printed
-    digits, Table 4.2.8 (SCARA) within 0.6 % and Table 4.2.10 (6-DOF, analytic J) within 4 %
+    digits, Table 4.2.8 (SCARA) within 0.6 % and Table 4.2.10 (6-DOF, analytic J) within 4.15 %
     (``docs/indices.md``). Not a valid condition number: use ``cn``/``cn_fro``/``cn_h``.
 
     J : (k, 6, n) or (6, n) full Jacobians (geometric or analytic); returns (k,) or a scalar.

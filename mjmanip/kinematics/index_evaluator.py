@@ -2,6 +2,7 @@
 configurations, the index algebra of :mod:`mjmanip.kinematics.indices` vectorised over a batch)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -11,9 +12,9 @@ import numpy as np
 from ..model.dh import DHRobot
 from ..model.transforms import rpy_from_matrix
 from ..util.checks import matrices, number, vector
-from .homogenization import CharacteristicLength, characteristic_length
+from .homogenization import CharacteristicLength, characteristic_length, homogenizing_length
 from .indices import (INDICES, _JACOBIANS, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
-                      homogenize, task_rows)
+                      homogenize, homogenize_mass, mixes_units, task_rows)
 from .site import serial_site_model, site_kinematics
 
 __all__ = ["IndexReport", "IndexEvaluator", "evaluate_indices"]
@@ -32,8 +33,9 @@ class IndexReport:
     q : (k, n) the poses.
     rows, rows_label : the task rows of J used (e.g. ``(0, 1, 2)``, ``"position (x, y, z)"``).
     jacobian : which Jacobian, e.g. ``"geometric, world frame, site 'ee'"``.
-    lengths : characteristic length per homogenised index (``{"cn_h": CharacteristicLength}``),
-        or the fixed L given by the caller.
+    lengths : the L of each homogenised index (``{"cn_h": CharacteristicLength, ...}``; its
+        ``how`` says whether it was fitted, had no effect, is the lever arm or was fixed).
+    mixed_units : whether the raw indices mix units (:func:`~mjmanip.kinematics.indices.mixes_units`).
     """
 
     names: tuple[str, ...]
@@ -42,7 +44,8 @@ class IndexReport:
     rows: tuple[int, ...]
     rows_label: str
     jacobian: str
-    lengths: Mapping[str, CharacteristicLength | float]
+    lengths: Mapping[str, CharacteristicLength]
+    mixed_units: bool = False
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -56,9 +59,9 @@ class IndexReport:
     def table(self, fmt: str = ".4g") -> str:
         """A markdown table in the thesis' layout: one row per pose, one column per index,
         each headed by its symbol and (min)/(max) as in [D] Table 4.2.11."""
-        head = ["i"] + [f"{INDICES[n].symbol.split(' /')[0]}{'' if not INDICES[n].homogenized else '_h'}"
-                        f"{'_fro' if 'fro' in n else ''} ({'max' if INDICES[n].better == 'higher' else 'min'})"
-                        for n in self.names]
+        head = ["i"] + [f"{INDICES[n].symbol.split(' /')[0]}{'_fro' if 'fro' in n else ''}"
+                        f"{'' if not INDICES[n].homogenized else '_h'}"
+                        f" ({'max' if INDICES[n].better == 'higher' else 'min'})" for n in self.names]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for k, row in enumerate(self.values):
             lines.append("| " + " | ".join([str(k + 1)] + [format(v, fmt) for v in row]) + " |")
@@ -128,6 +131,8 @@ class IndexEvaluator:
         self.rtol = rtol
         self.prismatic = np.array([m.jnt_type[m.dof_jntid[i]] == mujoco.mjtJoint.mjJNT_SLIDE for i in range(self.n)])
         self._needs_mass = any(INDICES[n].needs_mass for n in self.names)
+        #: whether the raw indices of this robot on these rows mix units (then compare the _h ones)
+        self.mixed_units = mixes_units(self.rows, self.prismatic)
 
     @property
     def description(self) -> str:
@@ -179,43 +184,62 @@ class IndexEvaluator:
         batch, (k, n) = J6.shape[:-3], J6.shape[-3:-2] + J6.shape[-1:]
         J6 = J6.reshape((-1, 6, n))  # the index algebra runs once over every pose of every group
         M = None if M is None else M.reshape((-1, n, n))
-        rows = self._rows
-        Jt = J6[:, rows, :]
-        s = _task_sv(Jt, self.rtol)
         out = np.empty((len(J6), len(self.names)))
-        lengths: dict[str, CharacteristicLength | float] = {}
-        for c, name in enumerate(self.names):
-            if name == "cn":
-                out[:, c] = _cn2(s)
-            elif name == "cn_fro":
-                out[:, c] = _cnf(s)
-            elif name == "km":
-                out[:, c] = _km(s)
-            elif name == "fm":
-                out[:, c] = _fm(s)
-            elif name == "sv":
-                out[:, c] = _sv(s)
-            elif name == "dm":
-                out[:, c] = _km(_task_sv(_j_minv(Jt, M), self.rtol))
-            elif name == "wi":
-                out[:, c] = _wi(M, self.W)
-            elif name in ("cn_h", "cn_fro_h"):
-                out[:, c] = np.concatenate([self._homogenized(name, Jg, L, lengths)
-                                            for Jg in J6.reshape((-1, k, 6, n))])
-            else:  # a user-registered index
-                out[:, c] = INDICES[name].function(Jt, M)
+        lengths: dict[str, CharacteristicLength] = {}
+        raw = [c for c, name in enumerate(self.names) if not INDICES[name].homogenized]
+        if raw:
+            out[:, raw] = self._kernel([self.names[c] for c in raw], J6[:, self._rows, :], M)
+        hom = [c for c, name in enumerate(self.names) if INDICES[name].homogenized]
+        if hom:
+            groups = len(J6) // k
+            Mg = None if M is None else M.reshape((groups, k, n, n))
+            out[:, hom] = np.concatenate([
+                self._homogenized([self.names[c] for c in hom], Jg, None if Mg is None else Mg[g], L, lengths)
+                for g, Jg in enumerate(J6.reshape((groups, k, 6, n)))])
         return out.reshape(batch + (k, len(self.names))), lengths
 
-    def _homogenized(self, name: str, J6: np.ndarray, L, lengths: dict) -> np.ndarray:
-        """``cn_h`` / ``cn_fro_h`` of one group of poses J6 (k, 6, n), L fitted on them or fixed."""
-        base = name[:-2]
-        if L == "fit":
-            cl = characteristic_length(J6, rows=self.rows, prismatic=self.prismatic, index=base, rtol=self.rtol)
-            lengths[name], Lv = cl, cl.L
-        else:
-            lengths[name], Lv = float(L), float(L)
-        sh = _task_sv(homogenize(J6, Lv, self.prismatic)[:, self._rows, :], self.rtol)
-        return _cn2(sh) if base == "cn" else _cnf(sh)
+    def _kernel(self, names: Sequence[str], Jt: np.ndarray, M: np.ndarray | None) -> np.ndarray:
+        """(k, len(names)) values of task-row Jacobians Jt (k, m, n) and M (k, n, n); a homogenised
+        name is the base index of its (already homogenised) arguments."""
+        out = np.empty((len(Jt), len(names)))
+        s = None
+        for c, name in enumerate(names):
+            base = name[:-2] if INDICES[name].homogenized and name[:-2] in _KERNELS else name
+            if base in _KERNELS:
+                if base in ("cn", "cn_fro", "km", "fm", "sv") and s is None:
+                    s = _task_sv(Jt, self.rtol)
+                out[:, c] = _KERNELS[base](self, s, Jt, M)
+            else:  # a user-registered index
+                out[:, c] = INDICES[name].function(Jt, M)
+        return out
+
+    def _homogenized(self, names: Sequence[str], J6: np.ndarray, M: np.ndarray | None, L,
+                     lengths: dict) -> np.ndarray:
+        """Homogenised indices of one group of poses J6 (k, 6, n), L fixed or fitted on the group:
+        ``cn_h`` at the L minimising its mean (:func:`characteristic_length`); the others on J̄ and
+        M̄ with one L, :func:`homogenizing_length` (the Frobenius characteristic length)."""
+        out = np.empty((len(J6), len(names)))
+        for own, cols in ((True, [c for c, nm in enumerate(names) if nm == "cn_h"]),
+                          (False, [c for c, nm in enumerate(names) if nm != "cn_h"])):
+            if not cols:
+                continue
+            group = [names[c] for c in cols]
+            if L != "fit":
+                cl = CharacteristicLength(float(L), math.nan, "cn" if own else "cn_fro", "mean",
+                                          (float(L), float(L)), True, 0, "fixed")
+            elif own:
+                cl = characteristic_length(J6, rows=self.rows, prismatic=self.prismatic, index="cn", rtol=self.rtol)
+            else:
+                cl = homogenizing_length(J6, rows=self.rows, prismatic=self.prismatic, rtol=self.rtol)
+            for nm in group:
+                lengths[nm] = cl
+            if cl.how == "no effect":  # L = 1: J̄ is J
+                out[:, cols] = self._kernel(group, J6[:, self._rows, :], M)
+                continue
+            Jh = homogenize(J6, cl.L, self.prismatic)[:, self._rows, :]
+            Mh = None if M is None else homogenize_mass(M, cl.L, self.prismatic)
+            out[:, cols] = self._kernel(group, Jh, Mh)
+        return out
 
     def values_from(self, J, M=None, *, L: float | str | None = None) -> np.ndarray:
         """Index values from Jacobians and mass matrices supplied by the caller, batched.
@@ -260,7 +284,19 @@ class IndexEvaluator:
         L = self.L if L is None else number(L, "L", positive=True, allow=("fit",), what=_L_ALLOWED)
         J6, M = self._fill(Q, self._needs_mass)
         out, lengths = self._compute(J6, M, L)
-        return IndexReport(self.names, out, Q.copy(), self.rows, self.rows_label, self.description, lengths)
+        return IndexReport(self.names, out, Q.copy(), self.rows, self.rows_label, self.description, lengths,
+                           self.mixed_units)
+
+
+_KERNELS = {  # (evaluator, task singular values, task-row J, M) -> values
+    "cn": lambda ev, s, J, M: _cn2(s),
+    "cn_fro": lambda ev, s, J, M: _cnf(s),
+    "km": lambda ev, s, J, M: _km(s),
+    "fm": lambda ev, s, J, M: _fm(s),
+    "sv": lambda ev, s, J, M: _sv(s),
+    "dm": lambda ev, s, J, M: _km(_task_sv(_j_minv(J, M), ev.rtol)),
+    "wi": lambda ev, s, J, M: _wi(M, ev.W),
+}
 
 
 def _rpy_rates(R: np.ndarray, W: np.ndarray) -> np.ndarray:

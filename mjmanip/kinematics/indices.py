@@ -1,6 +1,6 @@
 """Kinetostatic and dynamic performance indices from MuJoCo's Jacobian and mass matrix [D §2.4].
 
-All indices are posture-dependent scalars (SPEC §2):
+All indices are posture-dependent scalars ([D §2.4, §3.3.2]; docs/indices.md):
 
 ========  ========  =====================================================  ======
 name      thesis    definition                                             better
@@ -14,6 +14,7 @@ fm        FM, MF    1 / sqrt(det(J Jᵀ))                                    hig
 sv        SV, MVS   σ_min(J)                                               higher
 dm        Wd, DM    sqrt(det(J (MᵀM)⁻¹ Jᵀ)) = Π σ_i(J M⁻¹)                 higher
 wi        WI, DI    ½ eᵀ W e, e = triu(E), E = (M − σ1)/σ, σ = tr(M²)/tr(M)  lower
+km_h …    …         km, fm, sv, dm, wi of the homogenised J̄ and M̄           same
 ========  ========  =====================================================  ======
 
 J is the geometric Jacobian of the site ``ee`` in the world frame, rows ``[v; ω]`` (MuJoCo's
@@ -28,7 +29,21 @@ Homogenisation [D §2.2.5]: the translational rows are divided by the characteri
 (Angeles); columns of prismatic joints are multiplied by L so that they become dimensionless too
 (for all-revolute chains this is exactly the thesis' J̄). L minimises the chosen condition number
 over the task poses (:func:`mjmanip.kinematics.homogenization.characteristic_length`, a 1-D
-bounded minimisation). On a MuJoCo model: :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
+bounded minimisation). The joint-space inertia is homogenised with the same scaling of the
+joint coordinates, M̄ = S M S with S = diag(L for a prismatic joint, 1 for a revolute one), so
+that ½ q̄̇ᵀ M̄ q̄̇ is the kinetic energy in the dimensionless coordinates q̄ = S⁻¹ q. On a MuJoCo
+model: :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
+
+Units. Scale every length of a robot and its task by s (masses fixed). Where the task rows have
+one unit and the joints one type, cn, cn_fro and wi never change, and km, fm, sv and dm change by
+s^(a m), s^(−a m), s^a and s^((a − b) m) — m task rows; a = 1 for translational rows of revolute
+joints, 0 otherwise; b = 2 for revolute joints (M in kg·m²), 0 for prismatic ones (kg) — the same
+power for every such robot on the task, so verdicts stand. Where the rows or the joints mix units
+(:func:`mixes_units`) no such power exists, a verdict on a raw index can change with the unit of
+length, and the homogenised indices are the ones to compare (:func:`verdict_indices`): cn_h …
+wi_h are dimensionless and unchanged by s, except dm_h (units (kg·m²)^−m), which changes by
+s^(−2m), again one factor for every robot on the task. ``tests/test_indices.py`` checks both
+with s = 1000.
 """
 from __future__ import annotations
 
@@ -47,7 +62,10 @@ __all__ = [
     "IndexSpec",
     "INDICES",
     "THESIS_INDICES",
+    "HOMOGENIZED_INDICES",
     "task_rows",
+    "mixes_units",
+    "verdict_indices",
     "singular_values",
     "condition_number",
     "kinematic_manipulability",
@@ -56,6 +74,7 @@ __all__ = [
     "dynamic_manipulability",
     "dynamic_isotropy",
     "homogenize",
+    "homogenize_mass",
 ]
 
 #: Relative threshold (× max(m, n) × machine epsilon × σ_max) below which a singular value is an
@@ -96,6 +115,35 @@ def task_rows(rows: str | Sequence[int]) -> tuple[tuple[int, ...], str]:
         raise ValueError(f"rows must be distinct integers in 0..5 (0-2 = vx, vy, vz; 3-5 = ωx, ωy, ωz), got {rows!r}")
     idx = tuple(sorted(idx))
     return idx, "rows (" + ", ".join(ROW_NAMES[r] for r in idx) + ")"
+
+
+def mixes_units(rows: str | Sequence[int], prismatic: Sequence[bool] | None = None) -> bool:
+    """Whether the indices mix units: translational and rotational task rows together (m/rad
+    against rad/rad), or revolute and prismatic joints together (J's columns in m/rad and m/m,
+    M's entries in kg·m² and kg). Then the raw CN, KM, FM, SV, Wd and WI depend on the unit of
+    length.
+
+    ``prismatic`` : (n,) booleans, one per joint (default: all revolute).
+    """
+    idx, _ = task_rows(rows)
+    p = np.zeros(0, bool) if prismatic is None else np.asarray(prismatic, dtype=bool).ravel()
+    trans, rot = any(r < 3 for r in idx), any(r >= 3 for r in idx)
+    return (trans and rot) or bool(p.any() and (~p).any())
+
+
+def verdict_indices(rows: str | Sequence[int], prismatic: Sequence[bool] | None = None, *,
+                    mixed: bool | None = None) -> tuple[str, ...]:
+    """The six thesis indices a comparison should rest on: :data:`THESIS_INDICES` (raw) when the
+    units are homogeneous, :data:`HOMOGENIZED_INDICES` when they mix (:func:`mixes_units`).
+
+    For a comparison of several robots on one task pass ``mixed=any(mixes_units(rows, p) for p in
+    robots' prismatic flags)``, so that every robot is scored by the same indices.
+    """
+    if mixed is None:
+        mixed = mixes_units(rows, prismatic)
+    else:
+        task_rows(rows)
+    return HOMOGENIZED_INDICES if mixed else THESIS_INDICES
 
 
 # --------------------------------------------------------------------------------------------
@@ -256,6 +304,22 @@ def homogenize(J, L: float, prismatic: Sequence[bool] | None = None) -> np.ndarr
     return Jh
 
 
+def homogenize_mass(M, L: float, prismatic: Sequence[bool] | None = None) -> np.ndarray:
+    """Homogenised joint-space inertia M̄ = S M S, S = diag(L if ``prismatic[i]`` else 1): the
+    inertia in the coordinates that :func:`homogenize` makes dimensionless (a prismatic q / L), so
+    every entry is in kg·m². With no prismatic joint M̄ = M."""
+    M = matrices(M, "M", square=True)
+    L = number(L, "L", positive=True, what="a finite length > 0 (metres)")
+    Mh = M.copy()
+    if prismatic is not None:
+        p = np.asarray(prismatic, dtype=bool)
+        if p.shape != (M.shape[-1],):
+            raise ValueError(f"prismatic must be {M.shape[-1]} booleans (one per joint), got shape {p.shape}")
+        Mh[..., p, :] *= L
+        Mh[..., :, p] *= L
+    return Mh
+
+
 # --------------------------------------------------------------------------------------------
 # registry
 # --------------------------------------------------------------------------------------------
@@ -271,7 +335,8 @@ class IndexSpec:
     better : ``"higher"`` or ``"lower"``.
     function : ``function(J, M) -> value`` on the task-row Jacobian (..., m, n) and mass matrix
         (..., n, n) (``M`` may be ``None`` when ``needs_mass`` is False). For homogenised indices
-        ``J`` is expected already homogenised (see :func:`homogenize`).
+        ``J`` and ``M`` are expected already homogenised (:func:`homogenize`,
+        :func:`homogenize_mass`).
     needs_mass : whether the index uses M.
     homogenized : whether the index is evaluated on the homogenised Jacobian.
     """
@@ -311,8 +376,20 @@ INDICES: dict[str, IndexSpec] = {
                   lambda J, M: dynamic_manipulability(J, M), needs_mass=True),
         IndexSpec("wi", "WI / DI", "dynamic isotropy ½ eᵀ W e, W = 1", "lower",
                   lambda J, M: dynamic_isotropy(M), needs_mass=True),
+        IndexSpec("km_h", "KM / MC (homogenised)", "sqrt(det(J̄ J̄ᵀ)) of the homogenised J", "higher",
+                  lambda J, M=None: kinematic_manipulability(J), homogenized=True),
+        IndexSpec("fm_h", "FM / MF (homogenised)", "1/sqrt(det(J̄ J̄ᵀ)) of the homogenised J", "higher",
+                  lambda J, M=None: force_manipulability(J), homogenized=True),
+        IndexSpec("sv_h", "SV / MVS (homogenised)", "σ_min(J̄) of the homogenised J", "higher",
+                  lambda J, M=None: min_singular_value(J), homogenized=True),
+        IndexSpec("dm_h", "Wd / DM (homogenised)", "sqrt(det(J̄ (M̄ᵀM̄)⁻¹ J̄ᵀ)), M̄ = S M S", "higher",
+                  lambda J, M: dynamic_manipulability(J, M), needs_mass=True, homogenized=True),
+        IndexSpec("wi_h", "WI / DI (homogenised)", "dynamic isotropy of M̄ = S M S, W = 1", "lower",
+                  lambda J, M: dynamic_isotropy(M), needs_mass=True, homogenized=True),
     )
 }
 
 #: The six indices of the thesis' tables, in their column order (CN, FM, KM, SV, Wd, WI).
 THESIS_INDICES = ("cn", "fm", "km", "sv", "dm", "wi")
+#: The same six on the homogenised J̄ and M̄: what a comparison uses where units mix.
+HOMOGENIZED_INDICES = ("cn_h", "fm_h", "km_h", "sv_h", "dm_h", "wi_h")
