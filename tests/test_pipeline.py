@@ -18,6 +18,8 @@ from mjmanip.control import THESIS_GAINS
 from mjmanip.servo.experiments import ServoConfig, run_servo
 from mjmanip.design.task_file import load_task, task_from_mapping
 from mjmanip.model.robot_file import RobotFileError, load_robot, robot_from_mapping, robot_to_toml
+from mjmanip.kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
+from mjmanip.pipeline.setup import prepare
 
 
 # --------------------------------------------------------------------------------------------
@@ -234,13 +236,28 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     out = tmp_path / "out"
     doc = json.loads((out / "report.json").read_text())
     assert doc["task"]["name"] == "three_points" and [r["name"] for r in doc["robots"]][-1] == "crs_a465"
+    # two RRR arms on a position task: no robot mixes units, the comparison is on the raw indices
+    assert doc["indices"] == list(THESIS_INDICES)
     for r in doc["robots"]:
-        assert r["refused"] is None
-        assert set(r["indices"]["per_pose"]) == {"cn", "fm", "km", "sv", "dm", "wi"}
+        assert r["refused"] is None and r["reached"] is True and max(r["miss_m"]) < 1e-6
+        assert r["control"] == "visual servoing"
+        assert set(r["indices"]["per_pose"]) == set(THESIS_INDICES + HOMOGENIZED_INDICES)
         assert len(r["indices"]["per_pose"]["km"]) == 3
         ws = r["servo"]["waypoints"]
         assert [w["index"] for w in ws] == [2, 3] and all(isinstance(w["reached"], bool) for w in ws)
         assert r["servo"]["summary"]["mode"] == "rendered" and r["servo"]["summary"]["renders"] > 0
+        # the headline, from the logged trajectory: a waypoint the report calls reached was held within
+        # the tolerance (true image point; the rule judges the latest 45 ms frame) for the hold time
+        log = np.load(out / doc["logs"][r["name"]])
+        goals = np.array(r["goals_px"])
+        t_start = 0.0
+        for w in ws:
+            t_end = t_start + w["time_s"]
+            if w["reached"]:
+                seg = (log["t"] >= t_end - cfg.hold_s + 0.045) & (log["t"] <= t_end) & (log["wp"] == w["index"] - 1)
+                err = np.linalg.norm(log["y"][seg] - goals[w["index"] - 1], axis=1)
+                assert seg.sum() >= 10 and err.max() <= cfg.tolerance_px + 0.5, (r["name"], w["index"], err.max())
+            t_start = t_end
     crs_row = doc["robots"][-1]
     assert crs_row["task"]["scale"] < 1 and crs_row["servo"]["summary"]["stop_reason"] is None
     assert max(w["final_error_px"] for w in crs_row["servo"]["waypoints"]) < 10.0
@@ -249,5 +266,13 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     assert load_robot(out / "designed_robot.toml").n == 3
     assert (out / "designed_cameras.mp4").stat().st_size > 0 and (out / "servo_errors.png").is_file()
     md = (out / "report.md").read_text()
-    assert "| robot | joints | task |" in md and "CRS A465 (thesis plant)" in md
+    assert "| robot | joints | task | control |" in md and "CRS A465 (thesis plant)" in md
     assert report["wall_time_s"] < 120
+
+
+def test_a_robot_that_cannot_reach_the_task_is_refused_with_its_miss(capsys):
+    far = np.array([[100.0, 100.0, 100.0], [101.0, 100.0, 100.0]])
+    s = prepare("angular3", "3-DOF", "predefined", robots.angular3(), far, mode="fast", n_starts=4)
+    assert s.reached is False and not s.reached_per_pose.any() and s.Q is None
+    assert np.all(s.miss_m > 160.0)  # ~ 173 m to the waypoints less the arm's reach
+    assert s.refused.startswith("out of reach: the IK misses waypoint 1 by 1") and "waypoint 2 by" in s.refused

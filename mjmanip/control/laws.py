@@ -85,9 +85,12 @@ class NullSpaceLaw:
     current waypoint), projected so that it does not accelerate the tool point —
     N = I − J_pᵀ Λ J_p M⁻¹, Λ = (J_p M⁻¹ J_pᵀ)⁻¹, the dynamically consistent projector (the static
     I − J_p⁺J_p lets a re-orienting wrist shove the tool point by centimetres). This term uses a
-    dynamic model: M(q) of the law's own model of the robot (its :class:`SiteKinematics`), and q̇ by
-    backward difference of the encoders between updates. At a goal switch the reference moves from
-    the previous ``q_ref`` to the new one along the profile y_d follows, 1 − e^{−k1 t} [V 3.3].
+    dynamic model — M(q) of the law's own model of the robot (its :class:`SiteKinematics`; in the
+    pipeline that is the simulated robot itself, so M is exact) — and the joint reference from IK,
+    q̇ by backward difference of the encoders between updates. So unlike the thesis law it is
+    neither model-free nor pure image-based control: results are labelled *joint-assisted*. At a
+    goal switch the reference moves from the previous ``q_ref`` to the new one along the profile
+    y_d follows, 1 − e^{−k1 t} [V 3.3].
 
     Parameters
     ----------

@@ -36,8 +36,9 @@ def _fmt(v, spec: str = ".3g") -> str:
 
 def comparison_table(report: dict) -> str:
     """One markdown table: per robot the index means at the task poses and the servo metrics."""
-    head = (["robot", "joints", "task"]
-            + [f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})" for n in THESIS_INDICES]
+    names = tuple(report.get("indices", THESIS_INDICES))
+    head = (["robot", "joints", "task", "control"]
+            + [f"{SYMBOLS[n]} ({'min' if INDICES[n].better == 'lower' else 'max'})" for n in names]
             + ["reached", "time / waypoint (s)", "max overshoot (px)", "worst final error (px)",
                "worst Cartesian error (mm)", "peak \\|v\\| (V)", "peak \\|τ\\| (N·m)", "Kp (× thesis)", "lens (mm)"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -47,9 +48,10 @@ def comparison_table(report: dict) -> str:
             task += ", positions only"
         if "servo" in r and r["servo"]["summary"]["mode"] != report["config"]["mode"]:
             task += f", {r['servo']['summary']['mode']} cameras (occluded)"
-        idx = [_fmt(r["indices"]["mean"][n], ".4g") if "indices" in r else "—" for n in THESIS_INDICES]
+        idx = [_fmt(r["indices"]["mean"][n], ".4g") if "indices" in r else "—" for n in names]
+        control = r.get("control", "—")
         if "servo" not in r:
-            lines.append("| " + " | ".join([r["label"], r["joints"], task] + idx
+            lines.append("| " + " | ".join([r["label"], r["joints"], task, control] + idx
                                            + [f"refused: {r['refused']}"] + ["—"] * 8) + " |")
             continue
         ws = r["servo"]["waypoints"]
@@ -61,7 +63,7 @@ def comparison_table(report: dict) -> str:
         cart = max((w["cartesian_error_m"] for w in ws), default=None)
         pv = max((max(w["peak_control"]) for w in ws), default=None)
         pt = max((max(w["peak_torque_nm"]) for w in ws), default=None)
-        lines.append("| " + " | ".join([r["label"], r["joints"], task] + idx + [
+        lines.append("| " + " | ".join([r["label"], r["joints"], task, control] + idx + [
             reached, _fmt(t_mean), _fmt(over), _fmt(fin), _fmt(None if cart is None else 1e3 * cart),
             _fmt(pv), _fmt(pt), _fmt(r["gains"]["k_p_factor"]), _fmt(r["cameras"]["focal_length_mm"])]) + " |")
     return "\n".join(lines)
@@ -93,15 +95,26 @@ def report_markdown(report: dict) -> str:
         d = report["design"]
         lines += [f"Design: seed {d['seed_robot']}, {d['nfev']} evaluations in {d['seconds']:.1f} s, QEP "
                   f"{d['qep_m2']:.3g} m².", ""]
+    names = tuple(report.get("indices", THESIS_INDICES))
+    units = ("homogenised (J̄ = J with translational rows ÷ L and prismatic columns × L, M̄ = S M S; the rows or "
+             "joints of at least one robot mix units, so every robot is compared on these; L per robot below)"
+             if names != THESIS_INDICES else "raw (no robot's rows or joints mix units)")
     lines += ["## Comparison", "",
-              "Indices: means over the task poses at the IK configurations the servo drives to (position rows of J "
-              "for position tasks and for robots that cannot orient the tool, all six rows otherwise). Servo: the run starts at waypoint 1; time, overshoot, final and Cartesian "
+              f"Indices: means over the task poses at the IK configurations the servo drives to (position rows of J "
+              f"for position tasks and for robots that cannot orient the tool, all six rows otherwise), {units}. "
+              "Control: *visual servoing* is the thesis law on the image point alone (3 joints); *joint-assisted* "
+              "adds a joint-space PD to the IK solution of each waypoint in the null space of the position rows "
+              "(more than 3 joints: orientation and redundancy), so it is not pure visual servoing. "
+              "Servo: the run starts at waypoint 1; time, overshoot, final and Cartesian "
               "errors per goal (waypoints 2…), peaks over the run.", "", comparison_table(report), ""]
     for r in report["robots"]:
         lines += [f"### {r['label']}", ""]
         if r["refused"]:
             lines += [f"Refused: {r['refused']}", ""]
             continue
+        if "indices" in r and names != THESIS_INDICES:
+            ln = r["indices"]["lengths"]
+            lines += [f"Homogenised indices: J̄ and M̄ at {ln['J_bar']}, NC_h at {ln['cn_h']}.", ""]
         note = r["task"].get("transform", "")
         lines += [f"Task: {note}." + (f" Orientation {r['task']['orientation']}." if "orientation" in r["task"] else "")
                   + (f" Cameras: {r['task']['cameras']}." if "cameras" in r["task"] else ""),
@@ -190,9 +203,14 @@ def _snapshot(s: RobotSetup, path: Path) -> Path:
 def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, designed: DHRobot | None,
                   out: Path) -> list[Path]:
     """The designed robot's MJCF (bare: designed_robot.xml; as simulated, with motors and cameras:
-    designed_scene.xml; as a robot file: designed_robot.toml) and the figures; returns the figure
-    and video paths (report.json / report.md are written by :func:`run_pipeline`)."""
+    designed_scene.xml; as a robot file: designed_robot.toml), every servoed robot's log
+    (logs/NAME.npz: t, wp, y — the true image point —, y_d, y_hat, ctrl, tau, x, q) and the figures;
+    returns the figure and video paths (report.json / report.md are written by :func:`run_pipeline`)."""
     files: list[Path] = []
+    for name, run in runs.items():
+        (out / "logs").mkdir(exist_ok=True)
+        np.savez_compressed(out / "logs" / f"{name}.npz", **run.log)
+    report["logs"] = {name: f"logs/{name}.npz" for name in runs}
     if designed is not None:
         designed.save_mjcf(out / "designed_robot.xml")
         (out / "designed_robot.toml").write_text(robot_to_toml(designed))
@@ -208,7 +226,7 @@ def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, design
                                       out / "fitness_history.png"))
     recs = [{"label": r["label"], "indices_mean": r["indices"]["mean"]} for r in report["robots"] if "indices" in r]
     if recs:
-        files.append(plot_indices(recs, out / "indices.png"))
+        files.append(plot_indices(recs, out / "indices.png", tuple(report.get("indices", THESIS_INDICES))))
     if runs:
         files.append(_plot_errors(setups, runs, out / "servo_errors.png"))
     for s in setups:

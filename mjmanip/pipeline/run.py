@@ -29,6 +29,7 @@ Steps (docs/pipeline.md explains every decision):
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +43,7 @@ from ..control.sampled import SampledServo
 from ..control.sampling import SAMPLINGS
 from ..design.case_studies import default_design, dh_table, run_design
 from ..design.task_file import Task, load_task
+from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from ..kinematics.site import SiteKinematics
 from ..model import robots
 from ..model.dh import DHRobot
@@ -296,6 +298,17 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                        + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
         runs[name] = run
     report["robots"] = [_robot_record(s, runs.get(s.name)) for s in setups]
+    # one set of indices for every robot: homogenised if any robot's rows or joints mix units
+    mixed = any(s.mixed_units for s in setups if s.indices)
+    report["indices"] = list(HOMOGENIZED_INDICES if mixed else THESIS_INDICES)
+    for s in setups:
+        if s.reached is False:
+            print(f"warning: {s.label} does not reach the task: {s.refused}", file=sys.stderr, flush=True)
+    tried = [s for s in setups if s.reached_per_pose is not None]
+    for p in range(len(task.waypoints)):
+        if tried and not any(s.reached_per_pose[p] for s in tried):
+            best = min(float(s.miss_m[p]) for s in tried)
+            print(f"warning: no robot reaches waypoint {p + 1} (closest miss {best:.3g} m)", file=sys.stderr, flush=True)
     report["decisions"] = DECISIONS
     report["wall_time_s"] = time.perf_counter() - t0
     figures = write_outputs(report, setups, runs, designed, out)
@@ -330,11 +343,15 @@ DECISIONS = {
 def _robot_record(s: RobotSetup, run: ServoRun | None) -> dict:
     rec = {"name": s.name, "label": s.label, "role": s.role, "joints": s.robot.kinds, "n": s.robot.n,
            "refused": s.refused, "task": {"waypoints": s.waypoints.tolist(), **s.task_note},
-           "orientation_controlled": s.orientation, "dh": dh_table(s.robot)}
+           "reached": s.reached, "miss_m": None if s.miss_m is None else s.miss_m.tolist(),
+           "orientation_controlled": s.orientation, "dh": dh_table(s.robot),
+           # n > 3: the extra joints are held by a joint PD to IK solutions of the waypoints (null space)
+           "control": "visual servoing" if s.robot.n == 3 else "joint-assisted"}
     if s.Q is not None:
         rec.update(ik={"branch": s.branch, "q_rad": s.Q.tolist(), "position_error_m": s.ik_error.tolist()},
                    indices={"rows": s.rows_label, "per_pose": {k: v.tolist() for k, v in s.indices.items()},
-                            "mean": {k: float(np.mean(v)) for k, v in s.indices.items()}},
+                            "mean": {k: float(np.mean(v)) for k, v in s.indices.items()},
+                            "mixed_units": s.mixed_units, "lengths": s.index_lengths},
                    visibility=s.visibility)
     if s.motors is not None:
         rec.update(motors=s.motors.as_dict(),

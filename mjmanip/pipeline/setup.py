@@ -15,7 +15,7 @@ from ..control.observer_pid import rotation_assumed
 from ..design.evaluator import evaluate_robot
 from ..kinematics.ik import IKSolver
 from ..kinematics.index_evaluator import IndexEvaluator
-from ..kinematics.indices import THESIS_INDICES
+from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from ..kinematics.site import SiteKinematics
 from ..model import crs_a465 as crs
 from ..model.dh import DHRobot
@@ -315,7 +315,8 @@ class RobotSetup:
     """Everything :func:`servo_waypoints` needs for one robot, and what the report says about it.
 
     ``refused`` is None, or why this robot is not servoed (fewer than 3 joints, a waypoint out of
-    reach, the marker hidden at every IK branch).
+    reach, the marker hidden at every IK branch). ``reached`` / ``miss_m``: whether the IK reaches
+    every waypoint, and by how much it misses each (m; None for a robot with fewer than 3 joints).
     """
 
     name: str
@@ -341,8 +342,13 @@ class RobotSetup:
     k_null: np.ndarray | None = None
     d_null: np.ndarray | None = None
     goals_px: np.ndarray | None = None
+    reached: bool | None = None
+    reached_per_pose: np.ndarray | None = None
+    miss_m: np.ndarray | None = None
     indices: dict = field(default_factory=dict)
     rows_label: str = ""
+    index_lengths: dict = field(default_factory=dict)
+    mixed_units: bool = False
     visibility: list = field(default_factory=list)
     occluded: bool = False
     servo_mode: str = ""
@@ -385,10 +391,14 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     if pose_task and not s.orientation:
         s.task_note["orientation"] = f"not controlled: {robot.n} joints cannot follow the tool orientation (positions only)"
     ev = evaluate_robot(robot, W_ik, branch="best", n_starts=n_starts)
-    if not bool(np.all(ev.success[0])):
-        bad = [int(i) + 1 for i in np.flatnonzero(~ev.success[0])]
-        s.refused = (f"waypoint(s) {bad} out of reach (IK residual up to "
-                     f"{float(np.max(ev.position_error[0])):.3g} m)")
+    s.reached_per_pose, s.miss_m = ev.success[0].copy(), ev.position_error[0].copy()
+    s.reached = bool(np.all(s.reached_per_pose))
+    if not s.reached:
+        bad = np.flatnonzero(~ev.success[0])
+        s.refused = ("out of reach: the IK misses " + ", ".join(
+            f"waypoint {int(i) + 1} by {s.miss_m[i]:.3g} m" + (f" and {ev.orientation_error[0, i]:.3g} rad"
+                                                              if s.orientation and ev.orientation_error[0, i] > 0 else "")
+            for i in bad))
         return s
     # the design's best-index branch at the first waypoint, then warm-started along the task
     chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
@@ -434,8 +444,9 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     s.d_null = np.maximum(0.0, 2.0 * np.sqrt(s.k_null * np.diag(SiteKinematics(s.robot_m).mass_matrix(s.Q[0]))) - D)
     s.goals_px = image_goals(s.rig, W)
     rows = "pose" if s.orientation else "position"
-    rep = IndexEvaluator(robot, rows=rows, indices=THESIS_INDICES).evaluate(s.Q)
-    s.indices, s.rows_label = rep.as_dict(), rep.rows_label
+    rep = IndexEvaluator(robot, rows=rows, indices=THESIS_INDICES + HOMOGENIZED_INDICES).evaluate(s.Q)
+    s.indices, s.rows_label, s.mixed_units = rep.as_dict(), rep.rows_label, rep.mixed_units
+    s.index_lengths = {"cn_h": rep.lengths["cn_h"].describe(), "J_bar": rep.lengths["km_h"].describe()}
     return s
 
 
