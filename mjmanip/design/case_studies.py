@@ -171,9 +171,16 @@ def index_note(records: list[dict], names: tuple[str, ...]) -> str:
             f"Dimensionless, but DM_h ∝ (kg·m²)^−m. {ls}.")
 
 
-def thesis_table(records: list[dict], title: str, names: tuple[str, ...]) -> str:
+def table_indices(records: list[dict]) -> tuple[str, ...]:
+    """The indices a table of these robots compares: homogenised if any record's units mix."""
+    return HOMOGENIZED_INDICES if any(r["mixed_units"] for r in records) else THESIS_INDICES
+
+
+def thesis_table(records: list[dict], title: str, names: tuple[str, ...] | None = None) -> str:
     """Robot × pose × indices, best robot per pose and index in bold ([D Table 4.2.11] layout).
-    A waypoint a robot does not reach shows its miss instead of indices, and is never ranked."""
+    ``names``: default :func:`table_indices`. A waypoint a robot does not reach shows its miss
+    instead of indices, and is never ranked."""
+    names = table_indices(records) if names is None else names
     P = len(records[0]["qep_per_pose"])
     head = ["R", "Pos", "QEP (m²)"] + [_header(n) for n in names]
     lines = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -207,8 +214,10 @@ def wins_table(records, best, P, names) -> str:
     return "\n".join(lines)
 
 
-def pairwise(designed: dict, seed: dict, names: tuple[str, ...]) -> dict:
-    """Per index: poses both reach where the designed robot is strictly better than its seed."""
+def pairwise(designed: dict, seed: dict) -> dict:
+    """Per index (:func:`table_indices` of the pair): poses both reach where the designed robot is
+    strictly better than its seed."""
+    names = table_indices([designed, seed])
     both = np.asarray(designed["reached_per_pose"], bool) & np.asarray(seed["reached_per_pose"], bool)
     out = {}
     for n in names:
@@ -401,9 +410,9 @@ def _design_one(args, name, robot, task, free, executor, fitness, verdict, *, pi
                                   space.encode(robot, clip=True)[None])
     seed_rec = robot_record(f"{name}_seed", f"{label} (seed, {space.inertia} inertia)", "seed",
                             space.decode(space.encode(robot, clip=True), name=f"{name}_seed"), seed_ev, rows)
-    cells = len(task) * len(verdict)
+    cells = len(task) * len(THESIS_INDICES)
     _say(args, f"  {rec['label']}: {res.nfev} evaluations in {res.seconds:.1f} s, QEP {rec['qep_total']:.3g} m², "
-               f"beats the seed on {sum(pairwise(rec, seed_rec, verdict).values())}/{cells} (pose, index) cells")
+               f"beats the seed on {sum(pairwise(rec, seed_rec).values())}/{cells} (pose, index) cells")
     return rec, seed_rec, res
 
 
@@ -425,7 +434,7 @@ def _design_case(args, specs, task, title, combined: bool = False, extra_robots=
             seed_rec = None
             for fit in fits:
                 rec, seed_rec, _ = _design_one(args, name, robot, task, free, executor, fit, verdict, **extra)
-                rec["pairwise_wins_vs_seed"] = pairwise(rec, seed_rec, verdict)
+                rec["pairwise_wins_vs_seed"] = pairwise(rec, seed_rec)
                 designed[fit].append(rec)
             seeds.append(seed_rec)
     finally:
@@ -438,7 +447,7 @@ def _design_case(args, specs, task, title, combined: bool = False, extra_robots=
             tables.append(thesis_table(designed[fit], f"{title}: EvoNorm-designed robots, {fit} fitness", verdict))
     for fit in fits:
         for rec, seed in zip(designed[fit], seeds):
-            tables.append(thesis_table([seed, rec], f"{rec['label']} against its seed", verdict))
+            tables.append(thesis_table([seed, rec], f"{rec['label']} against its seed"))
     runs = [r for fit in fits for r in designed[fit]]
     return seeds + runs, runs, tables, verdict
 

@@ -8,15 +8,19 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from ..util.checks import matrices
 from .indices import SINGULAR_RTOL, _cn2, _cnf, _task_sv, task_rows
 
-__all__ = ["CharacteristicLength", "characteristic_length", "lever_arm", "homogenizing_length",
-           "thesis_condition_number"]
+__all__ = ["CharacteristicLength", "characteristic_length", "characteristic_lengths", "lever_arm",
+           "homogenizing_length", "homogenizing_lengths", "thesis_condition_number"]
 
-_GRID = 25  # points of the coarse log-grid of characteristic_length (6 decades, 4 per decade)
+#: Points of the coarse log-grid over the 6 decades of the bounds: 4 per decade for the 2-norm CN
+#: (its mean over the poses can have kinks and flat stretches), 1 per decade for the Frobenius CN,
+#: whose mean is log-convex in log L (docs/indices.md), so the grid only has to bracket the root.
+_GRID = {"cn": 25, "cn_fro": 7}
+_ROOT_ITERATIONS = 100  # cap of the slope's root search (it converges in ~10)
 
 
 @dataclass(frozen=True)
@@ -86,8 +90,9 @@ def characteristic_length(
 
     Notes
     -----
-    The objective is evaluated on a 25-point logarithmic grid; around the best grid point L is
-    then the root of the objective's slope in log L (``scipy.optimize.brentq``), from the exact
+    The objective is evaluated on a logarithmic grid (25 points for ``"cn"``, 7 for the log-convex
+    ``"cn_fro"``); around the best grid point L is
+    then the root of the objective's slope in log L (Illinois regula falsi), from the exact
     derivative of each singular value, d ln σ_i / d ln L = ‖P_p v_i‖² − ‖P_t u_i‖² (u_i, v_i the
     singular vectors of J̄, P_t the translational rows, P_p the prismatic columns). That fixes L
     to round-off — a search on the values alone (the fallback, ``minimize_scalar``, where the
@@ -95,14 +100,33 @@ def characteristic_length(
     J̄ inherit at first order, and which would let them change with the unit of length. Starting
     from the grid keeps a non-unimodal objective from trapping the search at a bound. Poses
     singular for the raw J are singular for every L (the scaling is invertible) and are left out
-    of the aggregate.
+    of the aggregate. :func:`characteristic_lengths` does the same for many groups of poses at once.
     """
     J = matrices(J, "J")
     if J.ndim == 2:
         J = J[None]
     if J.ndim != 3 or J.shape[1] != 6:
         raise ValueError(f"J must be (k, 6, n) or (6, n) full [v; ω] Jacobians, got shape {J.shape}")
-    n = J.shape[2]
+    return characteristic_lengths(J[None], rows=rows, prismatic=prismatic, index=index, aggregate=aggregate,
+                                  bounds=bounds, rtol=rtol)[0]
+
+
+def characteristic_lengths(
+    J,
+    *,
+    rows: str | Sequence[int] = "pose",
+    prismatic: Sequence[bool] | None = None,
+    index: str = "cn",
+    aggregate: str = "mean",
+    bounds: tuple[float, float] | None = None,
+    rtol: float | None = None,
+) -> list[CharacteristicLength]:
+    """:func:`characteristic_length` of every group of poses of J (G, k, 6, n) — e.g. designs ×
+    task poses — vectorised over the groups (one batched SVD per grid point or bisection step)."""
+    J = matrices(J, "J")
+    if J.ndim != 4 or J.shape[2] != 6:
+        raise ValueError(f"J must be (G, k, 6, n) groups of full [v; ω] Jacobians, got shape {J.shape}")
+    G, k, _, n = J.shape
     idx, _ = task_rows(rows)
     if index not in ("cn", "cn_fro"):
         raise ValueError(f"index must be 'cn' or 'cn_fro' (the condition numbers L can minimise), got {index!r}")
@@ -112,64 +136,119 @@ def characteristic_length(
     if p.shape != (n,):
         raise ValueError(f"prismatic must be {n} booleans (one per joint), got shape {p.shape}")
     cn = _cn2 if index == "cn" else _cnf
-    agg = np.mean if aggregate == "mean" else np.max
+    rowsel = np.array(idx)
+    trans = rowsel < 3
 
-    def per_pose(Js: np.ndarray, L: np.ndarray) -> np.ndarray:  # (g,) lengths → (g, k) values
-        Jh = np.broadcast_to(Js, (len(L),) + Js.shape).copy()
-        Jh[:, :, :3, :] /= L[:, None, None, None]
-        Jh[:, :, :, p] *= L[:, None, None, None]
-        return cn(_task_sv(Jh[:, :, idx, :], rtol))
+    def scaled(Js: np.ndarray, logL: np.ndarray) -> np.ndarray:  # (g, k, 6, n), (g, …) → task rows of J̄
+        L = np.exp(logL)[..., None, None, None]
+        Jh = np.broadcast_to(Js, L.shape[:-3] + Js.shape[-3:]).copy()
+        Jh[..., :3, :] /= L
+        Jh[..., :, p] *= L
+        return Jh[..., rowsel, :]
 
-    raw = per_pose(J, np.ones(1))[0]
+    raw = cn(_task_sv(J[:, :, rowsel, :], rtol))  # (G, k)
     regular = np.isfinite(raw)
-    n_singular = int(np.count_nonzero(~regular))
+    counts = regular.sum(axis=1)
+
+    def aggregate_over(vals: np.ndarray, reg: np.ndarray) -> np.ndarray:  # (..., k) → (...)
+        if aggregate == "mean":
+            return np.where(reg, vals, 0.0).sum(axis=-1) / np.maximum(reg.sum(axis=-1), 1)
+        return np.where(reg, vals, -np.inf).max(axis=-1)
+
     if bounds is None:
-        scale = lever_arm(J, p)
-        bounds = (scale * 1e-3, scale * 1e3)
-    lo, hi = (float(b) for b in bounds)
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"bounds must be finite lengths 0 < lower < upper, got {bounds!r}")
-    if not _homogenization_matters(idx, p) or not regular.any():
-        value = float(agg(raw[regular])) if regular.any() else math.inf
-        return CharacteristicLength(1.0, value, index, aggregate, (lo, hi), False, n_singular, "no effect")
-    Jr = J[regular]
+        arms = np.array([lever_arm(Jg, p) for Jg in J]) if G > 1 else np.array([lever_arm(J[0], p)])
+        lo, hi = arms * 1e-3, arms * 1e3
+    else:
+        lo_, hi_ = (float(b) for b in bounds)
+        if not (math.isfinite(lo_) and math.isfinite(hi_) and 0 < lo_ < hi_):
+            raise ValueError(f"bounds must be finite lengths 0 < lower < upper, got {bounds!r}")
+        lo, hi = np.full(G, lo_), np.full(G, hi_)
+    out: list[CharacteristicLength | None] = [None] * G
+    fit = np.flatnonzero(counts > 0) if _homogenization_matters(idx, p) else np.zeros(0, int)
+    for g in np.setdiff1d(np.arange(G), fit):
+        value = float(aggregate_over(raw[g], regular[g])) if counts[g] else math.inf
+        out[g] = CharacteristicLength(1.0, value, index, aggregate, (float(lo[g]), float(hi[g])), False,
+                                      int(k - counts[g]), "no effect")
+    if fit.size:
+        Jf, reg = J[fit], regular[fit]
 
-    def objective(logL: np.ndarray) -> np.ndarray:
-        return agg(per_pose(Jr, np.exp(np.atleast_1d(logL))), axis=1)
+        def objective(Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> np.ndarray:  # (g, j) → (g, j)
+            vals = cn(_task_sv(scaled(Js[:, None], logL), rtol))  # (g, j, k)
+            return aggregate_over(vals, rg[:, None, :])
 
-    trans = np.array([r < 3 for r in idx])
+        def slope(Js: np.ndarray, rg: np.ndarray, x: np.ndarray) -> np.ndarray:  # d aggregate / d log L, (g,)
+            U, s, Vt = np.linalg.svd(scaled(Js, x), full_matrices=False)  # (g, k, m, …)
+            gi = np.sum(Vt[..., p] ** 2, axis=-1) - np.sum(U[..., trans, :] ** 2, axis=-2)  # d ln σ_i / d ln L
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                if index == "cn":
+                    val = s[..., 0] / s[..., -1]
+                    d = val * (gi[..., 0] - gi[..., -1])
+                else:
+                    A, B = np.sum(s * s, axis=-1), np.sum(s ** -2.0, axis=-1)
+                    val = np.sqrt(A * B) / len(idx)
+                    d = val * (np.sum(s * s * gi, axis=-1) / A - np.sum(s ** -2.0 * gi, axis=-1) / B)
+            if aggregate == "mean":
+                return np.where(rg, d, 0.0).sum(axis=-1) / rg.sum(axis=-1)
+            worst = np.argmax(np.where(rg, val, -np.inf), axis=-1)
+            return np.take_along_axis(d, worst[:, None], axis=-1)[:, 0]
 
-    def slope(x: float) -> float:
-        """d(aggregate)/d(log L) from the singular vectors (see Notes)."""
-        L = math.exp(x)
-        Jh = Jr.copy()
-        Jh[:, :3, :] /= L
-        Jh[:, :, p] *= L
-        U, s, Vt = np.linalg.svd(Jh[:, idx, :], full_matrices=False)
-        g = np.sum(Vt[:, :, p] ** 2, axis=2) - np.sum(U[:, trans, :] ** 2, axis=1)  # d ln σ_i / d ln L
-        if index == "cn":
-            val = s[:, 0] / s[:, -1]
-            d = val * (g[:, 0] - g[:, -1])
-        else:
-            A, B = np.sum(s * s, axis=1), np.sum(s ** -2.0, axis=1)
-            val = np.sqrt(A * B) / len(idx)
-            d = val * (np.sum(s * s * g, axis=1) / A - np.sum(s ** -2.0 * g, axis=1) / B)
-        return float(np.mean(d)) if aggregate == "mean" else float(d[int(np.argmax(val))])
+        r = np.arange(fit.size)
+        ng = _GRID[index]
+        grid = np.log(lo[fit])[:, None] + np.linspace(0.0, 1.0, ng)[None, :] * np.log(hi[fit] / lo[fit])[:, None]
+        vals = objective(Jf, reg, grid)
+        i = np.argmin(vals, axis=1)
+        a, b = grid[r, np.maximum(i - 1, 0)], grid[r, np.minimum(i + 1, ng - 1)]
+        ga, gb = slope(Jf, reg, a), slope(Jf, reg, b)
+        root = (ga < 0) & (gb > 0)
+        x = grid[r, i].copy()
+        if root.any():  # the stationary point, to round-off
+            Jr, rr = Jf[root], reg[root]
+            x[root] = _illinois(lambda sel, y: slope(Jr[sel], rr[sel], y), a[root], b[root], ga[root], gb[root])
+        fx = objective(Jf, reg, x[:, None])[:, 0]
+        va, vb = vals[r, np.maximum(i - 1, 0)], vals[r, np.minimum(i + 1, ng - 1)]
+        # flat on a side (the SCARA's 2-norm CN): the grid point is already a minimiser
+        flat = np.minimum(va, vb) - vals[r, i] <= 1e-12 * np.abs(vals[r, i])
+        for j in np.flatnonzero(~root & ~flat):  # the minimum is at a bound of the bracket: minimise the values
+            Jj, rj = Jf[j:j + 1], reg[j:j + 1]
+            res = minimize_scalar(lambda y: float(objective(Jj, rj, np.array([[y]]))[0, 0]), bounds=(a[j], b[j]),
+                                  method="bounded", options={"xatol": 1e-9})
+            x[j], fx[j] = float(res.x), float(res.fun)
+        grid_best = vals[r, i]
+        take_grid = ~(fx <= grid_best)
+        x[take_grid], fx[take_grid] = grid[r, i][take_grid], grid_best[take_grid]
+        for j, g in enumerate(fit):
+            out[g] = CharacteristicLength(math.exp(float(x[j])), float(fx[j]), index, aggregate,
+                                          (float(lo[g]), float(hi[g])), True, int(k - counts[g]))
+    return out  # type: ignore[return-value]
 
-    grid = np.linspace(math.log(lo), math.log(hi), _GRID)
-    vals = objective(grid)
-    i = int(np.argmin(vals))
-    a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    ga, gb = slope(a), slope(b)
-    if ga < 0 < gb:  # the stationary point, to round-off (an argmin found from values is only √ε-exact)
-        x = brentq(slope, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps)
-        fx = float(objective(np.array([x]))[0])
-    else:  # the minimum is at a bound of the bracket or a kink: minimise the values
-        res = minimize_scalar(lambda x: float(objective(np.array([x]))[0]), bounds=(a, b), method="bounded",
-                              options={"xatol": 1e-9})
-        x, fx = float(res.x), float(res.fun)
-    best_logL, best = (x, fx) if fx <= vals[i] else (float(grid[i]), float(vals[i]))
-    return CharacteristicLength(math.exp(best_logL), best, index, aggregate, (lo, hi), True, n_singular)
+
+def _illinois(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
+    """Roots of f in the brackets [a, b] with f(a) < 0 < f(b), vectorised: the Illinois variant
+    of regula falsi (superlinear, never leaves the bracket), to a bracket of 4ε·|x| + 1e-15.
+    ``f(sel, x)`` evaluates the functions of the brackets ``sel`` at x."""
+    a, b, fa, fb = a.copy(), b.copy(), fa.copy(), fb.copy()
+    x = 0.5 * (a + b)
+    side = np.zeros(len(a), int)  # which end was kept last: -1 a, +1 b
+    active = np.arange(len(a))
+    for _ in range(_ROOT_ITERATIONS):
+        if active.size == 0:
+            break
+        A, B, FA, FB = a[active], b[active], fa[active], fb[active]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = B - FB * (B - A) / (FB - FA)
+        c = np.where(np.isfinite(c) & (c > A) & (c < B), c, 0.5 * (A + B))
+        fc = f(active, c)
+        x[active] = c
+        right = fc > 0  # the root is left of c: c becomes b
+        left = fc < 0
+        b[active] = np.where(right, c, B)
+        fb[active] = np.where(right, fc, np.where(left & (side[active] == -1), 0.5 * FB, FB))
+        a[active] = np.where(left, c, A)
+        fa[active] = np.where(left, fc, np.where(right & (side[active] == 1), 0.5 * FA, FA))
+        side[active] = np.where(right, 1, np.where(left, -1, side[active]))
+        done = (fc == 0) | ~np.isfinite(fc) | (b[active] - a[active] <= 4 * np.finfo(float).eps * np.abs(c) + 1e-15)
+        active = active[~done]
+    return x
 
 
 def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
@@ -200,10 +279,18 @@ def homogenizing_length(J, *, rows: str | Sequence[int] = "pose", prismatic: Seq
     (e.g. a SCARA on a position task, whose prismatic singular value stays between the two planar
     ones): its minimum value is well defined, its minimiser is not, and KM of J̄ ∝ L⁻ᵐ would then
     depend on where in that interval a search happens to stop."""
-    cl = characteristic_length(J, rows=rows, prismatic=prismatic, index="cn_fro", rtol=rtol)
-    if cl.effective:
-        return cl
-    return dataclasses.replace(cl, L=lever_arm(J, prismatic), how="lever arm")
+    J = matrices(J, "J")
+    if J.ndim == 2:
+        J = J[None]
+    return homogenizing_lengths(J[None], rows=rows, prismatic=prismatic, rtol=rtol)[0]
+
+
+def homogenizing_lengths(J, *, rows: str | Sequence[int] = "pose", prismatic: Sequence[bool] | None = None,
+                         rtol: float | None = None) -> list[CharacteristicLength]:
+    """:func:`homogenizing_length` of every group of poses of J (G, k, 6, n), vectorised."""
+    cls = characteristic_lengths(J, rows=rows, prismatic=prismatic, index="cn_fro", rtol=rtol)
+    return [cl if cl.effective else dataclasses.replace(cl, L=lever_arm(Jg, prismatic), how="lever arm")
+            for cl, Jg in zip(cls, matrices(J, "J"))]
 
 
 def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rtol: float | None = None) -> np.ndarray:
@@ -238,7 +325,7 @@ def thesis_condition_number(J, *, bounds: tuple[float, float] = (1e-3, 1e3), rto
         v = np.sqrt(np.sum(s * s, axis=1) * np.sum(inv * inv, axis=1)) / 6.0
         return np.where(regular, v, np.inf)
 
-    grid = np.linspace(math.log(lo), math.log(hi), _GRID)
+    grid = np.linspace(math.log(lo), math.log(hi), _GRID["cn"])
     out = np.empty(len(J))
     for k, Jk in enumerate(J):
         vals = value(Jk, grid)

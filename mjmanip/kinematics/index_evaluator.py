@@ -12,9 +12,9 @@ import numpy as np
 from ..model.dh import DHRobot
 from ..model.transforms import rpy_from_matrix
 from ..util.checks import matrices, number, vector
-from .homogenization import CharacteristicLength, characteristic_length, homogenizing_length
+from .homogenization import CharacteristicLength, characteristic_length, characteristic_lengths, homogenizing_lengths
 from .indices import (INDICES, _JACOBIANS, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
-                      homogenize, homogenize_mass, mixes_units, task_rows)
+                      mixes_units, task_rows)
 from .site import serial_site_model, site_kinematics
 
 __all__ = ["IndexReport", "IndexEvaluator", "evaluate_indices"]
@@ -185,17 +185,18 @@ class IndexEvaluator:
         J6 = J6.reshape((-1, 6, n))  # the index algebra runs once over every pose of every group
         M = None if M is None else M.reshape((-1, n, n))
         out = np.empty((len(J6), len(self.names)))
-        lengths: dict[str, CharacteristicLength] = {}
+        lengths: dict = {}
         raw = [c for c, name in enumerate(self.names) if not INDICES[name].homogenized]
         if raw:
             out[:, raw] = self._kernel([self.names[c] for c in raw], J6[:, self._rows, :], M)
-        hom = [c for c, name in enumerate(self.names) if INDICES[name].homogenized]
-        if hom:
-            groups = len(J6) // k
-            Mg = None if M is None else M.reshape((groups, k, n, n))
-            out[:, hom] = np.concatenate([
-                self._homogenized([self.names[c] for c in hom], Jg, None if Mg is None else Mg[g], L, lengths)
-                for g, Jg in enumerate(J6.reshape((groups, k, 6, n)))])
+        for own in (True, False):  # cn_h at its own L; every other homogenised index on one J̄, M̄
+            cols = [c for c, name in enumerate(self.names)
+                    if INDICES[name].homogenized and (name == "cn_h") == own]
+            if cols:
+                group = [self.names[c] for c in cols]
+                out[:, cols], cls = self._homogenized(group, J6.reshape((-1, k, 6, n)), M, L, own)
+                for nm in group:  # one group (evaluate): its CharacteristicLength; several: a list
+                    lengths[nm] = cls[0] if len(cls) == 1 else cls
         return out.reshape(batch + (k, len(self.names))), lengths
 
     def _kernel(self, names: Sequence[str], Jt: np.ndarray, M: np.ndarray | None) -> np.ndarray:
@@ -213,33 +214,32 @@ class IndexEvaluator:
                 out[:, c] = INDICES[name].function(Jt, M)
         return out
 
-    def _homogenized(self, names: Sequence[str], J6: np.ndarray, M: np.ndarray | None, L,
-                     lengths: dict) -> np.ndarray:
-        """Homogenised indices of one group of poses J6 (k, 6, n), L fixed or fitted on the group:
-        ``cn_h`` at the L minimising its mean (:func:`characteristic_length`); the others on J̄ and
-        M̄ with one L, :func:`homogenizing_length` (the Frobenius characteristic length)."""
-        out = np.empty((len(J6), len(names)))
-        for own, cols in ((True, [c for c, nm in enumerate(names) if nm == "cn_h"]),
-                          (False, [c for c, nm in enumerate(names) if nm != "cn_h"])):
-            if not cols:
-                continue
-            group = [names[c] for c in cols]
-            if L != "fit":
-                cl = CharacteristicLength(float(L), math.nan, "cn" if own else "cn_fro", "mean",
-                                          (float(L), float(L)), True, 0, "fixed")
-            elif own:
-                cl = characteristic_length(J6, rows=self.rows, prismatic=self.prismatic, index="cn", rtol=self.rtol)
-            else:
-                cl = homogenizing_length(J6, rows=self.rows, prismatic=self.prismatic, rtol=self.rtol)
-            for nm in group:
-                lengths[nm] = cl
-            if cl.how == "no effect":  # L = 1: J̄ is J
-                out[:, cols] = self._kernel(group, J6[:, self._rows, :], M)
-                continue
-            Jh = homogenize(J6, cl.L, self.prismatic)[:, self._rows, :]
-            Mh = None if M is None else homogenize_mass(M, cl.L, self.prismatic)
-            out[:, cols] = self._kernel(group, Jh, Mh)
-        return out
+    def _homogenized(self, names: Sequence[str], Jg: np.ndarray, M: np.ndarray | None, L,
+                     own: bool) -> tuple[np.ndarray, list[CharacteristicLength]]:
+        """Homogenised indices of groups of poses Jg (G, k, 6, n) (M flat, (G·k, n, n)), L fixed or
+        fitted per group: ``cn_h`` (``own``) at the L minimising its mean
+        (:func:`characteristic_lengths`); the others on J̄ and M̄ with one L,
+        :func:`homogenizing_lengths` (the Frobenius characteristic length)."""
+        G, k = Jg.shape[:2]
+        if L != "fit":
+            cls = [CharacteristicLength(float(L), math.nan, "cn" if own else "cn_fro", "mean",
+                                        (float(L), float(L)), True, 0, "fixed")] * G
+        elif own:
+            cls = characteristic_lengths(Jg, rows=self.rows, prismatic=self.prismatic, index="cn", rtol=self.rtol)
+        else:
+            cls = homogenizing_lengths(Jg, rows=self.rows, prismatic=self.prismatic, rtol=self.rtol)
+        J6 = Jg.reshape((-1, 6, self.n))
+        if all(cl.how == "no effect" for cl in cls):  # L = 1: J̄ is J
+            return self._kernel(names, J6[:, self._rows, :], M), cls
+        Ls = np.repeat([cl.L for cl in cls], k)  # per pose
+        Jh = J6.copy()
+        Jh[:, :3, :] /= Ls[:, None, None]
+        Jh[:, :, self.prismatic] *= Ls[:, None, None]
+        Mh = None
+        if M is not None:
+            S = np.where(self.prismatic[None, :], Ls[:, None], 1.0)  # (G·k, n): S = diag(L on slides)
+            Mh = M * S[:, :, None] * S[:, None, :]
+        return self._kernel(names, Jh[:, self._rows, :], Mh), cls
 
     def values_from(self, J, M=None, *, L: float | str | None = None) -> np.ndarray:
         """Index values from Jacobians and mass matrices supplied by the caller, batched.
