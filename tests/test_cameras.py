@@ -277,3 +277,41 @@ def test_other_bad_input(robot):
     with pytest.raises(ValueError, match="x0 must be an integer"):
         cam.window(1.5, 0, 8, 8)
     assert isinstance(cam.mjcf_element(), ET.Element)
+
+
+# --------------------------------------------------------------------------------------------
+# calibration in OpenCV's convention
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("theta1", [0.0, math.radians(22.5)])
+def test_calibration_reproduces_cv2_projectpoints_of_the_marker(theta1):
+    """K, R, t of both thesis cameras (camera one rolled or not): cv2.projectPoints of the
+    marker's world position equals the camera's projection minus half a pixel (OpenCV puts pixel
+    centres at integers), to 1e-6 px, at 20 arm poses."""
+    import cv2
+    import mujoco
+
+    from mjmanip.model import robots
+
+    rig = CameraRig.thesis(theta1=theta1)
+    robot = robots.crs_a465()
+    model = rig.to_model(robot)
+    data = mujoco.MjData(model)
+    gid = model.geom("ee_marker").id
+    rng = np.random.default_rng(3)
+    cal = rig.calibration()
+    assert list(cal) == list(rig.names)
+    for q in robot.qhome + rng.uniform(-0.3, 0.3, (20, 3)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        p = data.geom_xpos[gid].copy()
+        for cam in rig:
+            c = cal[cam.name]
+            uv_cv, _ = cv2.projectPoints(p[None], c.rvec, c.t, c.K, c.dist)
+            np.testing.assert_allclose(uv_cv.reshape(2), cam.project(p) - 0.5, atol=1e-6)
+            np.testing.assert_allclose(c.project(p), uv_cv.reshape(2), atol=1e-6)
+    c = cal[rig[0].name]
+    assert c.K.shape == (3, 3) and c.resolution == rig[0].resolution and not c.dist.any()
+    np.testing.assert_allclose(c.R @ c.R.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(c.position, rig[0].position, atol=1e-12)
+    np.testing.assert_allclose(c.P @ np.r_[p, 1.0] / (c.P @ np.r_[p, 1.0])[2], np.r_[c.project(p), 1.0], atol=1e-9)
+    assert set(c.as_dict()) == {"name", "K", "R", "t", "rvec", "resolution", "dist"}

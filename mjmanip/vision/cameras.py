@@ -37,6 +37,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
     from ..model.dh import DHRobot
+    from .calibration import CameraCalibration
 
 __all__ = [
     "THESIS_FOCAL_LENGTH",
@@ -187,6 +188,13 @@ class Camera:
         f = self.focal_pixels
         cx, cy = self.principal_point
         return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+
+    def calibration(self) -> "CameraCalibration":
+        """K, world → camera R and t and the resolution in OpenCV's convention
+        (:mod:`mjmanip.vision.calibration`: ``cv2.projectPoints`` = :meth:`project` − 0.5 px)."""
+        from .calibration import calibration
+
+        return calibration(self)
 
     # -- projection -----------------------------------------------------------------------------
     def to_camera(self, points) -> np.ndarray:
@@ -409,6 +417,10 @@ class CameraRig(Sequence[Camera]):
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self._cams)
+
+    def calibration(self) -> dict[str, "CameraCalibration"]:
+        """Each camera's OpenCV calibration (:meth:`Camera.calibration`), by name, in rig order."""
+        return {c.name: c.calibration() for c in self._cams}
 
     @property
     def max_resolution(self) -> tuple[int, int]:
