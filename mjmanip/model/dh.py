@@ -478,3 +478,17 @@ class DHRobot:
         from .mjcf import save_mjcf
 
         return save_mjcf(self, path, **kwargs)
+
+    # -- URDF -------------------------------------------------------------------------------------
+    def to_urdf(self) -> str:
+        """The robot as a URDF document (:mod:`mjmanip.model.urdf`: the MJCF's bodies, joints,
+        inertials and ``ee`` frame; armature and motors stay MJCF-only)."""
+        from .urdf import to_urdf
+
+        return to_urdf(self)
+
+    def save_urdf(self, path):
+        """Write :meth:`to_urdf` to ``path`` (``.urdf``) and return the path."""
+        from .urdf import save_urdf
+
+        return save_urdf(self, path)

@@ -203,7 +203,8 @@ def _snapshot(s: RobotSetup, path: Path) -> Path:
 def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, designed: DHRobot | None,
                   out: Path) -> list[Path]:
     """The designed robot's MJCF (bare: designed_robot.xml; as simulated, with motors and cameras:
-    designed_scene.xml; as a robot file: designed_robot.toml), every servoed robot's log
+    designed_scene.xml), URDF (designed_robot.urdf) and robot file (designed_robot.toml), every
+    servoed robot's log
     (logs/NAME.npz: t, wp, y — the true image point —, y_d, y_hat, ctrl, tau, x, q) and the figures;
     returns the figure and video paths (report.json / report.md are written by :func:`run_pipeline`)."""
     files: list[Path] = []
@@ -213,11 +214,12 @@ def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, design
     report["logs"] = {name: f"logs/{name}.npz" for name in runs}
     if designed is not None:
         designed.save_mjcf(out / "designed_robot.xml")
+        designed.save_urdf(out / "designed_robot.urdf")
         (out / "designed_robot.toml").write_text(robot_to_toml(designed))
         s = next((s for s in setups if s.role == "designed"), None)
         if s is not None and s.xml:
             (out / "designed_scene.xml").write_text(s.xml)
-        report["mjcf"] = {"robot": "designed_robot.xml", "robot_file": "designed_robot.toml",
+        report["mjcf"] = {"robot": "designed_robot.xml", "urdf": "designed_robot.urdf", "robot_file": "designed_robot.toml",
                           "scene": "designed_scene.xml" if s is not None and s.xml else None}
         d = report.get("design")
         if d:
