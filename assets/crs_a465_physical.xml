@@ -8,9 +8,6 @@
     <rgba haze="0.9 0.9 0.9 1" />
   </visual>
   <asset>
-    <texture name="sky" type="skybox" builtin="gradient" width="64" height="64" rgb1="0.8 0.82 0.85" rgb2="0.55 0.57 0.6" />
-    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.62 0.64 0.66" rgb2="0.56 0.58 0.6" mark="edge" markrgb="0.5 0.52 0.54" />
-    <material name="floor" texture="grid" texrepeat="8 8" texuniform="true" reflectance="0" specular="0" />
     <material name="link" rgba="0.78 0.8 0.82 1" specular="0.2" shininess="0.2" />
     <material name="joint" rgba="0.22 0.3 0.45 1" specular="0.2" shininess="0.2" />
     <material name="base" rgba="0.3 0.3 0.32 1" specular="0.1" />
@@ -28,9 +25,6 @@
     </default>
   </default>
   <worldbody>
-    <light name="top" pos="0 0 2.133" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.6 0.6 0.6" />
-    <geom name="floor" type="plane" size="2.133 2.133 0.05" pos="0 0 -0.3555" material="floor" contype="0" conaffinity="0" />
-    <geom name="pedestal" type="cylinder" class="visual" material="base" fromto="0 0 -0.3555 0 0 0" size="0.0474" />
     <body name="base" childclass="crs_a465_physical">
       <geom name="base" class="visual" type="cylinder" material="base" pos="0 0 -0.0237" size="0.0474 0.0237" />
       <body name="link1">

@@ -1,7 +1,8 @@
 #!/usr/bin/env python
-"""Regenerate assets/crs_a465.xml (thesis variant) and assets/crs_a465_physical.xml from
-:func:`mjmanip.model.crs_a465.crs_a465` (or into the folder given). tests/test_crs_a465.py fails
-while the repository's copies are stale.
+"""Regenerate the committed assets (Menagerie's split: a robot file and a scene file per CRS A465
+variant) — assets/crs_a465.xml, assets/scene_crs_a465.xml, assets/crs_a465_physical.xml,
+assets/scene_crs_a465_physical.xml — from :mod:`mjmanip.vision.scenes` (or into the folder given).
+tests/test_crs_a465.py fails while the repository's copies are stale.
 
     python scripts/make_assets.py [DIR]
 """
@@ -10,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mjmanip.model.crs_a465 import write_assets
+from mjmanip.vision.scenes import write_assets
 
 if __name__ == "__main__":
     target = sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "assets"

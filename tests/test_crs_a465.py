@@ -11,6 +11,7 @@ from mjmanip.model import crs_a465 as crs
 from mjmanip.util.compat import full_inertia
 from mjmanip.model.mjcf import to_model
 from mjmanip.servo.open_loop import check_model
+from mjmanip.vision.scenes import scene_xml, write_assets
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 RNG = np.random.default_rng(20090)
@@ -368,20 +369,41 @@ def test_mujoco_drop_matches_reference(models, reference_drop):
 # ---------------------------------------------------------------------------------------------
 # assets, model check, bad input
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("variant, name", [("thesis", "crs_a465.xml"), ("physical", "crs_a465_physical.xml")])
-def test_committed_assets_are_current(variant, name):
-    assert (ASSETS / name).read_text() == crs.asset_xml(variant), (
+ASSET_FILES = sorted(p.name for p in ASSETS.glob("*.xml"))
+
+
+@pytest.mark.parametrize("variant", ["thesis", "physical"])
+@pytest.mark.parametrize("part", ["robot", "scene"])
+def test_committed_assets_are_current(variant, part):
+    name = crs.asset_name(variant, part)
+    text = crs.asset_xml(variant) if part == "robot" else scene_xml(variant)
+    assert (ASSETS / name).read_text() == text, (
         f"assets/{name} is stale: regenerate with `python scripts/make_assets.py`")
 
 
-def test_assets_load_and_write(tmp_path):
-    paths = crs.write_assets(tmp_path)
-    assert [p.name for p in paths] == ["crs_a465.xml", "crs_a465_physical.xml"]
-    m = mujoco.MjModel.from_xml_path(str(paths[0]))
-    d = mujoco.MjData(m)
+def test_assets_follow_menageries_split_and_load_and_write(tmp_path):
+    """Robot files carry no floor, light or camera; scene files include their robot file and add
+    them (the thesis' two cameras, an offscreen buffer for 2452 × 1026)."""
+    assert ASSET_FILES == ["crs_a465.xml", "crs_a465_physical.xml", "scene_crs_a465.xml",
+                           "scene_crs_a465_physical.xml"]
+    paths = write_assets(tmp_path)
+    assert sorted(p.name for p in paths) == ASSET_FILES
+    robot = mujoco.MjModel.from_xml_path(str(tmp_path / "crs_a465.xml"))
+    scene = mujoco.MjModel.from_xml_path(str(tmp_path / "scene_crs_a465.xml"))
+    assert robot.ncam == 0 and robot.nlight == 0 and robot.ngeom == scene.ngeom - 2  # + floor, pedestal
+    assert scene.ncam == 2 and (scene.vis.global_.offwidth, scene.vis.global_.offheight) == (2452, 1026)
+    assert robot.nkey == 1 and robot.key(0).name == "home"
+    d = mujoco.MjData(scene)
     d.qpos[:] = crs.Q_HOME
-    mujoco.mj_forward(m, d)
+    mujoco.mj_forward(scene, d)
     np.testing.assert_allclose(d.qfrc_bias, crs.gravity(crs.Q_HOME), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ASSET_FILES)
+def test_check_model_over_every_committed_asset(name):
+    """Menagerie's check on each file as committed: 2 s of random voltages, zero warnings, no NaN."""
+    result = check_model(mujoco.MjModel.from_xml_path(str(ASSETS / name)), seconds=2.0)
+    assert result.ok and not result["warnings"] and not result["nan"], result
 
 
 def test_check_model(models, variant):

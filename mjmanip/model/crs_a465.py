@@ -42,7 +42,7 @@ __all__ = [
     "printed_inertia", "printed_coriolis", "printed_gravity",
     "inertia", "inertia_derivative", "coriolis", "gravity", "friction", "forward_dynamics",
     "inertia_regressor", "InertialFit", "fit_inertial_parameters", "inertia_residual",
-    "crs_a465", "asset_xml", "write_assets",
+    "crs_a465", "asset_xml", "asset_name",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -531,20 +531,19 @@ def crs_a465(variant: str = "thesis") -> DHRobot:
 
 
 def asset_xml(variant: str = "thesis") -> str:
-    """The MJCF text of ``assets/crs_a465.xml`` (thesis) or ``assets/crs_a465_physical.xml``."""
+    """The robot file ``assets/crs_a465.xml`` (thesis) or ``assets/crs_a465_physical.xml``, in
+    Menagerie's split: bodies, joints, explicit inertials, motors, the ``home`` keyframe — no floor,
+    lights or cameras, which the scene file that includes it adds
+    (:func:`mjmanip.vision.scenes.scene_xml`)."""
     from .mjcf import to_mjcf
 
-    return to_mjcf(crs_a465(variant), **MJCF_OPTIONS)
+    return to_mjcf(crs_a465(variant), scene=False, **MJCF_OPTIONS)
 
 
-def write_assets(directory: str | Path) -> list[Path]:
-    """(Re)write both assets (``crs_a465.xml``, ``crs_a465_physical.xml``) into ``directory``
-    (created if needed; the repository keeps them in ``assets/``: ``scripts/make_assets.py``)."""
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for variant in VARIANTS:
-        path = out / ("crs_a465.xml" if variant == "thesis" else "crs_a465_physical.xml")
-        path.write_text(asset_xml(variant))
-        paths.append(path)
-    return paths
+def asset_name(variant: str = "thesis", part: str = "robot") -> str:
+    """File name of an asset: ``crs_a465.xml`` / ``crs_a465_physical.xml`` (``part="robot"``), or
+    ``scene_crs_a465.xml`` / ``scene_crs_a465_physical.xml`` (``part="scene"``)."""
+    if part not in ("robot", "scene"):
+        raise ValueError(f"part must be 'robot' or 'scene', got {part!r}")
+    stem = crs_a465(variant).name
+    return f"{stem}.xml" if part == "robot" else f"scene_{stem}.xml"

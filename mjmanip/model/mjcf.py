@@ -34,6 +34,7 @@ __all__ = [
     "to_mjcf",
     "to_model",
     "save_mjcf",
+    "scene_mjcf",
     "MIN_MASS_INERTIA",
     "link_inertial_in_body",
 ]
@@ -160,13 +161,9 @@ def to_mjcf(
     ET.SubElement(visual, "rgba", haze="0.9 0.9 0.9 1")
 
     asset = ET.SubElement(root, "asset")
-    if scene:  # neutral grey background instead of black
-        ET.SubElement(asset, "texture", name="sky", type="skybox", builtin="gradient", width="64",
-                      height="64", rgb1="0.8 0.82 0.85", rgb2="0.55 0.57 0.6")
-    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width="256", height="256",
-                  rgb1="0.62 0.64 0.66", rgb2="0.56 0.58 0.6", mark="edge", markrgb="0.5 0.52 0.54")
-    ET.SubElement(asset, "material", name="floor", texture="grid", texrepeat="8 8", texuniform="true",
-                  reflectance="0", specular="0")
+    if scene:
+        for el in _scene_assets():
+            asset.append(el)
     ET.SubElement(asset, "material", name="link", rgba="0.78 0.8 0.82 1", specular="0.2", shininess="0.2")
     ET.SubElement(asset, "material", name="joint", rgba="0.22 0.3 0.45 1", specular="0.2", shininess="0.2")
     ET.SubElement(asset, "material", name="base", rgba="0.3 0.3 0.32 1", specular="0.1")
@@ -183,19 +180,9 @@ def to_mjcf(
                   material="marker", size=_fmt([marker_radius]))
 
     world = ET.SubElement(root, "worldbody")
-    base_z = float(robot.base[2, 3])
-    fz = base_z - 0.5 * reach if floor_z is None else float(floor_z)
     if scene:
-        ET.SubElement(world, "light", name="top", pos=_fmt([0, 0, base_z + 3 * reach]), dir="0 0 -1",
-                      directional="true", castshadow="false", diffuse="0.6 0.6 0.6")
-        ET.SubElement(world, "geom", name="floor", type="plane", size=_fmt([3 * reach, 3 * reach, 0.05]),
-                      pos=_fmt([robot.base[0, 3], robot.base[1, 3], fz]), material="floor",
-                      contype="0", conaffinity="0")
-        if base_z - fz > 1e-6:
-            ET.SubElement(world, "geom", {"name": "pedestal", "type": "cylinder", "class": "visual",
-                                          "material": "base",
-                                          "fromto": _fmt([*robot.base[:2, 3], fz, *robot.base[:2, 3], base_z]),
-                                          "size": _fmt([2.0 * radius])})
+        for el in _scene_world(robot, radius, reach, floor_z):
+            world.append(el)
     for el in worldbody_extra:
         world.append(el)
 
@@ -252,6 +239,59 @@ def to_mjcf(
     keyframe = ET.SubElement(root, "keyframe")
     ET.SubElement(keyframe, "key", name="home", qpos=_fmt(robot.qhome))
 
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _scene_assets() -> list[ET.Element]:
+    """The scene's textures and floor material: a neutral grey sky instead of black, a checker floor."""
+    return [
+        ET.Element("texture", name="sky", type="skybox", builtin="gradient", width="64", height="64",
+                   rgb1="0.8 0.82 0.85", rgb2="0.55 0.57 0.6"),
+        ET.Element("texture", name="grid", type="2d", builtin="checker", width="256", height="256",
+                   rgb1="0.62 0.64 0.66", rgb2="0.56 0.58 0.6", mark="edge", markrgb="0.5 0.52 0.54"),
+        ET.Element("material", name="floor", texture="grid", texrepeat="8 8", texuniform="true",
+                   reflectance="0", specular="0"),
+    ]
+
+
+def _scene_world(robot: DHRobot, radius: float, reach: float, floor_z: float | None) -> list[ET.Element]:
+    """The scene's light, floor (half the chain length below the base by default) and pedestal."""
+    base_z = float(robot.base[2, 3])
+    fz = base_z - 0.5 * reach if floor_z is None else float(floor_z)
+    out = [
+        ET.Element("light", name="top", pos=_fmt([0, 0, base_z + 3 * reach]), dir="0 0 -1",
+                   directional="true", castshadow="false", diffuse="0.6 0.6 0.6"),
+        ET.Element("geom", name="floor", type="plane", size=_fmt([3 * reach, 3 * reach, 0.05]),
+                   pos=_fmt([robot.base[0, 3], robot.base[1, 3], fz]), material="floor", contype="0",
+                   conaffinity="0"),
+    ]
+    if base_z - fz > 1e-6:
+        out.append(ET.Element("geom", {"name": "pedestal", "type": "cylinder", "class": "visual", "material": "base",
+                                       "fromto": _fmt([*robot.base[:2, 3], fz, *robot.base[:2, 3], base_z]),
+                                       "size": _fmt([2.0 * radius])}))
+    return out
+
+
+def scene_mjcf(robot: DHRobot, robot_file: str, *, cameras: Iterable[ET.Element] = (),
+               offscreen: tuple[int, int] = (640, 480), link_radius: float | None = None,
+               floor_z: float | None = None) -> str:
+    """A scene file in Menagerie's layout: ``<include file=robot_file/>`` (the robot as
+    :func:`to_mjcf` ``(robot, scene=False)`` writes it) plus the floor, pedestal, light, sky,
+    ``cameras`` (``<camera>`` elements, e.g. :meth:`mjmanip.vision.cameras.CameraRig.elements`) and
+    an offscreen buffer of ``offscreen`` (width, height)."""
+    radius = _default_link_radius(robot) if link_radius is None else float(link_radius)
+    reach = max(radius * 30.0, 0.3)
+    root = ET.Element("mujoco", model=f"{robot.name}_scene")
+    ET.SubElement(root, "include", file=str(robot_file))
+    visual = ET.SubElement(root, "visual")
+    ET.SubElement(visual, "global", offwidth=str(int(offscreen[0])), offheight=str(int(offscreen[1])))
+    asset = ET.SubElement(root, "asset")
+    for el in _scene_assets():
+        asset.append(el)
+    world = ET.SubElement(root, "worldbody")
+    for el in [*_scene_world(robot, radius, reach, floor_z), *cameras]:
+        world.append(el)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 
