@@ -264,6 +264,8 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     assert mujoco.MjModel.from_xml_path(str(out / "designed_robot.xml")).nv == 3
     assert mujoco.MjModel.from_xml_path(str(out / "designed_scene.xml")).ncam == 2
     assert load_robot(out / "designed_robot.toml").n == 3
+    pin = pytest.importorskip("pinocchio")
+    assert pin.buildModelFromUrdf(str(out / "designed_robot.urdf")).nv == 3 and doc["mjcf"]["urdf"] == "designed_robot.urdf"
     assert (out / "designed_cameras.mp4").stat().st_size > 0 and (out / "servo_errors.png").is_file()
     md = (out / "report.md").read_text()
     assert "| robot | joints | task | control |" in md and "CRS A465 (thesis plant)" in md

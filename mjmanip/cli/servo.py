@@ -14,7 +14,7 @@ from ..pipeline import crs_experiment, servo_waypoints
 from ..servo.experiments import ServoConfig, run_servo
 from ..servo.figures import write_outputs
 from ..util.jsonio import dumps, write_json
-from ..util.progress import Progress
+from ..util.progress import advance, progress_bar
 from .common import CliError, add_json, finite_float, positive_float, say_for
 
 __all__ = ["add_parser", "cmd_servo"]
@@ -41,8 +41,8 @@ def cmd_servo(args: argparse.Namespace) -> dict:
     except ValueError as exc:
         raise CliError(str(exc).replace("ServoConfig: ", "--").replace("y_goal", "goal")) from None
     video = None if (args.fast or args.no_video) else out / "cameras.mp4"
-    bar = Progress(args.seconds, f"servo test {test}", unit="sim s", enabled=not args.no_progress)
-    result = run_servo(cfg, video=video, video_fps=args.video_fps, progress=bar.update)
+    bar = progress_bar(args.seconds, f"servo test {test}", unit="sim s", enabled=not args.no_progress)
+    result = run_servo(cfg, video=video, video_fps=args.video_fps, progress=lambda t: advance(bar, t))
     bar.close()
     path = write_outputs(result, out)
     s = result.summary
@@ -67,7 +67,7 @@ def _servo_from_start(args, test: str, theta1: float | None, say) -> dict:
     except ValueError as exc:
         raise CliError(f"--start/--goal: {exc}") from None
     mode = "fast" if args.fast else "rendered"
-    bar = Progress(args.seconds, "servo", unit="sim s", enabled=not args.no_progress)
+    bar = progress_bar(args.seconds, "servo", unit="sim s", enabled=not args.no_progress)
     run = servo_waypoints(setup, mode=mode, sampling=args.sampling, time_limit_s=args.seconds, hold_s=args.seconds,
                           video=None if (args.fast or args.no_video) else Path(args.out) / "cameras.mp4",
                           video_fps=args.video_fps, progress=bar)

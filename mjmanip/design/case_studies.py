@@ -48,7 +48,7 @@ from ..model import robots
 from ..model.mjcf import to_model
 from ..model.tasks import TUBE_WELD, WELD_LINE
 from ..util.jsonio import to_jsonable, write_json
-from ..util.progress import Progress
+from ..util.progress import advance, progress_bar
 from .evaluator import DesignProblem, Evaluation, evaluate_population
 from .fitness import default_weights
 from .loop import DesignResult, design
@@ -368,10 +368,10 @@ def run_design(spec: DesignSpec, waypoints: np.ndarray, *, fitness: str | None =
     generations on standard error. Returns the :class:`mjmanip.design.DesignResult`."""
     space = DesignSpace(spec.template, spec.free, pin=spec.pin, name=name or f"{spec.template.name}_design")
     problem = DesignProblem(space, waypoints)
-    bar = Progress(generations, label, unit="gen", enabled=progress)
+    bar = progress_bar(generations, label, unit="gen", enabled=progress)
 
     def callback(es, ev) -> None:
-        bar.update(es.generation, note=f"best QEP {float(np.min(ev.qep)):.2g} m²")
+        advance(bar, es.generation, note=f"best QEP {float(np.min(ev.qep)):.2g} m²")
 
     try:
         return design(problem, fitness=fitness or spec.fitness, pop_size=pop_size, generations=generations,

@@ -50,7 +50,7 @@ from ..model.dh import DHRobot
 from ..model.transforms import rpy_to_matrix
 from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
 from ..util.jsonio import to_builtin, write_json
-from ..util.progress import Progress
+from ..util.progress import advance, progress_bar, tqdm
 from ..vision.sensors import ClosedFormSensor, RenderedSensor
 from .report import report_markdown, write_outputs
 from ..control.gains import THESIS_GAINS
@@ -89,7 +89,7 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
                     time_limit_s: float = 10.0, tolerance_px: float = TOLERANCE_PX, tolerance_rad: float = TOLERANCE_RAD,
                     hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
                     max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
-                    log_every: int = 10, progress: Progress | None = None) -> ServoRun:
+                    log_every: int = 10, progress: tqdm | None = None) -> ServoRun:
     """Drive ``setup``'s robot from waypoint 1 through the others with the thesis law on the servo
     loop; never raises for a bad run: it stops (controls zeroed) and says why in
     ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
@@ -119,13 +119,13 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
 
     def on_goal(loop, res: GoalResult) -> None:
         if progress is not None:
-            progress.update(progress.value, note=f"waypoint {res.index} {'reached' if res.reached else 'timed out'}")
+            advance(progress, progress.n, note=f"waypoint {res.index} {'reached' if res.reached else 'timed out'}")
 
     loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
                      stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
                                      error_bound_px=error_bound_px, bound_margin_px=100.0),
                      log_every=log_every, latency_steps=1, video=writer, video_fps=video_fps,
-                     progress=None if progress is None else progress.update, on_goal=on_goal)
+                     progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
     try:
         loop.start()
         res = loop.run()
@@ -290,12 +290,13 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
             say(f"  {name} refused: {s.refused}")
             continue
         video = out / "designed_cameras.mp4" if (role == "designed" and config.video) else None
-        bar = Progress(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
+        bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
         run = servo_waypoints(s, mode=s.servo_mode, sampling=config.sampling, time_limit_s=config.limit,
                               tolerance_px=config.tolerance_px, hold_s=config.hold_s, video=video,
                               video_fps=config.fps, progress=bar)
-        bar.close(note=f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"
-                       + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
+        bar.set_postfix_str(f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"
+                            + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
+        bar.close()
         runs[name] = run
     report["robots"] = [_robot_record(s, runs.get(s.name)) for s in setups]
     # one set of indices for every robot: homogenised if any robot's rows or joints mix units

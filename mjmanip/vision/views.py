@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from ..model.dh import DHRobot
-from ..util.progress import Progress
+from ..util.progress import advance, progress_bar
 from .cameras import THESIS_RESOLUTION, CameraRig
 from .sensors import RigSensor
 from .thesis_model import thesis_placement
@@ -61,7 +61,7 @@ def render_motion(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjData,
     data.qpos[:] = q0
     mujoco.mj_forward(model, data)
     predicted = [m.uv for m in sensor.measure(data)]
-    bar = Progress(seconds, "render", unit="s", enabled=progress)
+    bar = progress_bar(seconds, "render", unit="s", enabled=progress)
     with SideBySideVideo(path, fps=fps, scale=scale, labels=LABELS) as video:
         for k in range(n + 1):
             t = k / fps
@@ -71,6 +71,6 @@ def render_motion(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjData,
             meas = sensor.measure(data, predicted)
             predicted = [m.uv if m.visible else p for m, p in zip(meas, predicted)]
             video.add(sensor.render(data), t, measurements=meas, desired=desired)
-            bar.update(t)
+            advance(bar, t)
     bar.close()
     return video
