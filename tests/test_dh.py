@@ -214,3 +214,22 @@ def test_rpy_roundtrip_and_gimbal():
         out = rpy_from_matrix(R)
         assert out[2] == 0.0 and out[1] == pytest.approx(beta)
         np.testing.assert_allclose(rpy_to_matrix(out), R, atol=1e-12)
+
+
+def test_rotation_helpers_agree_with_scipy_rotation():
+    """The thesis' RPY convention (R = Rz(γ) Ry(β) Rx(μ), [D p. 11]) is scipy's extrinsic "xyz";
+    the batched quaternions are MuJoCo's (w >= 0). Kept hand-written: the RPY pair handles the
+    gimbal case without a warning in the IK loop, and quat_from_rotations repeats mju_mat2Quat's
+    arithmetic so that an edited model equals a compiled one bit for bit (tests/test_design.py)."""
+    from scipy.spatial.transform import Rotation
+
+    from mjmanip.model.layout import quat_from_rotations
+    from mjmanip.model.transforms import rpy_from_matrix, rpy_to_matrix
+
+    rng = np.random.default_rng(5)
+    rpy = np.column_stack([rng.uniform(-np.pi, np.pi, 200), rng.uniform(-1.5, 1.5, 200), rng.uniform(-np.pi, np.pi, 200)])
+    R = Rotation.from_euler("xyz", rpy)
+    np.testing.assert_allclose(rpy_to_matrix(rpy), R.as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(rpy_from_matrix(R.as_matrix()), R.as_euler("xyz"), atol=1e-12)
+    q = R.as_quat(canonical=True)  # (x, y, z, w), w >= 0
+    np.testing.assert_allclose(quat_from_rotations(R.as_matrix()), q[:, [3, 0, 1, 2]], atol=1e-15)

@@ -9,6 +9,7 @@ from typing import Sequence
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+from scipy.optimize.elementwise import find_root
 
 from ..util.checks import matrices
 from .indices import SINGULAR_RTOL, _cn2, _cnf, _task_sv, task_rows
@@ -20,7 +21,8 @@ __all__ = ["CharacteristicLength", "characteristic_length", "characteristic_leng
 #: (its mean over the poses can have kinks and flat stretches), 1 per decade for the Frobenius CN,
 #: whose mean is log-convex in log L (docs/indices.md), so the grid only has to bracket the root.
 _GRID = {"cn": 25, "cn_fro": 7}
-_ROOT_ITERATIONS = 100  # cap of the slope's root search (it converges in ~10)
+#: The slope's root to round-off in log L (Chandrupatla's bracketing method, vectorised over groups).
+_ROOT_TOLERANCES = {"xatol": 1e-15, "xrtol": 4 * np.finfo(float).eps, "fatol": 0.0, "frtol": 0.0}
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,8 @@ def characteristic_length(
     -----
     The objective is evaluated on a logarithmic grid (25 points for ``"cn"``, 7 for the log-convex
     ``"cn_fro"``); around the best grid point L is
-    then the root of the objective's slope in log L (Illinois regula falsi), from the exact
+    then the root of the objective's slope in log L (``scipy.optimize.elementwise.find_root``,
+    vectorised over groups), from the exact
     derivative of each singular value, d ln σ_i / d ln L = ‖P_p v_i‖² − ‖P_t u_i‖² (u_i, v_i the
     singular vectors of J̄, P_t the translational rows, P_p the prismatic columns). That fixes L
     to round-off — a search on the values alone (the fallback, ``minimize_scalar``, where the
@@ -203,7 +206,9 @@ def characteristic_lengths(
         x = grid[r, i].copy()
         if root.any():  # the stationary point, to round-off
             Jr, rr = Jf[root], reg[root]
-            x[root] = _illinois(lambda sel, y: slope(Jr[sel], rr[sel], y), a[root], b[root], ga[root], gb[root])
+            res = find_root(lambda y, sel: slope(Jr[sel.astype(int)], rr[sel.astype(int)], y), (a[root], b[root]),
+                            args=(np.arange(len(Jr)),), tolerances=_ROOT_TOLERANCES)
+            x[root] = res.x
         fx = objective(Jf, reg, x[:, None])[:, 0]
         va, vb = vals[r, np.maximum(i - 1, 0)], vals[r, np.minimum(i + 1, ng - 1)]
         # flat on a side (the SCARA's 2-norm CN): the grid point is already a minimiser
@@ -220,35 +225,6 @@ def characteristic_lengths(
             out[g] = CharacteristicLength(math.exp(float(x[j])), float(fx[j]), index, aggregate,
                                           (float(lo[g]), float(hi[g])), True, int(k - counts[g]))
     return out  # type: ignore[return-value]
-
-
-def _illinois(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
-    """Roots of f in the brackets [a, b] with f(a) < 0 < f(b), vectorised: the Illinois variant
-    of regula falsi (superlinear, never leaves the bracket), to a bracket of 4ε·|x| + 1e-15.
-    ``f(sel, x)`` evaluates the functions of the brackets ``sel`` at x."""
-    a, b, fa, fb = a.copy(), b.copy(), fa.copy(), fb.copy()
-    x = 0.5 * (a + b)
-    side = np.zeros(len(a), int)  # which end was kept last: -1 a, +1 b
-    active = np.arange(len(a))
-    for _ in range(_ROOT_ITERATIONS):
-        if active.size == 0:
-            break
-        A, B, FA, FB = a[active], b[active], fa[active], fb[active]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c = B - FB * (B - A) / (FB - FA)
-        c = np.where(np.isfinite(c) & (c > A) & (c < B), c, 0.5 * (A + B))
-        fc = f(active, c)
-        x[active] = c
-        right = fc > 0  # the root is left of c: c becomes b
-        left = fc < 0
-        b[active] = np.where(right, c, B)
-        fb[active] = np.where(right, fc, np.where(left & (side[active] == -1), 0.5 * FB, FB))
-        a[active] = np.where(left, c, A)
-        fa[active] = np.where(left, fc, np.where(right & (side[active] == 1), 0.5 * FA, FA))
-        side[active] = np.where(right, 1, np.where(left, -1, side[active]))
-        done = (fc == 0) | ~np.isfinite(fc) | (b[active] - a[active] <= 4 * np.finfo(float).eps * np.abs(c) + 1e-15)
-        active = active[~done]
-    return x
 
 
 def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
