@@ -18,7 +18,59 @@ import numpy as np
 from mjmanip.servo.loop import SimulationDiverged, step_physics
 from mjmanip.util.checks import number
 
-__all__ = ["MjManipEnv", "SimulationDiverged"]
+__all__ = ["MjManipEnv", "SimulationDiverged", "action_box", "joint_bounds", "observed_qpos", "workspace_bounds",
+           "QVEL_BOUND"]
+
+#: Observed joint speeds are clipped to ± this (rad/s, m/s for slides), so that the observation
+#: space is finite: random bang-bang torques drive the CRS A465 to 31 rad/s in Reach-v0.
+QVEL_BOUND = 100.0
+#: Margin added to the joint limits in the observation space, rad or m: MuJoCo's limits are soft
+#: constraints, so a joint can sit slightly past its range.
+QPOS_MARGIN = 0.25
+
+
+def action_box(lo: np.ndarray, hi: np.ndarray, normalize: bool) -> gym.spaces.Box:
+    """float32 action space (Gymnasium's MuJoCo convention): [lo, hi], or [−1, 1] if ``normalize``."""
+    if normalize:
+        return gym.spaces.Box(-1.0, 1.0, shape=np.shape(lo), dtype=np.float32)
+    return gym.spaces.Box(np.asarray(lo, np.float32), np.asarray(hi, np.float32), dtype=np.float32)
+
+
+def joint_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
+    """Observation bounds of qpos: the joint limits widened by :data:`QPOS_MARGIN`; [−π, π] for an
+    unlimited hinge (observed wrapped, :func:`observed_qpos`); ±inf for an unlimited slide."""
+    lim = robot.qlim.copy()
+    free = ~np.isfinite(lim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+    lo, hi = lim[:, 0] - QPOS_MARGIN, lim[:, 1] + QPOS_MARGIN
+    lo[free], hi[free] = -np.pi, np.pi
+    return lo, hi
+
+
+def observed_qpos(robot, qpos: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """qpos as observed: unlimited hinges wrapped into [−π, π) (the physics is 2π-periodic in
+    them), then held within [lo, hi] (:func:`joint_bounds`; only a joint pushed far past a soft
+    limit is clipped)."""
+    q = np.array(qpos, dtype=np.float64)
+    wrap = ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+    q[wrap] = np.mod(q[wrap] + np.pi, 2 * np.pi) - np.pi
+    return np.clip(q, lo, hi)
+
+
+def workspace_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
+    """A box around every point the tool can reach: the base origin ± the chain's length
+    (Σ hypot(a, d) with a slide's largest |d|, plus the tool offset); ±inf with an unlimited slide."""
+    total = 0.0
+    for link in robot.links:
+        if link.is_revolute:
+            d = abs(link.d)
+        elif link.qlim is None:
+            return np.full(3, -np.inf), np.full(3, np.inf)
+        else:
+            d = max(abs(s * q + link.offset) for q in link.qlim for s in (1.0, -1.0))  # a flip negates q
+        total += math.hypot(link.a, d)
+    total += float(np.linalg.norm(robot.tool[:3, 3]))
+    c = robot.base[:3, 3]
+    return c - total, c + total
 
 
 class MjManipEnv(gym.Env):
@@ -57,7 +109,7 @@ class MjManipEnv(gym.Env):
         return self._observe(), self._reset_info()
 
     def step(self, action):
-        self._apply_action(np.asarray(action, dtype=float))
+        self._apply_action(np.asarray(action, dtype=np.float64))
         self._simulate()
         obs = self._observe()
         reward, terminated, info = self._evaluate()

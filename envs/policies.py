@@ -61,6 +61,9 @@ class ThesisServo:
         law = thesis_law(self._kinematics, gains or THESIS_GAINS, theta1_assumed=theta1_assumed, output=output)
         self.servo = SampledServo(law, make_sampling(sampling, camera_period=None, control_period=None), self.dt)
         self._t: float | None = None
+        # the environment observes unlimited hinges wrapped into [−π, π): the encoders are unwrapped
+        self._wrapped = ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+        self._q = np.zeros(robot.n)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric position Jacobian J(q) (3 × 3), from the policy's own MuJoCo model of the robot."""
@@ -74,8 +77,17 @@ class ThesisServo:
     def reset(self, obs: dict) -> None:
         """Start an episode from the reset observation (its frame is y(0), Table 4.7)."""
         y0, _ = self._frame(obs)
-        self.servo.reset(y0, np.asarray(obs["goal"], dtype=float), np.asarray(obs["qpos"], dtype=float))
+        self._q = np.asarray(obs["qpos"], dtype=float).copy()
+        self.servo.reset(y0, np.asarray(obs["goal"], dtype=float), self._q.copy())
         self._t = None
+
+    def _encoders(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["qpos"], dtype=float).copy()
+        w = self._wrapped
+        if w.any():  # continuous angle: the previous one plus the wrapped change
+            q[w] = self._q[w] + (np.mod(q[w] - self._q[w] + np.pi, 2 * np.pi) - np.pi)
+        self._q = q
+        return q
 
     def __call__(self, obs: dict) -> np.ndarray:
         """The voltages for the next control period."""
@@ -84,5 +96,4 @@ class ThesisServo:
             return self.servo.v.copy()
         self._t += self.dt
         fresh = float(obs["frame_age"][0]) < 0.5 * self.dt
-        return self.servo.step(self._t, np.asarray(obs["qpos"], dtype=float),
-                               self._frame(obs) if fresh else None).copy()
+        return self.servo.step(self._t, self._encoders(obs), self._frame(obs) if fresh else None).copy()

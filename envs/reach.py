@@ -4,12 +4,15 @@ The cheap environment for learning experiments: no cameras, one ``mj_step(nstep=
 step. Goals are the tool points of random joint configurations within the limits, so every goal
 is reachable.
 
-Observation (float64 Box): ``[qpos (n), qvel (n), tool position (3), goal (3), goal − tool (3)]``.
-Actions (Box): ``action="torque"`` — the actuators' controls (for the CRS A465: motor volts) within
-their ``ctrlrange``, or ±``torque_limit`` for unlimited ones; ``action="position"`` — target joint
-positions within the joint limits, tracked by MuJoCo-side PD servos (critically damped at
-``servo_hz`` about the home configuration, force-limited at ``torque_limit``) with gravity
-compensation (MuJoCo ``gravcomp``), as an industrial position-controlled arm behaves.
+Observation (float64 Box): ``[qpos (n), qvel (n), tool position (3), goal (3), goal − tool (3)]``,
+bounded: qpos by the joint limits ± 0.25 (an unlimited hinge observed wrapped into [−π, π)),
+qvel clipped to ±100 (``envs.base.QVEL_BOUND``), positions by the base ± the chain's length.
+Actions (float32 Box): ``action="torque"`` — the actuators' controls (for the CRS A465: motor
+volts) within their ``ctrlrange``, or ±``torque_limit`` for unlimited ones; ``action="position"`` —
+target joint positions within the joint limits, tracked by MuJoCo-side PD servos (critically
+damped at ``servo_hz`` about the home configuration, force-limited at ``torque_limit``) with
+gravity compensation (MuJoCo ``gravcomp``), as an industrial position-controlled arm behaves.
+``normalize_action=True`` maps [−1, 1] onto either range (what SAC and PPO expect).
 Reward: −‖goal − tool‖ (m); ``terminated`` when within ``goal_tolerance`` (if
 ``terminate_on_success``); truncation by the registered time limit.
 """
@@ -26,7 +29,7 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
-from .base import MjManipEnv
+from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, observed_qpos, workspace_bounds
 
 __all__ = ["ReachEnv"]
 
@@ -45,6 +48,7 @@ class ReachEnv(MjManipEnv):
         twice the largest gravity torque over random configurations plus the servo's torque at a
         0.5 rad error, ``M_ii(home)·(2π·servo_hz)²·0.5``).
     goal_tolerance : success radius, m.
+    normalize_action : actions in [−1, 1], mapped linearly onto the range above.
     """
 
     metadata = {"render_modes": []}
@@ -59,6 +63,7 @@ class ReachEnv(MjManipEnv):
         goal_tolerance: float = 0.01,
         terminate_on_success: bool = True,
         servo_hz: float = 2.0,
+        normalize_action: bool = False,
     ) -> None:
         if action not in ("torque", "position"):
             raise ValueError(f"action must be 'torque' or 'position', got {action!r}")
@@ -82,8 +87,14 @@ class ReachEnv(MjManipEnv):
         else:
             self._make_position_servos(servo_hz)
             lo, hi = self._qlo, self._qhi
-        self.action_space = gym.spaces.Box(lo.astype(np.float64), hi.astype(np.float64), dtype=np.float64)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(2 * n + 9,), dtype=np.float64)
+        self._act_lo, self._act_hi = np.asarray(lo, float), np.asarray(hi, float)
+        self.normalize_action = bool(normalize_action)
+        self.action_space = action_box(lo, hi, self.normalize_action)
+        qlo, qhi = self._qobs = joint_bounds(self.robot)
+        wlo, whi = workspace_bounds(self.robot)
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([qlo, np.full(n, -QVEL_BOUND), wlo, wlo, wlo - whi]),
+            np.concatenate([qhi, np.full(n, QVEL_BOUND), whi, whi, whi - wlo]), dtype=np.float64)
         self.goal = np.zeros(3)
         self._obs = np.zeros(2 * n + 9)
 
@@ -151,12 +162,15 @@ class ReachEnv(MjManipEnv):
 
     def _apply_action(self, action: np.ndarray) -> None:
         self._check_action(action)
+        if self.normalize_action:
+            action = self._act_lo + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self._act_hi - self._act_lo)
         self.data.ctrl[:] = action  # MuJoCo clamps to ctrlrange
 
     def _observe(self) -> np.ndarray:
         tip = self.data.site_xpos[self._site]
-        self._obs = np.concatenate((self.data.qpos, self.data.qvel, tip, self.goal, self.goal - tip))
-        return self._obs.copy()
+        self._obs = np.concatenate((observed_qpos(self.robot, self.data.qpos, *self._qobs),
+                                    np.clip(self.data.qvel, -QVEL_BOUND, QVEL_BOUND), tip, self.goal, self.goal - tip))
+        return np.clip(self._obs, self.observation_space.low, self.observation_space.high)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         delta = self._obs[-3:]

@@ -19,15 +19,23 @@ Observation (Dict; the keys are fixed):
 * ``qpos`` — joint positions (the encoders);
 * ``goal`` — y_f = (y1, y2, y3) px;
 * ``frame_age`` — seconds since the latest frame was taken;
-* ``pixels`` (``obs_mode="pixels"`` or ``"both"``) — both camera images, (2, H, W, 3) uint8, at
-  ``image_width`` px wide (height by the cameras' aspect ratio).
+* ``pixels_<camera>`` (``obs_mode="pixels"`` or ``"both"``) — one image per camera, named after
+  it (``pixels_cam1``, ``pixels_cam2`` for the thesis rig), (H, W, 3) uint8 each, at
+  ``image_width`` px wide (height by the cameras' aspect ratio): what an image policy takes as it
+  is (Stable-Baselines3's ``MultiInputPolicy`` runs its CNN on each).
 
-Action: the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS A465), or in
-[−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, the latest frame, the three
+Every Box is bounded (an image coordinate or goal by its image, ``qpos`` by the joint limits ±
+0.25 — an unlimited hinge observed wrapped into [−π, π) —, ``frame_age`` by the time limit). ``env.unwrapped.calibration()`` gives each camera's K, R,
+t in OpenCV's convention (:mod:`mjmanip.vision.calibration`) for a calibrated baseline.
+
+Action (float32): the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS
+A465), or in [−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, the latest frame, the three
 thesis coordinates) when both cameras see the marker in it; while a camera does not (before the
 first sighting too) a fixed penalty, −``lost_penalty_px`` (default: the image diagonal of camera
-one, larger than any image error) — ``info["reward_kind"]`` says which (``"pixel_error"`` or
-``"marker_lost_penalty"``); held coordinates never make a reward.
+one, larger than any image error); the step that ends an episode for a lost marker pays that
+penalty for every step left to the time limit too, so that losing the marker on purpose never
+beats keeping it in view — ``info["reward_kind"]`` says which (``"pixel_error"``,
+``"marker_lost_penalty"``, ``"marker_lost_terminal"``); held coordinates never make a reward.
 ``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
 s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
 rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
@@ -53,7 +61,7 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
-from .base import MjManipEnv
+from .base import MjManipEnv, action_box, joint_bounds, observed_qpos
 
 __all__ = ["VisualServoEnv", "PRESETS"]
 
@@ -166,19 +174,19 @@ class VisualServoEnv(MjManipEnv):
         if not model.actuator_ctrllimited.all():
             raise ValueError("VisualServo needs voltage (or torque) limits on every actuator: give each Link a ctrlrange")
         self._ctrl_lo, self._ctrl_hi = lo, hi
-        self.action_space = (gym.spaces.Box(-1.0, 1.0, shape=lo.shape, dtype=np.float64) if self.normalize_action
-                             else gym.spaces.Box(lo, hi, dtype=np.float64))
-        W1, H1 = rig[0].resolution
+        self.action_space = action_box(lo, hi, self.normalize_action)
+        (W1, H1), (W2, H2) = rig[0].resolution, rig[1].resolution
+        qlo, qhi = joint_bounds(self.robot)
+        # a coordinate is only ever taken from a frame that sees the marker inside the image
         spaces = {
-            "image_coords": gym.spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float64),
+            "image_coords": gym.spaces.Box(np.zeros(4), np.array([W1, H1, H2, W2], float), dtype=np.float64),
             "visible": gym.spaces.MultiBinary(2),
-            "qpos": gym.spaces.Box(-np.inf, np.inf, shape=(self.robot.n,), dtype=np.float64),
-            "goal": gym.spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64),
-            "frame_age": gym.spaces.Box(0.0, np.inf, shape=(1,), dtype=np.float64),
+            "qpos": gym.spaces.Box(qlo, qhi, dtype=np.float64),
+            "goal": gym.spaces.Box(np.zeros(3), np.array([W1, H1, H2], float), dtype=np.float64),
+            "frame_age": gym.spaces.Box(0.0, self.time_limit, shape=(1,), dtype=np.float64),
         }
-        if self._pixel_renderers:
-            r = self._pixel_renderers[0]
-            spaces["pixels"] = gym.spaces.Box(0, 255, shape=(2, r.height, r.width, 3), dtype=np.uint8)
+        for r, cam in zip(self._pixel_renderers, rig):
+            spaces[f"pixels_{cam.name}"] = gym.spaces.Box(0, 255, shape=(r.height, r.width, 3), dtype=np.uint8)
         self.observation_space = gym.spaces.Dict(spaces)
         self.goal = np.zeros(3)
         self._coords = np.zeros(4)
@@ -260,6 +268,10 @@ class VisualServoEnv(MjManipEnv):
             g = np.asarray(goal, dtype=float)
             if g.shape != (3,) or not np.all(np.isfinite(g)):
                 raise ValueError(f"options['goal'] must be (y1, y2, y3) in pixels, 3 finite values, got {goal!r}")
+            box = self.observation_space["goal"]
+            if np.any(g < box.low) or np.any(g > box.high):
+                raise ValueError(f"options['goal'] {g.tolist()} must lie inside the images: 0 <= y1 <= {box.high[0]:g}, "
+                                 f"0 <= y2 <= {box.high[1]:g}, 0 <= y3 <= {box.high[2]:g} px")
             self.goal = g.copy()
         else:
             self.goal = self._sample_goal()
@@ -312,20 +324,24 @@ class VisualServoEnv(MjManipEnv):
         return obs, reward, terminated, bool(truncated and not terminated), info
 
     def _observe(self) -> dict:
+        sp = self.observation_space
         obs = {
             "image_coords": self._coords.copy(),
             "visible": self._visible.copy(),
-            "qpos": self.data.qpos.copy(),
+            "qpos": observed_qpos(self.robot, self.data.qpos, sp["qpos"].low, sp["qpos"].high),
             "goal": self.goal.copy(),
-            "frame_age": np.array([max(0.0, self.data.time - self.loop.frame_time)]),
+            "frame_age": np.array([min(max(0.0, self.data.time - self.loop.frame_time), self.time_limit)]),
         }
-        if self._pixel_renderers:
-            frames = []
-            for r, cam in zip(self._pixel_renderers, self.rig):
-                r.update_scene(self.data, camera=cam.name)
-                frames.append(r.render())
-            obs["pixels"] = np.stack(frames)
+        for r, cam in zip(self._pixel_renderers, self.rig):
+            r.update_scene(self.data, camera=cam.name)
+            obs[f"pixels_{cam.name}"] = r.render().copy()
         return obs
+
+    def calibration(self) -> dict:
+        """Each camera's calibration in OpenCV's convention, by camera name — K, world → camera R
+        and t, resolution (:class:`mjmanip.vision.calibration.CameraCalibration`) — of the rig as it
+        is now (a preset's or an option's ``theta1`` rolls camera one at reset)."""
+        return self.rig.calibration()
 
     def _error(self) -> float:
         return float(np.linalg.norm(self._coords[:3] - self.goal))
@@ -340,16 +356,20 @@ class VisualServoEnv(MjManipEnv):
             termination = "goal_reached"
         elif self.loop.stops.lost(self._control.lost_time):
             termination = "marker_lost"
+        reward, kind = (-err, "pixel_error") if both else (-self.lost_penalty_px, "marker_lost_penalty")
+        if termination == "marker_lost":  # as if lost for every step left: ending early never pays
+            left = max(0, int(round((self.time_limit - t) / self.dt)))
+            reward, kind = -self.lost_penalty_px * (1 + left), "marker_lost_terminal"
         info = {
             "pixel_error": err,
-            "reward_kind": "pixel_error" if both else "marker_lost_penalty",
+            "reward_kind": kind,
             "visible": both,
             "frame_age": t - self.loop.frame_time,
             "voltage": self.data.ctrl.copy(),
             "termination": termination,
             "is_success": termination == "goal_reached",
         }
-        return (-err if both else -self.lost_penalty_px), termination is not None, info
+        return reward, termination is not None, info
 
     def _reset_info(self) -> dict:
         return {"pixel_error": self._error(), "visible": bool(self._visible.all()), "termination": None}

@@ -12,11 +12,32 @@ from mjmanip.model import robots
 CASES = [dict(), dict(action="position"), dict(robot="scara"), dict(robot=robots.angular3(), action="position")]
 
 
-@pytest.mark.filterwarnings("ignore:.*(normalized space|infinity).*")
+@pytest.mark.parametrize("normalize", [False, True], ids=["ranges", "normalized"])
 @pytest.mark.parametrize("kwargs", CASES, ids=["crs-torque", "crs-position", "scara", "angular3-object"])
-def test_check_env(kwargs):
-    env = gym.make("mjmanip/Reach-v0", **kwargs)
-    check_env(env.unwrapped, skip_render_check=True)
+def test_check_env(kwargs, normalize):
+    """Only the normalisation advice, and not even that with normalize_action=True: every Box is
+    bounded (unlimited hinges are observed wrapped, speeds clipped), actions are float32."""
+    import warnings
+
+    env = gym.make("mjmanip/Reach-v0", normalize_action=normalize, **kwargs)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    msgs = {str(w.message) for w in caught}
+    assert all("we recommend using a symmetric and normalized space" in m for m in msgs), msgs
+    assert bool(msgs) != normalize, msgs
+    assert env.action_space.dtype == np.float32 and env.observation_space.dtype == np.float64
+    env.close()
+
+
+def test_unlimited_hinges_are_observed_wrapped_and_normalized_actions_span_the_range():
+    env = gym.make("mjmanip/Reach-v0", robot="angular3", normalize_action=True).unwrapped
+    env.reset(seed=0, options={"qpos": [7.0, -4.0, 0.5]})
+    obs = env._observe()
+    np.testing.assert_allclose(obs[:3], [7.0 - 2 * np.pi, -4.0 + 2 * np.pi, 0.5])
+    assert obs in env.observation_space
+    env.step(np.array([1.0, -1.0, 0.0], np.float32))
+    np.testing.assert_allclose(env.data.ctrl, [env._act_hi[0], env._act_lo[1], 0.5 * (env._act_lo[2] + env._act_hi[2])])
     env.close()
 
 

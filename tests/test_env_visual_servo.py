@@ -12,15 +12,85 @@ from gymnasium.utils.env_checker import check_env
 import mjmanip  # noqa: F401  (registers the environments)
 from mjmanip.vision.cameras import CameraRig
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*(normalized space|infinity|render_fps).*")
+pytestmark = pytest.mark.filterwarnings("ignore:.*(normalized space|render_fps).*")
+
+NORMALISATION_ADVICE = "we recommend using a symmetric and normalized space"
+
+
+def checker_warnings(env, **kwargs) -> list[str]:
+    """Gymnasium's check_env, every warning it gives (as Stable-Baselines3's users would see them)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, **kwargs)
+    return sorted({str(w.message) for w in caught})
 
 
 @pytest.mark.parametrize("kwargs", [dict(measurement="projection"), dict(), dict(obs_mode="both", measurement="projection"),
                                     dict(normalize_action=True, measurement="projection")],
                          ids=["projection", "rendered", "pixels", "normalized"])
 def test_check_env(kwargs):
-    env = gym.make("mjmanip/VisualServo-v0", **kwargs)
-    check_env(env.unwrapped, skip_render_check=True)
+    """No warning but the advice to normalise the action space — and not that with normalize_action."""
+    env = gym.make("mjmanip/VisualServo-v0", image_width=96, **kwargs)
+    msgs = checker_warnings(env.unwrapped, skip_render_check=True)
+    assert all(NORMALISATION_ADVICE in m for m in msgs), msgs
+    assert bool(msgs) != bool(kwargs.get("normalize_action")), msgs
+    assert env.action_space.dtype == np.float32
+    env.close()
+
+
+def test_pixel_observations_one_image_per_camera_named_after_it():
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", obs_mode="pixels", image_width=96)
+    obs, _ = env.reset(seed=0, options={"preset": "test-one"})
+    h = round(96 * 1026 / 2452)
+    for name in ("cam1", "cam2"):
+        img = obs[f"pixels_{name}"]
+        assert img.shape == (h, 96, 3) and img.dtype == np.uint8 and obs in env.observation_space
+        assert env.observation_space[f"pixels_{name}"].shape == (h, 96, 3)
+    assert "pixels" not in obs and not np.array_equal(obs["pixels_cam1"], obs["pixels_cam2"])
+    env.close()
+
+
+def test_calibration_from_the_environment_follows_the_rig():
+    """env.unwrapped.calibration(): the rig as reset left it (test two rolls camera one), and it
+    projects the marker where the environment's own closed-form projection does (− 0.5 px)."""
+    import cv2
+
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    for preset, roll in (("test-one", 0.0), ("test-two", math.radians(22.5))):
+        obs, _ = env.reset(seed=0, options={"preset": preset})
+        cal = env.calibration()
+        assert list(cal) == ["cam1", "cam2"] and env.rig[0].roll == pytest.approx(roll)
+        p = env.data.geom_xpos[env.model.geom("ee_marker").id]
+        uv = env._marker_uv(env.data)
+        for k, c in enumerate(cal.values()):
+            got, _ = cv2.projectPoints(p[None], c.rvec, c.t, c.K, c.dist)
+            np.testing.assert_allclose(got.reshape(2), uv[k] - 0.5, atol=1e-6)
+        np.testing.assert_allclose(obs["image_coords"][:2], uv[0], atol=1e-9)  # camera one's (y1, y2)
+    env.close()
+
+
+def test_a_goal_outside_the_images_is_refused():
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection")
+    with pytest.raises(ValueError, match=r"must lie inside the images: 0 <= y1 <= 2452"):
+        env.reset(seed=0, options={"goal": (3000.0, 100.0, 200.0)})
+    env.close()
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("stable_baselines3") is None,
+                    reason="stable-baselines3 is the optional 'rl' extra (pip install -e '.[rl]')")
+@pytest.mark.parametrize("kwargs", [dict(normalize_action=True), dict(normalize_action=True, obs_mode="both")])
+def test_stable_baselines3_check_env_is_silent(kwargs):
+    import warnings
+
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", image_width=96, **kwargs).unwrapped
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env, warn=True)
+    assert not caught, [str(w.message) for w in caught]
     env.close()
 
 
@@ -105,8 +175,26 @@ def test_marker_lost_terminates_and_says_why():
             break
     assert terminated and info["termination"] == "marker_lost" and not info["is_success"]
     assert not obs["visible"].all()
-    # a lost marker is a fixed, documented penalty (the image diagonal), not an error of held coordinates
-    assert r == -np.hypot(2452, 1026) and info["reward_kind"] == "marker_lost_penalty"
+    # a lost marker is a fixed, documented penalty (the image diagonal), not an error of held
+    # coordinates; the terminating step pays it for every step left, so ending early never pays
+    left = round((env.unwrapped.time_limit - env.unwrapped.data.time) / env.unwrapped.dt)
+    assert left > 0 and info["reward_kind"] == "marker_lost_terminal"
+    assert r == pytest.approx(-np.hypot(2452, 1026) * (1 + left))
+    env.close()
+
+
+def test_frames_without_the_marker_pay_the_fixed_penalty():
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection")
+    env.reset(options={"preset": "test-one"})
+    kinds = set()
+    for _ in range(200):
+        obs, r, terminated, truncated, info = env.step(np.zeros(3))
+        if not obs["visible"].all() and not terminated:
+            kinds.add(info["reward_kind"])
+            assert r == -np.hypot(2452, 1026)
+        if terminated:
+            break
+    assert kinds == {"marker_lost_penalty"}
     env.close()
 
 
