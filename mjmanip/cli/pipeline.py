@@ -37,10 +37,14 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
         return PipelineConfig(task=args.task, quick=quick, seed=args.seed, population=args.population,
                               generations=args.generations, fitness=args.fitness, robots=robots_sel,
                               mode=args.mode, time_limit_s=args.time_limit, video=not args.no_video,
-                              progress=not args.no_progress)
+                              progress=not args.no_progress, co_design=getattr(args, "co_design", False),
+                              optimizer=getattr(args, "optimizer", "evonorm"),
+                              scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1))
     except ValueError as exc:  # a bad task file names its field; a bad option names itself
         msg = str(exc)
-        for opt in ("robots", "fitness", "mode", "population", "generations", "seed"):
+        if msg.startswith("co-design"):
+            raise CliError(f"--co-design: {msg}") from None
+        for opt in ("robots", "fitness", "mode", "population", "generations", "seed", "optimizer", "workers"):
             if msg.startswith(opt):
                 raise CliError(f"--{opt.replace('_', '-')}: {msg}") from None
         if msg.startswith("time_limit_s"):
@@ -64,7 +68,15 @@ def cmd_pipeline(args: argparse.Namespace) -> dict:
 def add_parser(sub) -> None:
     pp = sub.add_parser("pipeline", help="design a robot for a task, then servo it through the waypoints")
     pp.add_argument("--out", required=True, help="output folder")
-    pp.add_argument("--quick", action="store_true", help="small budgets: under five minutes on 2 cores")
+    pp.add_argument("--quick", action="store_true",
+                    help="small budgets: under five minutes on 2 cores (ten with --co-design)")
     add_pipeline_options(pp, task_default="weld-line")
+    pp.add_argument("--co-design", action="store_true",
+                    help="also co-design a robot with its servo loop and cameras in the fitness (position tasks)")
+    pp.add_argument("--optimizer", choices=("evonorm", "cmaes"), default="evonorm",
+                    help="the co-design's optimiser (default evonorm, the thesis')")
+    pp.add_argument("--scheduler", default=None,
+                    help="dask scheduler address (e.g. tcp://10.0.0.5:8786) to evaluate co-design candidates on")
+    pp.add_argument("--workers", type=int, default=1, help="local worker processes for co-design candidates (default 1)")
     add_json(pp)
     pp.set_defaults(func=cmd_pipeline)

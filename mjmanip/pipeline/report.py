@@ -18,7 +18,7 @@ from ..vision.views import render_snapshot
 from .setup import TOLERANCE_PX, RobotSetup
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .run import ServoRun
+    from .servo import ServoRun
 
 __all__ = ["comparison_table", "report_markdown", "write_outputs"]
 
@@ -57,7 +57,7 @@ def comparison_table(report: dict) -> str:
         ws = r["servo"]["waypoints"]
         sm = r["servo"]["summary"]
         reached = f"{sm['waypoints_reached']}/{sm['goals']}" + ("" if sm["stop_reason"] is None else " (stopped)")
-        t_mean = np.mean([w["time_s"] for w in ws]) if ws else None
+        t_mean = sm.get("time_per_waypoint_s")
         over = max((max(w["overshoot_px"]) for w in ws), default=None)
         fin = max((w["final_error_px"] for w in ws), default=None)
         cart = max((w["cartesian_error_m"] for w in ws), default=None)
@@ -67,6 +67,24 @@ def comparison_table(report: dict) -> str:
             reached, _fmt(t_mean), _fmt(over), _fmt(fin), _fmt(None if cart is None else 1e3 * cart),
             _fmt(pv), _fmt(pt), _fmt(r["gains"]["k_p_factor"]), _fmt(r["cameras"]["focal_length_mm"])]) + " |")
     return "\n".join(lines)
+
+
+def _co_design_section(c: dict) -> list[str]:
+    full = c["full"]
+    sp = c["spearman"]
+    lines = [f"Co-design: {c['optimizer']}, seed {c['seed']}, {c['nfev']} surrogate evaluations (the task's first "
+             f"steps, closed-form cameras) in {c['seconds']:.0f} s; the surrogate's Spearman rank correlation with "
+             f"the full task's time per waypoint over the {sp['n']} validated candidates: ρ = {_fmt(sp['rho'], '.2f')}. "
+             f"Chosen: lens fraction {c['cameras']['lens_fraction']:.3f}, clearance {c['cameras']['clearance']:.3f} m; "
+             f"over the whole task with closed-form cameras {_fmt(full['time_per_waypoint_s'])} s per waypoint, "
+             f"{full['waypoints_reached']}/{full['goals']} reached (the rendered run below is the result). "
+             f"Pareto set (time vs {c['pareto_index']}): {c['pareto_size']} candidates "
+             "(co_design_tradeoff.png).", "",
+             "| validated candidate | surrogate time (s) | full time (s) | full: all reached |", "|---|---|---|---|"]
+    for i, v in enumerate(c["validated"]):
+        lines.append(f"| {i + 1} | {_fmt(v['short_time_s'])} | {_fmt(v['full_time_s'])} | "
+                     f"{'yes' if v['full_all_reached'] else 'no'} |")
+    return lines + [""]
 
 
 def _waypoint_table(r: dict) -> str:
@@ -95,6 +113,8 @@ def report_markdown(report: dict) -> str:
         d = report["design"]
         lines += [f"Design: seed {d['seed_robot']}, {d['nfev']} evaluations in {d['seconds']:.1f} s, QEP "
                   f"{d['qep_m2']:.3g} m².", ""]
+    if "co_design" in report:
+        lines += _co_design_section(report["co_design"])
     names = tuple(report.get("indices", THESIS_INDICES))
     units = ("homogenised (J̄ = J with translational rows ÷ L and prismatic columns × L, M̄ = S M S; the rows or "
              "joints of at least one robot mix units, so every robot is compared on these; L per robot below)"
@@ -200,11 +220,25 @@ def _snapshot(s: RobotSetup, path: Path) -> Path:
     return png
 
 
+def _robot_files(robot: DHRobot, prefix: str, setups: Sequence[RobotSetup], role: str, out: Path) -> dict:
+    """PREFIX_robot.xml / .urdf / .toml and, as simulated (motors, cameras), PREFIX_scene.xml."""
+    robot.save_mjcf(out / f"{prefix}_robot.xml")
+    robot.save_urdf(out / f"{prefix}_robot.urdf")
+    (out / f"{prefix}_robot.toml").write_text(robot_to_toml(robot))
+    s = next((s for s in setups if s.role == role), None)
+    if s is not None and s.xml:
+        (out / f"{prefix}_scene.xml").write_text(s.xml)
+    return {"robot": f"{prefix}_robot.xml", "urdf": f"{prefix}_robot.urdf", "robot_file": f"{prefix}_robot.toml",
+            "scene": f"{prefix}_scene.xml" if s is not None and s.xml else None,
+            "cameras": None if s is None or s.rig is None else s.camera}
+
+
 def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, designed: DHRobot | None,
-                  out: Path) -> list[Path]:
-    """The designed robot's MJCF (bare: designed_robot.xml; as simulated, with motors and cameras:
-    designed_scene.xml), URDF (designed_robot.urdf) and robot file (designed_robot.toml), every
-    servoed robot's log
+                  out: Path, *, co_designed: DHRobot | None = None) -> list[Path]:
+    """The designed (and co-designed) robot's MJCF (bare: designed_robot.xml; as simulated, with
+    motors and cameras: designed_scene.xml), URDF (designed_robot.urdf) and robot file
+    (designed_robot.toml) — ``co_designed_*`` likewise, with its camera placement in report.json —,
+    every servoed robot's log
     (logs/NAME.npz: t, wp, y — the true image point —, y_d, y_hat, ctrl, tau, x, q) and the figures;
     returns the figure and video paths (report.json / report.md are written by :func:`run_pipeline`)."""
     files: list[Path] = []
@@ -212,15 +246,10 @@ def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, design
         (out / "logs").mkdir(exist_ok=True)
         np.savez_compressed(out / "logs" / f"{name}.npz", **run.log)
     report["logs"] = {name: f"logs/{name}.npz" for name in runs}
+    if co_designed is not None:
+        report["co_designed_files"] = _robot_files(co_designed, "co_designed", setups, "co-designed", out)
     if designed is not None:
-        designed.save_mjcf(out / "designed_robot.xml")
-        designed.save_urdf(out / "designed_robot.urdf")
-        (out / "designed_robot.toml").write_text(robot_to_toml(designed))
-        s = next((s for s in setups if s.role == "designed"), None)
-        if s is not None and s.xml:
-            (out / "designed_scene.xml").write_text(s.xml)
-        report["mjcf"] = {"robot": "designed_robot.xml", "urdf": "designed_robot.urdf", "robot_file": "designed_robot.toml",
-                          "scene": "designed_scene.xml" if s is not None and s.xml else None}
+        report["mjcf"] = _robot_files(designed, "designed", setups, "designed", out)
         d = report.get("design")
         if d:
             files.append(plot_history([{"fitness": report["config"]["fitness"], "label": designed.name,
@@ -232,10 +261,11 @@ def write_outputs(report: dict, setups: Sequence[RobotSetup], runs: dict, design
     if runs:
         files.append(_plot_errors(setups, runs, out / "servo_errors.png"))
     for s in setups:
-        if s.role == "designed" and s.name in runs:
-            files.append(_plot_screens(s, runs[s.name], out / "designed_screens.png"))
+        if s.role in ("designed", "co-designed") and s.name in runs:
+            prefix = s.role.replace("-", "_")
+            files.append(_plot_screens(s, runs[s.name], out / f"{prefix}_screens.png"))
             try:
-                files.append(_snapshot(s, out / "designed_views.png"))
+                files.append(_snapshot(s, out / f"{prefix}_views.png"))
             except Exception as exc:  # rendering unavailable: the report says so, the run is still valid
                 report["snapshot_error"] = str(exc)
             v = runs[s.name].summary.get("video")

@@ -35,123 +35,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import mujoco
 import numpy as np
 
-from ..control.laws import NullSpaceLaw, thesis_law
-from ..control.sampled import SampledServo
 from ..control.sampling import SAMPLINGS
 from ..design.case_studies import default_design, dh_table, run_design
 from ..design.task_file import Task, load_task
 from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
-from ..kinematics.site import SiteKinematics
 from ..model import robots
 from ..model.dh import DHRobot
-from ..model.transforms import rpy_to_matrix
-from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
 from ..util.jsonio import to_builtin, write_json
-from ..util.progress import advance, progress_bar, tqdm
-from ..vision.sensors import ClosedFormSensor, RenderedSensor
+from ..util.progress import progress_bar
 from .report import report_markdown, write_outputs
+from .servo import ServoRun, servo_waypoints
 from ..control.gains import THESIS_GAINS
-from .setup import (PREDEFINED, TOLERANCE_PX, TOLERANCE_RAD, RobotSetup, crs_task, prepare,
+from .setup import (PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare,
                     reference_loop_gain)
 from .setup import _CRS as CRS_REFERENCE
 
-__all__ = ["ServoRun", "make_servo", "servo_waypoints", "PipelineConfig", "run_pipeline", "DECISIONS"]
-
-
-@dataclass
-class ServoRun:
-    """One robot's run through the waypoints: per-goal results, the log (t, wp (0-based index of the
-    goal among the waypoints), y (true image point), y_d, y_hat, ctrl, tau, x, q) and a summary."""
-
-    waypoints: list[GoalResult]
-    log: dict
-    summary: dict
-
-
-def make_servo(setup: RobotSetup, sampling: str) -> SampledServo:
-    """The law for ``setup``'s robot (with its motors) under ``sampling``: the thesis law for 3
-    joints, :class:`~mjmanip.control.laws.NullSpaceLaw` for more — each on its own kinematic model
-    of the robot."""
-    kin = SiteKinematics(setup.robot_m)
-    if setup.robot_m.n > 3:
-        law = NullSpaceLaw(thesis_law(kin, setup.gains, torque_out=True), kin, k_null=setup.k_null,
-                           d_null=setup.d_null)
-    else:
-        law = thesis_law(kin, setup.gains)
-    dt = float(mujoco.MjModel.from_xml_string(setup.xml).opt.timestep) if setup.xml else 1e-3
-    return SampledServo(law, sampling, dt)
-
-
-def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str = "multirate",
-                    time_limit_s: float = 10.0, tolerance_px: float = TOLERANCE_PX, tolerance_rad: float = TOLERANCE_RAD,
-                    hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
-                    max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
-                    log_every: int = 10, progress: tqdm | None = None) -> ServoRun:
-    """Drive ``setup``'s robot from waypoint 1 through the others with the thesis law on the servo
-    loop; never raises for a bad run: it stops (controls zeroed) and says why in
-    ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
-    ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
-    ``error_bound_px`` — default 1.5 × the largest step + 100 px: a pose task's image steps are
-    small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite)."""
-    if setup.refused is not None or setup.Q is None:
-        raise ValueError(f"servo_waypoints: {setup.name} was refused: {setup.refused}")
-    model = mujoco.MjModel.from_xml_string(setup.xml)
-    data = mujoco.MjData(model)
-    data.qpos[:] = setup.Q[0]
-    mujoco.mj_forward(model, data)
-    truth = ClosedFormSensor(model, setup.rig)
-    sensor = RenderedSensor(model, setup.rig) if mode == "rendered" else ClosedFormSensor(model, setup.rig)
-    servo = make_servo(setup, sampling)
-    redundant = setup.robot_m.n > 3
-    goals = [Goal(np.asarray(setup.goals_px[i], float), point=setup.waypoints[i, :3],
-                  rotation=rpy_to_matrix(setup.waypoints[i, 3:]) if setup.orientation else None,
-                  law_kwargs={"q_ref": setup.Q[i]} if redundant else {}) for i in range(1, len(setup.goals_px))]
-    schedule = GoalSchedule(goals, start=setup.goals_px[0], tolerance_px=tolerance_px, hold_s=hold_s,
-                            time_limit_s=time_limit_s, tolerance_rad=tolerance_rad)
-    writer = None
-    if video is not None and mode == "rendered":
-        from ..vision.video import SideBySideVideo
-
-        writer = SideBySideVideo(video, fps=video_fps, labels=["camera one", "camera two"])
-
-    def on_goal(loop, res: GoalResult) -> None:
-        if progress is not None:
-            advance(progress, progress.n, note=f"waypoint {res.index} {'reached' if res.reached else 'timed out'}")
-
-    loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
-                     stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
-                                     error_bound_px=error_bound_px, bound_margin_px=100.0),
-                     log_every=log_every, latency_steps=1, video=writer, video_fps=video_fps,
-                     progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
-    try:
-        loop.start()
-        res = loop.run()
-    finally:
-        if writer is not None:
-            writer.close()
-        sensor.close()
-    log = dict(res.log)
-    log["wp"] = (log.pop("goal") - 1).astype(int) if len(log["t"]) else np.zeros(0, int)
-    log["ctrl"] = log.pop("u")
-    P = len(setup.goals_px)
-    results = res.goals
-    summary = {
-        "mode": mode, "sampling": sampling, "tolerance_px": tolerance_px, "hold_s": hold_s,
-        "tolerance_rad": tolerance_rad if setup.orientation else None, "time_limit_s": time_limit_s,
-        "waypoints_reached": int(sum(r.reached for r in results)), "goals": P - 1,
-        "all_reached": res.stop_reason is None and len(results) == P - 1 and all(r.reached for r in results),
-        "stop_reason": res.stop_reason, "sim_time_s": res.sim_time_s, "wall_time_s": res.wall_time_s,
-        "frames": res.frames, "controller_updates": res.updates,
-        "renders": getattr(sensor, "renders", None), "roi_fallbacks": getattr(sensor, "fallbacks", None),
-        "video": str(video) if writer is not None else None,
-        "video_frames": writer.frames_written if writer is not None else None,
-    }
-    if servo.predictor is not None:
-        summary["image_jacobian_estimate_px_per_m"] = servo.predictor.M.round(1).tolist()
-    return ServoRun(results, log, summary)
+__all__ = ["PipelineConfig", "run_pipeline", "DECISIONS"]
 
 
 @dataclass(frozen=True)
@@ -169,6 +70,12 @@ class PipelineConfig:
     time_limit_s : per waypoint (quick 10 s, else 20 s).   tolerance_px, hold_s : the switching rule.
     video : write the MP4 of the designed robot's run (rendered mode).   video_fps : (quick 5, else 10).
     progress : progress bars on standard error.
+    co_design : also co-design a robot with the servo loop and cameras in the fitness
+        (:mod:`mjmanip.codesign`; position tasks), compared as the ``"co-designed"`` robot.
+    optimizer : the co-design's optimiser, ``"evonorm"`` or ``"cmaes"``.
+    scheduler : a dask scheduler address to evaluate the co-design's candidates on (else local).
+    workers : local worker processes for the co-design's candidates (1: serial).
+    co_population, co_generations : the co-design's surrogate budget (quick 16 × 10, else 32 × 25).
     """
 
     task: Task | str = "weld-line"
@@ -186,6 +93,12 @@ class PipelineConfig:
     video: bool = True
     video_fps: float | None = None
     progress: bool = True
+    co_design: bool = False
+    optimizer: str = "evonorm"
+    scheduler: str | None = None
+    workers: int = 1
+    co_population: int | None = None
+    co_generations: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.task, Task):
@@ -198,7 +111,7 @@ class PipelineConfig:
             raise ValueError(f"fitness must be 'weighted' or 'discriminant', got {self.fitness!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        for key, lo in (("population", 8), ("generations", 1)):
+        for key, lo in (("population", 8), ("generations", 1), ("co_population", 2), ("co_generations", 1)):
             v = getattr(self, key)
             if v is not None and not (isinstance(v, int) and v >= lo):
                 raise ValueError(f"{key} must be an integer >= {lo}, got {v!r}")
@@ -206,6 +119,13 @@ class PipelineConfig:
             v = getattr(self, key)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{key} must be a positive number, got {v!r}")
+        if self.optimizer not in ("evonorm", "cmaes"):
+            raise ValueError(f"optimizer must be 'evonorm' or 'cmaes', got {self.optimizer!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if self.co_design and self.task.kind != "position":
+            raise ValueError(f"co-design servoes position tasks; {self.task.name!r} is a {self.task.kind} task (its "
+                             "orientation would have to be seen by the cameras, which one marker cannot show)")
         if self.robots is not None:
             allowed = ("designed", "crs_a465", *PREDEFINED[self.task.kind])
             bad = [r for r in self.robots if r not in allowed]
@@ -228,20 +148,25 @@ class PipelineConfig:
         return self.robots or ("designed", *PREDEFINED[self.task.kind], "crs_a465")
 
 
-def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRobot):
-    """(name, label, role, robot, waypoints, note, own motors) per selected robot."""
+def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRobot, co_designed=None):
+    """(name, label, role, robot, waypoints, note, own motors, camera keywords) per selected robot."""
     W = config.task.waypoints
     out = []
+    if co_designed is not None:
+        out.append((co_designed.robot.name, f"Co-designed ({co_designed.robot.kinds}, servo and cameras in the "
+                    f"fitness, seed {template.name})", "co-designed", co_designed.robot, W,
+                    {"transform": "none (as given)"}, False, co_designed.cameras))
     for name in config.selected():
         if name == "designed":
             out.append((designed.name, f"EvoNorm-designed ({designed.kinds}, seed {template.name})", "designed",
-                        designed, W, {"transform": "none (as given)"}, False))
+                        designed, W, {"transform": "none (as given)"}, False, None))
         elif name == "crs_a465":
             Wc, note = crs_task(W, template)
-            out.append(("crs_a465", "CRS A465 (thesis plant)", "reference", CRS_REFERENCE, Wc, note, True))
+            out.append(("crs_a465", "CRS A465 (thesis plant)", "reference", CRS_REFERENCE, Wc, note, True, None))
         else:
             r = robots.get(name)
-            out.append((name, f"{name} (predefined, [D] ch. 4)", "predefined", r, W, {"transform": "none (as given)"}, False))
+            out.append((name, f"{name} (predefined, [D] ch. 4)", "predefined", r, W, {"transform": "none (as given)"},
+                        False, None))
     return out
 
 
@@ -273,23 +198,40 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                             "fitness": res.fitness.__class__.__name__, "history_best_f": res.history.best_f,
                             "best_qep": res.best_qep,
                             "bounds": {p.name: [p.lower, p.upper] for p in res.problem.space.parameters if p.free}}
+    co = None
+    if config.co_design:
+        # imported here: co-design is built on this package's set-up and servo (mjmanip.codesign)
+        from ..codesign.run import co_design_budget, executor_for, run_co_design
+
+        cpop, cgens = co_design_budget(config.quick)
+        cpop, cgens = config.co_population or cpop, config.co_generations or cgens
+        say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
+            "then the finalists over the whole task")
+        with executor_for(config.scheduler, config.workers) as executor:
+            co = run_co_design(spec, task.waypoints, designed=designed, optimizer=config.optimizer, seed=config.seed,
+                               quick=config.quick, time_limit_s=config.limit, executor=executor,
+                               population=config.co_population, generations=config.co_generations,
+                               progress=config.progress)
+        report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
     runs: dict[str, ServoRun] = {}
-    for name, label, role, robot, W, note, own in _contenders(config, designed, spec.template):
+    for name, label, role, robot, W, note, own, cams in _contenders(config, designed, spec.template,
+                                                                    None if co is None else co.candidate):
         say(f"{name}: IK, motors, cameras, gains")
         s = prepare(name, label, role, robot, W, task_note=note, mode=config.mode, own_motors=own,
-                    n_starts=16 if config.quick else 32)
+                    n_starts=16 if config.quick else 32, cameras=cams)
         if s.occluded:  # still compared, through the closed-form projection, and labelled so
             say(f"  {name}: {s.refused}; servoed with the closed-form projection instead")
             why = s.refused
             s = prepare(name, label, role, robot, W, task_note=note, mode="fast", own_motors=own,
-                        n_starts=16 if config.quick else 32)
+                        n_starts=16 if config.quick else 32, cameras=cams)
             s.task_note["cameras"] = f"closed-form projection, occlusion ignored: in the rendered views {why}"
         setups.append(s)
         if s.refused:
             say(f"  {name} refused: {s.refused}")
             continue
-        video = out / "designed_cameras.mp4" if (role == "designed" and config.video) else None
+        video = out / f"{role.replace('-', '_')}_cameras.mp4" if (role in ("designed", "co-designed")
+                                                                     and config.video) else None
         bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
         run = servo_waypoints(s, mode=s.servo_mode, sampling=config.sampling, time_limit_s=config.limit,
                               tolerance_px=config.tolerance_px, hold_s=config.hold_s, video=video,
@@ -312,7 +254,14 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
             print(f"warning: no robot reaches waypoint {p + 1} (closest miss {best:.3g} m)", file=sys.stderr, flush=True)
     report["decisions"] = DECISIONS
     report["wall_time_s"] = time.perf_counter() - t0
-    figures = write_outputs(report, setups, runs, designed, out)
+    figures = write_outputs(report, setups, runs, designed, out,
+                            co_designed=None if co is None else co.candidate.robot)
+    if co is not None:
+        from ..codesign.run import plot_tradeoff
+
+        full = next((r["servo"]["summary"]["time_per_waypoint_s"] for r in report["robots"]
+                     if r["role"] == "co-designed" and "servo" in r), None)
+        figures.append(plot_tradeoff(co, out / "co_design_tradeoff.png", chosen_full_time=full))
     report["figures"] = [str(Path(f).relative_to(out)) for f in figures]
     report["wall_time_s"] = time.perf_counter() - t0
     write_json(out / "report.json", report)
@@ -338,6 +287,10 @@ DECISIONS = {
     "switching": "next waypoint when the measured image point stays within the tolerance (5 px, the settling "
                  "band of docs/control.md) for 0.2 s, plus the orientation within 2° for pose tasks, or at the "
                  "time limit; the law's states are kept across the switch.",
+    "co_design": "(with --co-design) the design space of the index design plus the cameras' clearance and lens "
+                 "fraction, scored by the closed loop (this pipeline's set-up and servo, closed-form cameras) over "
+                 "the task's first two steps; the best finalists re-run over the whole task, the chosen one servoed "
+                 "here with rendered cameras (docs/codesign.md).",
 }
 
 

@@ -20,6 +20,7 @@ from ..kinematics.site import SiteKinematics
 from ..model import crs_a465 as crs
 from ..model.dh import DHRobot
 from ..model.mjcf import MARKER_RADIUS
+from ..util.checks import number
 from ..servo.metrics import SETTLING_BAND_PX
 from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
 from ..vision.features import image_point
@@ -165,7 +166,7 @@ def marker_radius(robot: DHRobot) -> float:
 
 
 def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: float = 0.1,
-            **placement) -> tuple[CameraRig, dict]:
+            lens_fraction: float = 1.0, **placement) -> tuple[CameraRig, dict]:
     """The thesis' two cameras placed for ``robot`` starting at ``q0`` (:func:`thesis_placement`),
     with the longest lens (≤ the thesis' 12 mm) that keeps every point of ``points`` (and the
     marker around it) inside both images with ``margin`` of each half-image to spare.
@@ -173,8 +174,12 @@ def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: 
     The placement rule fixes the positions (camera one centred on the start, camera two at
     o_c22 = 0, both "a bit more than one metre" beyond the reach); the lens is not part of the rule:
     for a task off the base's xz-plane (the weld line spans y = 1…3 m) the thesis' lens cannot see it.
-    Projections scale linearly with the focal length, so one scale factor fits.
+    Projections scale linearly with the focal length, so one scale factor fits. ``lens_fraction``
+    (0, 1] takes that fraction of the fitted lens: a wider view, smaller image steps, the same
+    cameras (co-design chooses it, :mod:`mjmanip.codesign`).
     """
+    lens_fraction = number(lens_fraction, "lens_fraction", where="fit_rig", positive=True, maximum=1.0,
+                           what="a fraction in (0, 1] of the longest lens that keeps the task in view")
     rig = thesis_placement(robot, q0, **placement)
     pts = np.atleast_2d(np.asarray(points, float))[:, :3]
     worst = 0.0
@@ -187,12 +192,13 @@ def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: 
         (W, H), (cx, cy) = cam.resolution, cam.principal_point
         worst = max(worst, float(np.max((np.abs(uv[:, 0] - cx) + r) / ((1 - margin) * W / 2))),
                     float(np.max((np.abs(uv[:, 1] - cy) + r) / ((1 - margin) * H / 2))))
-    lens = THESIS_FOCAL_LENGTH / max(worst, 1.0)
+    lens = lens_fraction * THESIS_FOCAL_LENGTH / max(worst, 1.0)
     if lens != THESIS_FOCAL_LENGTH:
         rig = thesis_placement(robot, q0, focal_length=lens, **placement)
     return rig, {"focal_length_mm": 1e3 * lens, "thesis_focal_length_mm": 1e3 * THESIS_FOCAL_LENGTH,
                  "fill": min(worst, 1.0) if worst <= 1 else 1.0, "positions_m": [c.image_plane_point.tolist() for c in rig],
-                 "focal_px": rig[0].focal_pixels, "margin": margin}
+                 "focal_px": rig[0].focal_pixels, "margin": margin, "lens_fraction": lens_fraction,
+                 "clearance_m": placement.get("clearance", 1.089)}
 
 
 def scene_xml(robot: DHRobot, rig: CameraRig, marker_r: float, *, floor_z: float | None = None) -> str:
@@ -376,9 +382,11 @@ def image_goals(rig: CameraRig, points: np.ndarray) -> np.ndarray:
 
 
 def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndarray, *, task_note: dict | None = None,
-            mode: str = "rendered", own_motors: bool = False, n_starts: int = 16) -> RobotSetup:
+            mode: str = "rendered", own_motors: bool = False, n_starts: int = 16,
+            cameras: dict | None = None) -> RobotSetup:
     """Steps 3 of the pipeline for one robot (see the module docstring); never raises for a robot
-    that cannot do the task — ``refused`` says why."""
+    that cannot do the task — ``refused`` says why. ``cameras``: keywords of :func:`fit_rig` beyond
+    the placement rule's defaults (``clearance``, ``lens_fraction``), e.g. a co-design's."""
     W = np.asarray(waypoints, float)
     pose_task = W.shape[1] == 6
     s = RobotSetup(name, label, role, robot, W, dict(task_note or {}))
@@ -404,7 +412,7 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
                ik_chain(robot, W_ik, ev.q[0, 0]))]
     s.marker_r = marker_radius(robot)
-    s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], s.marker_r)
+    s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], s.marker_r, **dict(cameras or {}))
     geometry = mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r))
     chosen = None
     if mode == "rendered":  # the marker must be seen at every waypoint: try the other branches

@@ -1,0 +1,197 @@
+"""The co-design search: an ask/tell optimiser on the surrogate, then validation.
+
+1. Every generation the optimiser proposes a population; each candidate is scored by the
+   surrogate — the closed loop over the task's first steps only
+   (:func:`~mjmanip.codesign.evaluate.evaluate_candidate` ``horizon="short"``) — through any
+   ``concurrent.futures.Executor`` (a dask cluster through ``Client.get_executor()``), and the
+   optimiser is told the :class:`~mjmanip.codesign.fitness.CoDesignFitness`.
+2. The best ``finalists`` distinct candidates, and a sample of the archive spread over its fitness
+   range, are re-run over the whole task (``horizon="full"``); the surrogate's Spearman rank
+   correlation with the full metric (time per waypoint) over that set is reported.
+3. The chosen design is the finalist with the best full fitness among those that reach every
+   waypoint (the best full fitness if none does). The pipeline then servoes it with rendered
+   cameras; only those validated numbers are results.
+
+Every evaluation is deterministic (closed-form cameras, seeded IK), so a search gives the same
+result serially and through any executor.
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..design.fitness import pareto_front
+from ..kinematics.indices import INDICES
+from ..util.checks import number
+from ..util.progress import advance, progress_bar
+from .evaluate import CoDesignProblem, ServoScore, evaluate_candidate
+from .fitness import CoDesignFitness
+from .optimizers import make_optimizer
+from .space import Candidate
+
+__all__ = ["CoDesignResult", "co_design", "evaluate_many", "spearman"]
+
+
+@dataclass(frozen=True)
+class CoDesignResult:
+    """Outcome of :func:`co_design`.
+
+    Attributes
+    ----------
+    x, candidate : the chosen decision vector and its robot + camera keywords.
+    full : the chosen design's full-task :class:`ServoScore` (closed-form cameras).
+    archive_x, archive_f, archive : every surrogate evaluation (in order), its fitness and score.
+    validated_x, validated_short, validated_full : the validation set (finalists first, then
+        the rank-correlation sample) with both scores.
+    spearman : the surrogate's rank correlation with the full time per waypoint over the
+        validation set (feasible candidates), and ``n`` used.
+    pareto : indices into the archive of its non-dominated candidates (surrogate time vs the
+        Pareto index, every waypoint of the short run reached).
+    pareto_index : the index of the Pareto set, e.g. ``"km"``.
+    optimizer, seed, generations, nfev, seconds : how the search ran.
+    history_best_f : best surrogate fitness after each generation.
+    """
+
+    x: np.ndarray
+    candidate: Candidate
+    full: ServoScore
+    archive_x: np.ndarray
+    archive_f: np.ndarray
+    archive: tuple[ServoScore, ...]
+    validated_x: np.ndarray
+    validated_short: tuple[ServoScore, ...]
+    validated_full: tuple[ServoScore, ...]
+    spearman: dict
+    pareto: np.ndarray
+    pareto_index: str
+    optimizer: str
+    seed: int
+    generations: int
+    nfev: int
+    seconds: float
+    history_best_f: np.ndarray
+
+    def summary(self) -> dict:
+        """A JSON-friendly digest."""
+        return {"optimizer": self.optimizer, "seed": self.seed, "generations": self.generations, "nfev": self.nfev,
+                "seconds": self.seconds, "x": self.x.tolist(), "cameras": self.candidate.cameras,
+                "full": self.full.as_dict(), "spearman": self.spearman, "pareto_index": self.pareto_index,
+                "pareto_size": int(len(self.pareto)), "history_best_f": self.history_best_f.tolist(),
+                "validated": [{"short_time_s": s.time_per_waypoint_s, "full_time_s": f.time_per_waypoint_s,
+                               "full_all_reached": f.all_reached} for s, f in zip(self.validated_short,
+                                                                                   self.validated_full)]}
+
+
+def _job(args: tuple[CoDesignProblem, np.ndarray, str]) -> ServoScore:
+    problem, x, horizon = args
+    return evaluate_candidate(problem, x, horizon)
+
+
+def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor | None = None) -> list[ServoScore]:
+    """:func:`evaluate_candidate` of every row of X, serially or through ``executor`` (in order)."""
+    jobs = [(problem, np.asarray(x, float), horizon) for x in np.atleast_2d(X)]
+    if executor is None:
+        return [_job(j) for j in jobs]
+    return list(executor.map(_job, jobs))
+
+
+def spearman(a, b) -> float:
+    """Spearman's rank correlation of two samples (scipy), NaN with fewer than 3 pairs."""
+    from scipy.stats import spearmanr
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 3:
+        return math.nan
+    return float(spearmanr(a[ok], b[ok]).statistic)
+
+
+def _pareto(scores: list[ServoScore], index: str) -> np.ndarray:
+    rows = [i for i, s in enumerate(scores) if s.all_reached and index in s.indices]
+    if not rows:
+        return np.zeros(0, int)
+    sign = 1.0 if INDICES[index].better == "lower" else -1.0
+    F = np.array([[scores[i].time_per_waypoint_s, sign * scores[i].indices[index]] for i in rows])
+    return np.array(rows)[pareto_front(F)]
+
+
+def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: str = "evonorm",
+              pop_size: int = 16, generations: int = 8, seed: int = 0, x0=None, finalists: int = 8,
+              sample: int = 8, pareto_index: str | None = None, executor: Executor | None = None,
+              progress: bool = True, label: str = "co-design",
+              callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> CoDesignResult:
+    """Run the search (module docstring).
+
+    Parameters
+    ----------
+    problem, fitness : what is evaluated and how it is scored.
+    optimizer : ``"evonorm"`` or ``"cmaes"``; pop_size × generations surrogate evaluations.
+    x0 : seed decision vector(s) (the first also starts CMA-ES).
+    finalists, sample : sizes of the validation set (full-task runs).
+    pareto_index : the index of the Pareto set (default: KM of the problem's index set).
+    """
+    number(generations, "generations", integer=True, minimum=1)
+    number(finalists, "finalists", integer=True, minimum=1)
+    number(sample, "sample", integer=True, minimum=0)
+    space = problem.space
+    X0 = None if x0 is None else np.atleast_2d(space.check(x0, "x0"))
+    pidx = pareto_index or next((n for n in problem.indices if n.startswith("km")), problem.indices[0])
+    if pidx not in problem.indices:
+        raise ValueError(f"pareto_index must be one of the problem's indices {problem.indices}, got {pidx!r}")
+    t0 = time.perf_counter()
+    opt = make_optimizer(optimizer, space.bounds, pop_size=pop_size, seed=seed, x0=X0)
+    arch_x, arch_f, arch_s, best = [], [], [], []
+    bar = progress_bar(generations, f"{label} ({optimizer})", unit="gen", enabled=progress)
+    for g in range(generations):
+        X = np.clip(opt.ask(), space.bounds[:, 0], space.bounds[:, 1])
+        scores = evaluate_many(problem, X, "short", executor)
+        f = np.array([fitness(s) for s in scores])
+        opt.tell(X, f)
+        arch_x.append(X)
+        arch_f.append(f)
+        arch_s.extend(scores)
+        best.append(float(np.min(np.concatenate(arch_f))))
+        advance(bar, g + 1, note=f"best {best[-1]:.3g}")
+        if callback is not None:
+            callback(g, X, f)
+    bar.close()
+    AX, AF = np.concatenate(arch_x), np.concatenate(arch_f)
+
+    # validation set: the best distinct finalists, then a sample spread over the fitness range
+    order = np.argsort(np.where(np.isfinite(AF), AF, np.inf), kind="stable")
+    picked: list[int] = []
+    for i in order:
+        if len(picked) == finalists or not np.isfinite(AF[i]):
+            break
+        if all(not np.allclose(AX[i], AX[j], rtol=0, atol=1e-12) for j in picked):
+            picked.append(int(i))
+    n_fin = len(picked)
+    rest = [int(i) for i in order if np.isfinite(AF[i]) and int(i) not in picked]
+    if rest and sample:
+        picked += [rest[int(k)] for k in np.unique(np.linspace(0, len(rest) - 1, min(sample, len(rest))).round())]
+    if not picked:
+        raise ValueError("co_design: no feasible candidate was found (every one was refused by the pipeline: "
+                         f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")
+    VX = AX[picked]
+    vshort = tuple(arch_s[i] for i in picked)
+    vfull = tuple(evaluate_many(problem, VX, "full", executor))
+    rho = spearman([s.time_per_waypoint_s for s in vshort], [s.time_per_waypoint_s for s in vfull])
+    fin = list(range(n_fin))
+    full_f = np.array([fitness(vfull[i]) for i in fin])
+    reached = [i for i in fin if vfull[i].all_reached]
+    pool = reached or fin
+    k = min(pool, key=lambda i: full_f[fin.index(i)])
+    return CoDesignResult(
+        x=VX[k].copy(), candidate=space.decode(VX[k]), full=vfull[k], archive_x=AX, archive_f=AF,
+        archive=tuple(arch_s), validated_x=VX, validated_short=vshort, validated_full=vfull,
+        spearman={"rho": rho, "n": int(sum(1 for s, f in zip(vshort, vfull)
+                                             if np.isfinite(s.time_per_waypoint_s) and np.isfinite(f.time_per_waypoint_s))),
+                  "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"},
+        pareto=_pareto(list(arch_s), pidx), pareto_index=pidx, optimizer=optimizer, seed=int(seed),
+        generations=int(generations), nfev=int(opt.nfev), seconds=time.perf_counter() - t0,
+        history_best_f=np.array(best))

@@ -1,0 +1,114 @@
+"""The co-design decision vector: a robot's free DH parameters and masses (a
+:class:`~mjmanip.design.space.DesignSpace`) followed by the two camera parameters the thesis'
+placement rule leaves to the designer.
+
+* ``clearance`` (m) — how far beyond the robot's reach both cameras stand along the rule's axes
+  [V §3.2]: camera one along y, camera two along z (the thesis' "a bit more than one metre",
+  1.089 m for Table 4.3);
+* ``lens_fraction`` — the focal length as a fraction of the longest lens that keeps every waypoint
+  (and the marker) inside both images with the pipeline's 10 % margin
+  (:func:`mjmanip.pipeline.setup.fit_rig`): a shorter lens sees the task smaller, so an image
+  step is fewer pixels — and a pixel more millimetres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..design.space import DesignSpace
+from ..model.dh import DHRobot
+from ..util.checks import vector
+
+__all__ = ["CAMERA_PARAMETERS", "CoDesignSpace", "Candidate"]
+
+#: The camera parameters, in decision-vector order after the robot's.
+CAMERA_PARAMETERS = ("clearance", "lens_fraction")
+#: Their defaults: the thesis rule's clearance and the longest lens (the pipeline's choice).
+CAMERA_DEFAULTS = {"clearance": 1.089, "lens_fraction": 1.0}
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One decoded co-design: the robot (without motors: the pipeline's motor rule gives them)
+    and the keywords of :func:`~mjmanip.pipeline.setup.fit_rig` for its cameras."""
+
+    robot: DHRobot
+    cameras: dict
+
+
+class CoDesignSpace:
+    """Robot parameters × camera parameters.
+
+    Parameters
+    ----------
+    design : the robot's :class:`~mjmanip.design.space.DesignSpace`.
+    clearance : (lower, upper) bounds, m, or None to pin it at 1.089 m.
+    lens_fraction : (lower, upper) within (0, 1], or None to pin it at 1.
+    """
+
+    def __init__(self, design: DesignSpace, *, clearance: tuple[float, float] | None = (0.6, 3.0),
+                 lens_fraction: tuple[float, float] | None = (0.4, 1.0)) -> None:
+        if not isinstance(design, DesignSpace):
+            raise ValueError(f"design must be a mjmanip.design.DesignSpace, got {type(design).__name__}")
+        self.design = design
+        cams = []
+        for name, bnd, lo_min, hi_max in (("clearance", clearance, 0.0, np.inf), ("lens_fraction", lens_fraction, 0.0, 1.0)):
+            if bnd is None:
+                continue
+            lo, hi = vector(bnd, name, 2, where="CoDesignSpace", what="a (lower, upper) pair of finite numbers")
+            if not (lo_min < lo < hi <= hi_max):
+                raise ValueError(f"CoDesignSpace: {name} bounds must satisfy {lo_min:g} < lower < upper <= {hi_max:g}, "
+                                 f"got ({lo:g}, {hi:g})")
+            cams.append((name, float(lo), float(hi)))
+        self.camera_free = tuple(c[0] for c in cams)
+        self._cam_bounds = np.array([[c[1], c[2]] for c in cams]).reshape(-1, 2)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.design.names + self.camera_free
+
+    @property
+    def dim(self) -> int:
+        return self.design.dim + len(self.camera_free)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(dim, 2) lower and upper bounds."""
+        return np.vstack([self.design.bounds.reshape(-1, 2), self._cam_bounds])
+
+    def check(self, x, name: str = "x") -> np.ndarray:
+        """Validate decision vector(s) (dim,) or (k, dim): finite, inside the bounds."""
+        X = np.atleast_2d(np.asarray(x, dtype=float)) if np.ndim(x) else np.asarray(x, float)
+        if X.ndim != 2 or X.shape[-1] != self.dim:
+            raise ValueError(f"{name} must have shape ({self.dim},) or (k, {self.dim}) — {', '.join(self.names)} — "
+                             f"got shape {np.shape(x)}")
+        self.design.check(X[:, :self.design.dim], name)
+        C = X[:, self.design.dim:]
+        if not np.all(np.isfinite(C)):
+            raise ValueError(f"{name} must be finite (no NaN or inf)")
+        bad = (C < self._cam_bounds[:, 0]) | (C > self._cam_bounds[:, 1])
+        if np.any(bad):
+            j = int(np.flatnonzero(bad.any(axis=0))[0])
+            raise ValueError(f"{name}: camera parameter {self.camera_free[j]} = {C[bad[:, j], j][0]:.6g} is outside "
+                             f"its bounds [{self._cam_bounds[j, 0]:.6g}, {self._cam_bounds[j, 1]:.6g}]")
+        return X[0] if np.ndim(x) == 1 else X
+
+    def decode(self, x, name: str | None = None) -> Candidate:
+        """The robot and camera keywords of one decision vector."""
+        x = np.asarray(self.check(x), float)
+        robot = self.design.decode(x[:self.design.dim], name=name)
+        cams = dict(CAMERA_DEFAULTS)
+        cams.update({k: float(v) for k, v in zip(self.camera_free, x[self.design.dim:])})
+        return Candidate(robot, cams)
+
+    def encode(self, robot: DHRobot, cameras: dict | None = None, *, clip: bool = True) -> np.ndarray:
+        """Decision vector of a robot (clipped into the bounds by default) and camera keywords
+        (default: the placement rule's clearance and the longest lens, clipped too)."""
+        xr = self.design.encode(robot, clip=clip, strict=False)
+        cams = dict(CAMERA_DEFAULTS)
+        cams.update(cameras or {})
+        xc = np.array([cams[k] for k in self.camera_free], float)
+        if clip:
+            xc = np.clip(xc, self._cam_bounds[:, 0], self._cam_bounds[:, 1])
+        return np.concatenate([xr, xc])

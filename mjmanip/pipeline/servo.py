@@ -1,0 +1,116 @@
+"""One robot driven through its waypoints on the servo loop: :func:`servo_waypoints` (the
+pipeline's step 4, used by the pipeline, ``mjmanip servo`` and co-design) and the law it uses,
+:func:`make_servo`."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..control.laws import NullSpaceLaw, thesis_law
+from ..control.sampled import SampledServo
+from ..kinematics.site import SiteKinematics
+from ..model.transforms import rpy_to_matrix
+from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
+from ..util.progress import advance, tqdm
+from ..vision.sensors import ClosedFormSensor, RenderedSensor
+from .setup import TOLERANCE_PX, TOLERANCE_RAD, RobotSetup
+
+__all__ = ["ServoRun", "make_servo", "servo_waypoints"]
+
+
+@dataclass
+class ServoRun:
+    """One robot's run through the waypoints: per-goal results, the log (t, wp (0-based index of the
+    goal among the waypoints), y (true image point), y_d, y_hat, ctrl, tau, x, q) and a summary."""
+
+    waypoints: list[GoalResult]
+    log: dict
+    summary: dict
+
+
+def make_servo(setup: RobotSetup, sampling: str) -> SampledServo:
+    """The law for ``setup``'s robot (with its motors) under ``sampling``: the thesis law for 3
+    joints, :class:`~mjmanip.control.laws.NullSpaceLaw` for more — each on its own kinematic model
+    of the robot."""
+    kin = SiteKinematics(setup.robot_m)
+    if setup.robot_m.n > 3:
+        law = NullSpaceLaw(thesis_law(kin, setup.gains, torque_out=True), kin, k_null=setup.k_null,
+                           d_null=setup.d_null)
+    else:
+        law = thesis_law(kin, setup.gains)
+    dt = float(mujoco.MjModel.from_xml_string(setup.xml).opt.timestep) if setup.xml else 1e-3
+    return SampledServo(law, sampling, dt)
+
+
+def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str = "multirate",
+                    time_limit_s: float = 10.0, tolerance_px: float = TOLERANCE_PX, tolerance_rad: float = TOLERANCE_RAD,
+                    hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
+                    max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
+                    log_every: int = 10, progress: tqdm | None = None) -> ServoRun:
+    """Drive ``setup``'s robot from waypoint 1 through the others with the thesis law on the servo
+    loop; never raises for a bad run: it stops (controls zeroed) and says why in
+    ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
+    ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
+    ``error_bound_px`` — default 1.5 × the largest step + 100 px: a pose task's image steps are
+    small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite)."""
+    if setup.refused is not None or setup.Q is None:
+        raise ValueError(f"servo_waypoints: {setup.name} was refused: {setup.refused}")
+    model = mujoco.MjModel.from_xml_string(setup.xml)
+    data = mujoco.MjData(model)
+    data.qpos[:] = setup.Q[0]
+    mujoco.mj_forward(model, data)
+    truth = ClosedFormSensor(model, setup.rig)
+    sensor = RenderedSensor(model, setup.rig) if mode == "rendered" else ClosedFormSensor(model, setup.rig)
+    servo = make_servo(setup, sampling)
+    redundant = setup.robot_m.n > 3
+    goals = [Goal(np.asarray(setup.goals_px[i], float), point=setup.waypoints[i, :3],
+                  rotation=rpy_to_matrix(setup.waypoints[i, 3:]) if setup.orientation else None,
+                  law_kwargs={"q_ref": setup.Q[i]} if redundant else {}) for i in range(1, len(setup.goals_px))]
+    schedule = GoalSchedule(goals, start=setup.goals_px[0], tolerance_px=tolerance_px, hold_s=hold_s,
+                            time_limit_s=time_limit_s, tolerance_rad=tolerance_rad)
+    writer = None
+    if video is not None and mode == "rendered":
+        from ..vision.video import SideBySideVideo
+
+        writer = SideBySideVideo(video, fps=video_fps, labels=["camera one", "camera two"])
+
+    def on_goal(loop, res: GoalResult) -> None:
+        if progress is not None:
+            advance(progress, progress.n, note=f"waypoint {res.index} {'reached' if res.reached else 'timed out'}")
+
+    loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
+                     stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
+                                     error_bound_px=error_bound_px, bound_margin_px=100.0),
+                     log_every=log_every, latency_steps=1, video=writer, video_fps=video_fps,
+                     progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
+    try:
+        loop.start()
+        res = loop.run()
+    finally:
+        if writer is not None:
+            writer.close()
+        sensor.close()
+    log = dict(res.log)
+    log["wp"] = (log.pop("goal") - 1).astype(int) if len(log["t"]) else np.zeros(0, int)
+    log["ctrl"] = log.pop("u")
+    P = len(setup.goals_px)
+    results = res.goals
+    summary = {
+        "mode": mode, "sampling": sampling, "tolerance_px": tolerance_px, "hold_s": hold_s,
+        "tolerance_rad": tolerance_rad if setup.orientation else None, "time_limit_s": time_limit_s,
+        "waypoints_reached": int(sum(r.reached for r in results)), "goals": P - 1,
+        "all_reached": res.stop_reason is None and len(results) == P - 1 and all(r.reached for r in results),
+        # mean over the waypoints after the first; a waypoint not reached counts the time it was given
+        "time_per_waypoint_s": float(np.mean([r.time_s for r in results])) if results else None,
+        "stop_reason": res.stop_reason, "sim_time_s": res.sim_time_s, "wall_time_s": res.wall_time_s,
+        "frames": res.frames, "controller_updates": res.updates,
+        "renders": getattr(sensor, "renders", None), "roi_fallbacks": getattr(sensor, "fallbacks", None),
+        "video": str(video) if writer is not None else None,
+        "video_frames": writer.frames_written if writer is not None else None,
+    }
+    if servo.predictor is not None:
+        summary["image_jacobian_estimate_px_per_m"] = servo.predictor.M.round(1).tolist()
+    return ServoRun(results, log, summary)

@@ -1,0 +1,174 @@
+"""Co-design: the decision vector, one candidate's closed loop, the fitness, the optimisers, the
+search (serial = process pool = dask LocalCluster), and the pipeline's co-designed robot."""
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from mjmanip.codesign import (CoDesignFitness, CoDesignProblem, CoDesignSpace, co_design, evaluate_candidate,
+                              make_optimizer, spearman)
+from mjmanip.design import DesignSpace
+from mjmanip.design.case_studies import WELD_FREE
+from mjmanip.kinematics.indices import THESIS_INDICES
+from mjmanip.model import robots
+from mjmanip.model.tasks import WELD_LINE
+
+SEED = robots.angular3()
+
+
+@pytest.fixture(scope="module")
+def problem():
+    space = CoDesignSpace(DesignSpace(SEED, WELD_FREE["angular3"]))
+    return CoDesignProblem(space, WELD_LINE[:4], THESIS_INDICES, time_limit_s=6.0, short_time_limit_s=6.0, n_starts=4)
+
+
+@pytest.fixture(scope="module")
+def seed_scores(problem):
+    x0 = problem.space.encode(SEED)
+    return x0, evaluate_candidate(problem, x0, "short"), evaluate_candidate(problem, x0, "full")
+
+
+def test_space_adds_the_two_camera_parameters(problem):
+    sp = problem.space
+    assert sp.names[-2:] == ("clearance", "lens_fraction") and sp.dim == sp.design.dim + 2
+    x = sp.encode(SEED, {"clearance": 2.0, "lens_fraction": 0.7})
+    cand = sp.decode(x)
+    assert cand.cameras == {"clearance": 2.0, "lens_fraction": 0.7} and cand.robot.kinds == "RRR"
+    np.testing.assert_allclose(sp.encode(cand.robot, cand.cameras), x, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"lens_fraction = 1.5 is outside its bounds \[0.4, 1\]"):
+        sp.decode(np.r_[x[:-1], 1.5])
+    with pytest.raises(ValueError, match="lens_fraction bounds must satisfy 0 < lower < upper <= 1"):
+        CoDesignSpace(sp.design, lens_fraction=(0.5, 1.2))
+    pinned = CoDesignSpace(sp.design, clearance=None, lens_fraction=None)
+    assert pinned.dim == sp.design.dim and pinned.decode(pinned.encode(SEED)).cameras == {"clearance": 1.089,
+                                                                                           "lens_fraction": 1.0}
+
+
+def test_a_candidate_is_scored_by_the_pipelines_own_closed_loop(problem, seed_scores):
+    """The seed's full run is the pipeline's fast servo of angular3 (same set-up, same numbers);
+    the surrogate is its first two steps; both deterministic."""
+    from mjmanip.pipeline.servo import servo_waypoints
+    from mjmanip.pipeline.setup import prepare
+
+    x0, short, full = seed_scores
+    assert short.feasible and full.feasible and full.all_reached and short.goals == 2 and full.goals == 3
+    s = prepare("a", "a", "predefined", space_robot(problem, x0), WELD_LINE[:4], mode="fast", n_starts=4)
+    run = servo_waypoints(s, mode="fast", time_limit_s=6.0)
+    assert full.time_per_waypoint_s == pytest.approx(run.summary["time_per_waypoint_s"], abs=1e-12)
+    assert short.time_per_waypoint_s == pytest.approx(np.mean([w.time_s for w in run.waypoints[:2]]), abs=1e-12)
+    again = evaluate_candidate(problem, x0, "short")
+    assert again.time_per_waypoint_s == short.time_per_waypoint_s and again.indices == short.indices
+    assert 0 < full.peak_v < 70 and not full.saturated and full.visibility_margin_px > 0 and full.qep < 1e-12
+    assert set(full.indices) == set(THESIS_INDICES) and full.camera["lens_fraction"] == 1.0
+
+
+def space_robot(problem, x):
+    return problem.space.decode(x).robot
+
+
+def test_an_infeasible_candidate_scores_inf_with_its_reason(problem, seed_scores):
+    x0, short, _ = seed_scores
+    x = x0.copy()
+    names = problem.space.names
+    for nm in ("a1", "a2", "a3", "d1", "d2", "d3"):  # shrink the arm so it cannot reach the weld line
+        if nm in names:
+            x[names.index(nm)] = problem.space.bounds[names.index(nm), 0]
+    bad = evaluate_candidate(problem, x, "short")
+    assert not bad.feasible and bad.reason.startswith("out of reach") and math.isnan(bad.time_per_waypoint_s)
+    fit = CoDesignFitness(THESIS_INDICES, reference=short.indices)
+    assert fit(bad) == math.inf
+    # the seed against itself: index terms 0, so f = time + overshoot/step + visibility terms
+    f = fit(short)
+    assert f >= short.time_per_waypoint_s and fit.index_term(short) == 0.0
+
+
+@pytest.mark.parametrize("name", ["evonorm", "cmaes"])
+def test_optimizers_share_the_ask_tell_interface(name):
+    bounds = np.array([[0.0, 1.0], [-2.0, 2.0]])
+    opt = make_optimizer(name, bounds, pop_size=6, seed=3, x0=np.array([[0.5, 0.0]]))
+    for _ in range(4):
+        X = opt.ask()
+        assert X.shape == (6, 2) and np.all(X >= bounds[:, 0]) and np.all(X <= bounds[:, 1])
+        f = (X[:, 0] - 0.2) ** 2 + (X[:, 1] - 1.0) ** 2
+        f[0] = np.inf  # an infeasible candidate does not break either optimiser
+        opt.tell(X, f)
+    assert opt.nfev == 24 and opt.best_f < 0.5
+    with pytest.raises(ValueError, match="integer parameters are not supported"):
+        make_optimizer(name, bounds, pop_size=6, seed=0, integer=np.array([True, False]))
+    with pytest.raises(ValueError, match="optimizer must be one of"):
+        make_optimizer("pso", bounds, pop_size=6, seed=0)
+
+
+def _search(problem, fit, executor=None, optimizer="evonorm"):
+    return co_design(problem, fit, optimizer=optimizer, pop_size=4, generations=2, seed=5,
+                     x0=problem.space.encode(SEED)[None], finalists=2, sample=2, executor=executor, progress=False)
+
+
+def test_search_serial_equals_process_pool_and_validates_its_finalists(problem, seed_scores):
+    _, short, _ = seed_scores
+    fit = CoDesignFitness(THESIS_INDICES, reference=short.indices)
+    a = _search(problem, fit)
+    with ProcessPoolExecutor(2) as ex:
+        b = _search(problem, fit, ex)
+    np.testing.assert_array_equal(a.archive_x, b.archive_x)
+    np.testing.assert_array_equal(a.archive_f, b.archive_f)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert a.nfev == 8 and len(a.validated_full) == len(a.validated_short) >= 2
+    assert all(v.horizon == "full" for v in a.validated_full) and a.full.horizon == "full"
+    assert a.full.time_per_waypoint_s == min(v.time_per_waypoint_s for v in a.validated_full[:2]
+                                             if v.all_reached) or not a.full.all_reached
+    assert a.spearman["n"] >= 3 and -1 <= a.spearman["rho"] <= 1
+    assert set(a.summary()) >= {"optimizer", "nfev", "spearman", "cameras", "full", "validated"}
+    json.dumps(a.summary())  # report.json-ready
+
+
+def test_search_on_a_dask_local_cluster_equals_serial(problem, seed_scores):
+    distributed = pytest.importorskip("distributed")
+    _, short, _ = seed_scores
+    fit = CoDesignFitness(THESIS_INDICES, reference=short.indices)
+    serial = _search(problem, fit, optimizer="cmaes")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        dask = _search(problem, fit, client.get_executor(), optimizer="cmaes")
+    np.testing.assert_array_equal(serial.archive_x, dask.archive_x)
+    np.testing.assert_array_equal(serial.archive_f, dask.archive_f)
+    np.testing.assert_array_equal(serial.x, dask.x)
+
+
+def test_spearman():
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 45]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert math.isnan(spearman([1, 2], [2, 1]))
+
+
+def test_pipeline_refuses_co_design_on_a_pose_task():
+    from mjmanip.pipeline import PipelineConfig
+
+    with pytest.raises(ValueError, match="co-design servoes position tasks"):
+        PipelineConfig(task="tube-weld", co_design=True)
+
+
+@pytest.mark.slow
+def test_pipeline_compares_a_co_designed_robot(tmp_path):
+    from mjmanip.pipeline import PipelineConfig, run_pipeline
+
+    cfg = PipelineConfig(task="weld-line", quick=True, population=8, generations=2, robots=("designed", "angular3"),
+                         mode="fast", time_limit_s=6.0, video=False, progress=False, co_design=True,
+                         co_population=4, co_generations=2)
+    report = run_pipeline(cfg, tmp_path, say=lambda s: None)
+    roles = [r["role"] for r in report["robots"]]
+    assert roles[0] == "co-designed" and "designed" in roles
+    for r in report["robots"]:
+        sm = r["servo"]["summary"]
+        assert isinstance(sm["all_reached"], bool) and sm["time_per_waypoint_s"] > 0
+    co = report["robots"][0]
+    assert co["cameras"]["lens_fraction"] == report["co_design"]["cameras"]["lens_fraction"]
+    for f in ("co_designed_robot.xml", "co_designed_robot.urdf", "co_designed_robot.toml", "co_designed_scene.xml",
+              "co_design_tradeoff.png"):
+        assert (tmp_path / f).is_file(), f
+    md = (tmp_path / "report.md").read_text()
+    assert "Co-design: evonorm" in md and "Spearman" in md and "Co-designed (RRR" in md
