@@ -2,12 +2,14 @@
 
     f = t̄ + w_miss · (steps not reached) + w_stop · [safety stop] + w_over · overshoot / step
         + w_sat · [saturated] + w_vis · max(0, 1 − margin / margin₀) + QEP / qep_scale
-        + w_idx · Σ_k clip(∓ln(AV_k / ref_k), −cap, cap)
+        + w_acc · max(0, e_cart / e_ref − 1) + w_idx · Σ_k clip(∓ln(AV_k / ref_k), −cap, cap)
 
 t̄ is the mean time per waypoint (s; a step not reached counts its time limit), the overshoot is
 taken relative to the mean image step, margin is the marker disc's smallest distance to an image
-border over the run (px), and the index terms are the weighted fitness of :mod:`mjmanip.design.fitness`
-(FM weight 0) referenced to the seed robot. Lower is better; an infeasible candidate scores
+border over the run (px), e_cart the worst Cartesian error at the switches against e_ref, the
+seed's over the whole task with the placement rule's cameras (a faster loop bought with coarser
+cameras — 5 px is more millimetres through a wider lens — pays for the accuracy it loses), and the index terms are the weighted fitness of
+:mod:`mjmanip.design.fitness` (FM weight 0) referenced to the seed robot. Lower is better; an infeasible candidate scores
 +inf. Every weight is in seconds of servo time, so the terms read as "worth that many seconds
 per waypoint".
 """
@@ -33,6 +35,7 @@ class CoDesignFitness:
 
     index_names: tuple[str, ...]
     reference: Mapping[str, float] = field(default_factory=dict)
+    reference_cartesian_mm: float | None = None
     w_miss: float = 10.0
     w_stop: float = 10.0
     w_over: float = 1.0
@@ -40,6 +43,7 @@ class CoDesignFitness:
     w_vis: float = 1.0
     margin_px: float = 40.0
     qep_scale: float = 1e-6
+    w_acc: float = 0.5
     w_idx: float = 0.05
     cap: float = math.log(10.0)
 
@@ -66,4 +70,7 @@ class CoDesignFitness:
         if math.isfinite(score.visibility_margin_px):
             f += self.w_vis * max(0.0, 1.0 - score.visibility_margin_px / self.margin_px)
         f += score.qep / self.qep_scale
+        ref = self.reference_cartesian_mm
+        if ref is not None and ref > 0 and math.isfinite(score.worst_cartesian_mm):
+            f += self.w_acc * max(0.0, score.worst_cartesian_mm / ref - 1.0)
         return f + self.w_idx * self.index_term(score)

@@ -54,8 +54,9 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                   executor: Executor | None = None, progress: bool = True) -> CoDesignResult:
     """Co-design a robot for a position task from ``spec`` (template, bounds, pins): the search of
     :func:`mjmanip.codesign.search.co_design` on the template's design space plus the cameras,
-    seeded with the template (and ``designed``, the index-designed robot), its index terms
-    referenced to the template's."""
+    seeded with the template (and ``designed``, the index-designed robot), its index terms and
+    its Cartesian accuracy referenced to the template's (with the placement rule's cameras, over
+    the whole task)."""
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: a pose task (x, y, z, μ, β, γ) would need the "
@@ -69,8 +70,9 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     x0 = [space.encode(spec.template), space.encode(spec.template, wide)]
     if designed is not None:
         x0 += [space.encode(designed), space.encode(designed, wide)]
-    ref = evaluate_candidate(problem, x0[0], "short")
-    fitness = CoDesignFitness(indices, reference=ref.indices if ref.feasible else {})
+    ref = evaluate_candidate(problem, x0[0], "full")  # the template with the rule's cameras, the whole task
+    fitness = CoDesignFitness(indices, reference=ref.indices if ref.feasible else {},
+                              reference_cartesian_mm=ref.worst_cartesian_mm if ref.feasible else None)
     pop, gens = co_design_budget(quick)
     return co_design(problem, fitness, optimizer=optimizer, pop_size=population or pop,
                      generations=generations or gens, seed=seed, x0=np.array(x0), executor=executor,

@@ -92,12 +92,18 @@ def _job(args: tuple[CoDesignProblem, np.ndarray, str]) -> ServoScore:
     return evaluate_candidate(problem, x, horizon)
 
 
-def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor | None = None) -> list[ServoScore]:
-    """:func:`evaluate_candidate` of every row of X, serially or through ``executor`` (in order)."""
+def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor | None = None,
+                  on_done: Callable[[int], None] | None = None) -> list[ServoScore]:
+    """:func:`evaluate_candidate` of every row of X, serially or through ``executor`` (in order);
+    ``on_done(k)`` after the k-th result."""
     jobs = [(problem, np.asarray(x, float), horizon) for x in np.atleast_2d(X)]
-    if executor is None:
-        return [_job(j) for j in jobs]
-    return list(executor.map(_job, jobs))
+    results = map(_job, jobs) if executor is None else executor.map(_job, jobs)
+    out = []
+    for r in results:
+        out.append(r)
+        if on_done is not None:
+            on_done(len(out))
+    return out
 
 
 def spearman(a, b) -> float:
@@ -179,7 +185,9 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
                          f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")
     VX = AX[picked]
     vshort = tuple(arch_s[i] for i in picked)
-    vfull = tuple(evaluate_many(problem, VX, "full", executor))
+    vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
+    vfull = tuple(evaluate_many(problem, VX, "full", executor, on_done=lambda k: advance(vbar, k)))
+    vbar.close()
     rho = spearman([s.time_per_waypoint_s for s in vshort], [s.time_per_waypoint_s for s in vfull])
     fin = list(range(n_fin))
     full_f = np.array([fitness(vfull[i]) for i in fin])
