@@ -18,8 +18,8 @@ import numpy as np
 from mjmanip.servo.loop import SimulationDiverged, step_physics
 from mjmanip.util.checks import number
 
-__all__ = ["MjManipEnv", "SimulationDiverged", "action_box", "joint_bounds", "observed_qpos", "workspace_bounds",
-           "QVEL_BOUND"]
+__all__ = ["MjManipEnv", "SimulationDiverged", "action_box", "joint_bounds", "observed_qpos", "wrapped_joints",
+           "workspace_bounds", "QVEL_BOUND"]
 
 #: Observed joint speeds are clipped to ± this (rad/s, m/s for slides), so that the observation
 #: space is finite: random bang-bang torques drive the CRS A465 to 31 rad/s in Reach-v0.
@@ -46,14 +46,21 @@ def joint_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def observed_qpos(robot, qpos: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def wrapped_joints(robot) -> np.ndarray:
+    """(n,) bool: the unlimited hinges, observed wrapped into [−π, π) (:func:`observed_qpos`)."""
+    return ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+
+
+def observed_qpos(robot, qpos: np.ndarray, lo: np.ndarray, hi: np.ndarray, wrap: np.ndarray | None = None) -> np.ndarray:
     """qpos as observed: unlimited hinges wrapped into [−π, π) (the physics is 2π-periodic in
     them), then held within [lo, hi] (:func:`joint_bounds`; only a joint pushed far past a soft
-    limit is clipped)."""
+    limit is clipped). ``wrap``: :func:`wrapped_joints` of the robot, if the caller keeps it."""
     q = np.array(qpos, dtype=np.float64)
-    wrap = ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
-    q[wrap] = np.mod(q[wrap] + np.pi, 2 * np.pi) - np.pi
-    return np.clip(q, lo, hi)
+    if wrap is None:
+        wrap = wrapped_joints(robot)
+    if wrap.any():
+        q[wrap] = np.mod(q[wrap] + np.pi, 2 * np.pi) - np.pi
+    return np.minimum(np.maximum(q, lo), hi)
 
 
 def workspace_bounds(robot) -> tuple[np.ndarray, np.ndarray]:

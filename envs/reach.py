@@ -29,7 +29,7 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
-from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, observed_qpos, workspace_bounds
+from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, observed_qpos, workspace_bounds, wrapped_joints
 
 __all__ = ["ReachEnv"]
 
@@ -91,6 +91,7 @@ class ReachEnv(MjManipEnv):
         self.normalize_action = bool(normalize_action)
         self.action_space = action_box(lo, hi, self.normalize_action)
         qlo, qhi = self._qobs = joint_bounds(self.robot)
+        self._wrap = wrapped_joints(self.robot)
         wlo, whi = workspace_bounds(self.robot)
         self.observation_space = gym.spaces.Box(
             np.concatenate([qlo, np.full(n, -QVEL_BOUND), wlo, wlo, wlo - whi]),
@@ -168,7 +169,7 @@ class ReachEnv(MjManipEnv):
 
     def _observe(self) -> np.ndarray:
         tip = self.data.site_xpos[self._site]
-        self._obs = np.concatenate((observed_qpos(self.robot, self.data.qpos, *self._qobs),
+        self._obs = np.concatenate((observed_qpos(self.robot, self.data.qpos, *self._qobs, self._wrap),
                                     np.clip(self.data.qvel, -QVEL_BOUND, QVEL_BOUND), tip, self.goal, self.goal - tip))
         return np.clip(self._obs, self.observation_space.low, self.observation_space.high)
 

@@ -320,8 +320,9 @@ class ObserverPID:
         w = s0 if self.image_map is None else self.image_map.T @ s0
         tau = -self._Kp * (J.T @ w)                                     # [V 3.1]
         v_unsat = tau * self._out_scale
-        v = np.clip(v_unsat, -self.v_max, self.v_max)
-        self.y_hat, self.int_z, self.sigma, self.y_d, self.s_d = y_hat.copy(), int_z.copy(), sigma.copy(), y_d.copy(), s_d.copy()
+        v = np.minimum(np.maximum(v_unsat, -self.v_max), self.v_max)  # np.clip, without its dispatch cost
+        # views, not copies: self.x is only ever replaced (reset, _integrate, set_state), never written in place
+        self.y_hat, self.int_z, self.sigma, self.y_d, self.s_d = y_hat, int_z, sigma, y_d, s_d
         self.z, self.yd_dot, self.yhat_dot, self.s, self.s1, self.s0 = z, yd_dot, yhat_dot, s, s - s_d, s0
         self.tau, self.v_unsat, self.v = tau, v_unsat, v
         return v

@@ -132,7 +132,7 @@ class SiteKinematics:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ValueError(f"SiteKinematics: q must have shape ({self.n},), got {q.shape}")
-        if not np.array_equal(q, self._q):  # one MuJoCo pass per configuration
+        if not (q == self._q).all():  # one MuJoCo pass per configuration (NaN at first: never equal)
             self.data.qpos[:] = q
             mujoco.mj_kinematics(self.model, self.data)
             mujoco.mj_comPos(self.model, self.data)
