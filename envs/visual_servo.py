@@ -61,7 +61,8 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
-from .base import MjManipEnv, action_box, joint_bounds, observed_qpos
+from .base import MjManipEnv, action_box, joint_bounds, observed_qpos, wrapped_joints
+from .channel import ImageChannel
 
 __all__ = ["VisualServoEnv", "PRESETS"]
 
@@ -96,6 +97,12 @@ class VisualServoEnv(MjManipEnv):
         diagonal of camera one's image, px).
     obs_mode, image_width : add the camera images to the observation.
     time_limit : episode length, simulated s.
+    pixel_noise_px, drop_prob, latency_frames : what stands between the cameras and the agent
+        (:class:`envs.channel.ImageChannel`): Gaussian noise σ on each seen coordinate (clipped
+        to the image), frames lost with this probability, frames delivered this many frames late.
+        The observation goes through it; the lost-marker stop judges the cameras themselves.
+    terminate_on_goal : end the episode when the goal is held (the benchmark judges success on
+        the true image point itself and sets this False).
     render_mode : ``"rgb_array"`` (both views side by side with overlays) or ``"human"``.
     """
 
@@ -121,6 +128,10 @@ class VisualServoEnv(MjManipEnv):
         render_mode: str | None = None,
         render_scale: float = 0.25,
         lost_penalty_px: float | None = None,
+        pixel_noise_px: float = 0.0,
+        drop_prob: float = 0.0,
+        latency_frames: int = 0,
+        terminate_on_goal: bool = True,
     ) -> None:
         choice(measurement, "measurement", _MEASUREMENTS)
         choice(obs_mode, "obs_mode", _OBS_MODES)
@@ -157,7 +168,11 @@ class VisualServoEnv(MjManipEnv):
         self.lost_penalty_px = (math.hypot(*rig[0].resolution) if lost_penalty_px is None
                                 else number(lost_penalty_px, "lost_penalty_px", nonneg=True))
         self.normalize_action = bool(normalize_action)
+        self.terminate_on_goal = bool(terminate_on_goal)
+        self._channel = ImageChannel(pixel_noise_px=pixel_noise_px, drop_prob=drop_prob, latency_frames=latency_frames)
+        self.goal_point: np.ndarray | None = None
         self._marker = model.geom("ee_marker").id
+        self._wrap = wrapped_joints(self.robot)
         self._cam_ids = [model.camera(c.name).id for c in rig]
         self._theta1_default = rig[0].roll
         self._scratch = mujoco.MjData(model)
@@ -219,6 +234,10 @@ class VisualServoEnv(MjManipEnv):
     def _on_frame(self, loop: ServoLoop, y: np.ndarray, visible: np.ndarray) -> None:
         sensor = loop.sensor
         uv, seen = sensor.frame_uv, sensor.frame_visible
+        if self._channel.active:
+            uv, seen = self._channel(uv, seen)
+            W = np.array([c.resolution for c in self.rig], float)
+            uv = np.clip(uv, 0.0, W)  # noise never moves a coordinate off its image
         for k in range(2):
             if seen[k]:
                 self._coords[[0, 1] if k == 0 else [3, 2]] = uv[k]
@@ -226,6 +245,11 @@ class VisualServoEnv(MjManipEnv):
                 del self._trail[k][:-300]
         self._visible[:] = seen
         self._measurements = sensor.last if sensor.last is not None else [None, None]
+
+    def true_image_point(self) -> np.ndarray:
+        """y = (y1, y2, y3) of the marker now, through the true cameras' closed-form projection
+        (what the benchmark judges success by, whatever the channel did to the frames)."""
+        return image_point(self._marker_uv(self.data))
 
     def _positions(self, data: mujoco.MjData) -> None:
         """Body, geom, camera and light poses of ``data.qpos`` (all a render needs)."""
@@ -241,13 +265,15 @@ class VisualServoEnv(MjManipEnv):
 
     # -- template hooks ----------------------------------------------------------------------------
     def _reset_task(self, options: dict) -> None:
-        unknown = set(options) - {"qpos", "goal", "preset"}
+        unknown = set(options) - {"qpos", "goal", "preset", "theta1"}
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: 'qpos', 'goal', 'preset'")
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: 'qpos', 'goal', 'preset', 'theta1'")
         preset = options.get("preset")
         if preset is not None and preset not in PRESETS:
             raise ValueError(f"options['preset'] must be one of {list(PRESETS)}, got {preset!r}")
         theta1 = PRESETS[preset]["theta1"] if preset else self._theta1_default
+        if "theta1" in options:
+            theta1 = number(options["theta1"], "options['theta1']", what="camera one's roll in rad, finite")
         if theta1 != self.rig[0].roll:  # roll camera one in the compiled model (no recompilation)
             self.rig = CameraRig([self.rig[0].replace(roll=theta1), self.rig[1]])
             write_pose(self.model, self.rig[0], self._cam_ids[0])
@@ -273,6 +299,7 @@ class VisualServoEnv(MjManipEnv):
                 raise ValueError(f"options['goal'] {g.tolist()} must lie inside the images: 0 <= y1 <= {box.high[0]:g}, "
                                  f"0 <= y2 <= {box.high[1]:g}, 0 <= y3 <= {box.high[2]:g} px")
             self.goal = g.copy()
+            self.goal_point = None
         else:
             self.goal = self._sample_goal()
         self.goals.goals[0] = Goal(self.goal.copy())
@@ -280,6 +307,8 @@ class VisualServoEnv(MjManipEnv):
         self._trail = [[], []]
         self._measurements = [None, None]
         self._control.set_action(np.zeros(self.model.nu))
+        if self._channel.active:  # drawn after the goal: a seed gives the same goal with or without a channel
+            self._channel.reset(self.np_random)
         self.loop.start()  # the first frame, at the reset time
         self.goals.begin(float(self.data.time))
         if not self._visible.all():
@@ -303,6 +332,7 @@ class VisualServoEnv(MjManipEnv):
                 continue
             if self.measurement == "rendered" and not all(m.visible for m in self._sensor.measure(d, list(uv))):
                 continue
+            self.goal_point = d.geom_xpos[self._marker].copy()
             return image_point(uv)
         raise RuntimeError("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
 
@@ -328,7 +358,7 @@ class VisualServoEnv(MjManipEnv):
         obs = {
             "image_coords": self._coords.copy(),
             "visible": self._visible.copy(),
-            "qpos": observed_qpos(self.robot, self.data.qpos, sp["qpos"].low, sp["qpos"].high),
+            "qpos": observed_qpos(self.robot, self.data.qpos, sp["qpos"].low, sp["qpos"].high, self._wrap),
             "goal": self.goal.copy(),
             "frame_age": np.array([min(max(0.0, self.data.time - self.loop.frame_time), self.time_limit)]),
         }
@@ -352,7 +382,7 @@ class VisualServoEnv(MjManipEnv):
         both = bool(self._visible.all())
         event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both)
         termination = None
-        if event == "reached":
+        if event == "reached" and self.terminate_on_goal:
             termination = "goal_reached"
         elif self.loop.stops.lost(self._control.lost_time):
             termination = "marker_lost"

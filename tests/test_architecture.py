@@ -18,7 +18,7 @@ SOURCES = {"mjmanip": ROOT / "mjmanip", "mjmanip.envs": ROOT / "envs"}
 #: Layer of each subpackage, lowest first: a module may import its own layer and the ones below.
 LAYERS = {
     "util": 0, "optim": 1, "model": 2, "kinematics": 3, "vision": 4, "control": 5, "servo": 6,
-    "envs": 7, "design": 7, "pipeline": 8, "codesign": 8, "cli": 9, "benchmarks": 9,
+    "envs": 7, "design": 7, "pipeline": 8, "codesign": 8, "servobench": 8, "cli": 9, "benchmarks": 9,
 }
 MAX_LINES = 600
 

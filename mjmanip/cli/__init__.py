@@ -42,7 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mjmanip`` with ``argv``; returns the exit status (0, or 2 for a user error)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        if args.command != "bench":
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+        args.extra = [*unknown, *args.extra]  # a benchmark's own options: passed to it
     try:
         result = args.func(args)
     except (CliError, ValueError) as exc:  # a bad file, field or parameter (the message names it)

@@ -22,7 +22,7 @@ def available() -> dict[str, str]:
     """Benchmark name → module (``python -m`` runs it)."""
     names = sorted(m.name for m in pkgutil.iter_modules(_benchmarks.__path__)
                    if not m.name.startswith("_") and m.name not in _HELPERS)
-    return {n: f"mjmanip.benchmarks.{n}" for n in names}
+    return {n.replace("_", "-"): f"mjmanip.benchmarks.{n}" for n in names}
 
 
 def _takes_quick(module: str) -> bool:
@@ -43,10 +43,10 @@ def cmd_bench(args: argparse.Namespace) -> dict:
         for name, module in modules.items():
             say(f"{name}: python -m {module}")
         return {"benchmarks": dict(modules)}
-    names = args.names or list(modules)
-    bad = [n for n in names if n not in modules]
+    bad = [n for n in args.names if n.replace("_", "-") not in modules]  # servo_suite = servo-suite
     if bad:
         raise CliError(f"bench: unknown benchmark {bad[0]!r}; available: {', '.join(modules)}")
+    names = [n.replace("_", "-") for n in args.names] or list(modules)
     results = {}
     for name in names:
         cmd = [sys.executable, "-m", modules[name], *args.extra]
@@ -65,7 +65,8 @@ def cmd_bench(args: argparse.Namespace) -> dict:
 
 def add_parser(sub) -> None:
     b = sub.add_parser("bench", help="run the benchmarks that ship with the package (all, or those named)")
-    b.add_argument("names", nargs="*", help="benchmarks to run, default all (see --list)")
+    b.add_argument("names", nargs="*", help="benchmarks to run, default all (see --list); options a benchmark "
+                   "takes (e.g. servo-suite --out DIR) are passed to it")
     b.add_argument("--list", action="store_true", help="list them")
     b.add_argument("--quick", action="store_true", help="pass --quick to the benchmarks that take it")
     b.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="further arguments for the benchmarks")

@@ -28,6 +28,7 @@ import numpy as np
 from ..design.fitness import pareto_front
 from ..kinematics.indices import INDICES
 from ..util.checks import number
+from ..util.parallel import map_in_order
 from ..util.progress import advance, progress_bar
 from .evaluate import CoDesignProblem, ServoScore, evaluate_candidate
 from .fitness import CoDesignFitness
@@ -97,13 +98,7 @@ def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor 
     """:func:`evaluate_candidate` of every row of X, serially or through ``executor`` (in order);
     ``on_done(k)`` after the k-th result."""
     jobs = [(problem, np.asarray(x, float), horizon) for x in np.atleast_2d(X)]
-    results = map(_job, jobs) if executor is None else executor.map(_job, jobs)
-    out = []
-    for r in results:
-        out.append(r)
-        if on_done is not None:
-            on_done(len(out))
-    return out
+    return map_in_order(_job, jobs, executor, on_done)
 
 
 def spearman(a, b) -> float:

@@ -1,0 +1,150 @@
+"""The eye-to-hand visual-servoing benchmark (``mjmanip bench servo-suite``; docs/benchmark.md).
+
+    mjmanip bench servo-suite [--quick] [--controllers A,B,…] [--families F,G,…] [--goals N]
+                              [--rendered] [--workers N | --scheduler ADDRESS] --out DIR
+    python -m mjmanip.benchmarks.servo_suite …   (the same)
+
+Writes ``DIR/results.json`` (``rows``: one per controller × family × level with ``controller``,
+``family``, ``level``, ``episodes``, ``success_rate``, ``median_time_s``, ``median_final_px`` and
+the other metrics; ``episodes``: every episode; ``throughput``), ``DIR/results.md`` and
+``DIR/success.png`` (success rate against level, per family, one line per controller).
+``--quick``: closed-form cameras, 3 goals, every family and built-in controller. ``throughput``:
+rendered ``VisualServo-v0`` at the thesis resolution (2452 × 1026, 22 frames/s, both cameras,
+ROI rendering) driven by the thesis policy at 1 kHz, simulated seconds per wall second, this
+process (one core).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjmanip.servobench.controllers import CONTROLLERS
+from mjmanip.servobench.plant import plant
+from mjmanip.servobench.runner import (episodes_for, plot_success, results_markdown, run_suite, summarize)
+from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
+from mjmanip.util.jsonio import write_json
+from mjmanip.util.progress import advance, progress_bar
+
+__all__ = ["main", "throughput"]
+
+
+def throughput(seconds: float = 3.0) -> dict:
+    """Rendered VisualServo-v0 (thesis resolution, 22 frames/s, ROI) under the thesis policy at
+    1 kHz: simulated seconds per wall second, against the rendering floor measured in the same
+    process — one simulated second's frames (22 × two ROI renders and their segmentation) and
+    nothing else — and the physics alone (1000 ``mj_step``)."""
+    import gymnasium as gym
+    import mujoco
+
+    import mjmanip  # noqa: F401
+    from mjmanip.envs.policies import ThesisServo, env_kwargs
+    from mjmanip.model import robots
+
+    env = gym.make("mjmanip/VisualServo-v0", measurement="rendered", **env_kwargs("multirate")).unwrapped
+    policy = ThesisServo(robots.crs_a465(), env.dt, sampling="multirate")
+    obs, _ = env.reset(seed=0, options={"preset": "test-one"})
+    policy.reset(obs)
+    steps = int(round(seconds / env.dt))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs, *_ = env.step(policy(obs))
+    wall = time.perf_counter() - t0
+    sensor, fps = env.loop.sensor, 1.0 / env.frame_period
+    frames = int(round(fps * seconds))
+    t1 = time.perf_counter()
+    for _ in range(frames):  # the same marker pose: ROI windows at the tracked prediction
+        sensor.measure(env.data)
+    render = (time.perf_counter() - t1) / seconds
+    d = mujoco.MjData(env.model)
+    d.qpos[:] = env.data.qpos
+    t2 = time.perf_counter()
+    mujoco.mj_step(env.model, d, nstep=steps)
+    physics = (time.perf_counter() - t2) / seconds
+    env.close()
+    return {"simulated_s": seconds, "wall_s": wall, "realtime_factor": seconds / wall,
+            "render_floor_factor": 1.0 / render, "physics_factor": 1.0 / physics,
+            "of_floor": (seconds / wall) / (1.0 / render),
+            "setup": "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, thesis policy at 1 kHz, one process"}
+
+
+def _executor(args):
+    from contextlib import nullcontext
+    from concurrent.futures import ProcessPoolExecutor
+
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise SystemExit("--scheduler needs dask.distributed: pip install distributed") from None
+        client = Client(args.scheduler)
+        return client, client.get_executor()
+    if args.workers > 1:
+        ex = ProcessPoolExecutor(args.workers)
+        return ex, ex
+    return nullcontext(), None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
+    ap.add_argument("--quick", action="store_true", help="closed-form cameras, 3 goals (< 10 min on 2 cores)")
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help=f"comma-separated, of {', '.join(CONTROLLERS)}")
+    ap.add_argument("--families", default=",".join(FAMILIES), help=f"comma-separated, of {', '.join(FAMILIES)}")
+    ap.add_argument("--goals", type=int, default=None, help="seeded goals per scenario (quick 3, else 20)")
+    ap.add_argument("--robot", default="crs_a465", help="the plant: crs_a465 (the thesis' case, default), another "
+                    "predefined robot or a robot file (CRS motors scaled, placement-rule cameras, gains transferred)")
+    ap.add_argument("--rendered", action="store_true", help="rendered, segmented frames instead of the projection")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1: serial)")
+    ap.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://10.0.0.5:8786")
+    ap.add_argument("--no-throughput", action="store_true", help="skip the rendered throughput measurement")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    goals = args.goals or (3 if args.quick else 20)
+    try:
+        episodes = episodes_for(controllers, families, goals, rendered=args.rendered and not args.quick,
+                                robot=args.robot)
+    except ValueError as exc:
+        ap.error(str(exc))
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    owner, executor = _executor(args)
+    bar = progress_bar(len(episodes), "servo suite", unit="episode", enabled=not args.no_progress)
+    with owner:
+        results = run_suite(episodes, executor, on_done=lambda k: advance(bar, k))
+    bar.close()
+    wall = time.perf_counter() - t0
+    rows = summarize(results, families)
+    meta = {"title": ("quick (closed-form cameras)" if args.quick or not args.rendered else "rendered cameras")
+                     + f", {goals} goals per scenario",
+            "description": (f"{plant(args.robot).note}, 1 kHz control; success = the true image point "
+                            f"held within 5 px for 0.5 s within 30 s. {len(episodes)} episodes in {wall:.0f} s wall "
+                            f"({'dask ' + args.scheduler if args.scheduler else str(args.workers) + ' worker process(es)'})."
+                            " Levels: " + "; ".join(f"{f} {dict(zip(LEVELS, LEVEL_VALUES[f]))}" for f in families))}
+    doc = {"rows": rows, "episodes": results, "meta": meta, "wall_s": wall, "controllers": controllers,
+           "families": families, "goals": goals, "robot": args.robot}
+    if not args.no_throughput:
+        doc["throughput"] = throughput()
+        meta["description"] += (f" Throughput (rendered, thesis resolution, thesis policy at 1 kHz, one core): "
+                                f"{doc['throughput']['realtime_factor']:.2f}× real time; the rendering alone "
+                                f"{doc['throughput']['render_floor_factor']:.2f}×, the physics alone "
+                                f"{doc['throughput']['physics_factor']:.0f}×.")
+    write_json(args.out / "results.json", doc)
+    (args.out / "results.md").write_text(results_markdown(rows, meta) + "\n")
+    plot_success(rows, families, args.out / "success.png")
+    print(results_markdown(rows, meta))
+    print(f"\nwrote {args.out / 'results.json'}, results.md, success.png in {time.perf_counter() - t0:.0f} s",
+          file=sys.stderr)
+    if not any(np.isfinite([r["success_rate"] for r in rows])):
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,229 @@
+"""Running the benchmark: one episode per (controller, family, level, goal), the table, the figure.
+
+An episode is ``VisualServo-v0`` (closed-form cameras, or rendered with ``rendered=True``) built
+for the scenario, its goal seeded, driven by the controller at 1 kHz; it ends when the *true*
+image point (the marker through the true cameras, whatever the frames went through) has stayed
+within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s) — success —, at the time limit
+(30 s, the environment's), when
+the marker is lost for 1 s (a safe stop), or if the simulation diverges (a safe stop; never a
+crash). Episodes are independent: any ``concurrent.futures.Executor`` runs them (a dask
+``Client.get_executor()`` with ``--scheduler``); the table does not depend on where they ran.
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import Executor
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..util.checks import choice, number
+from ..util.parallel import map_in_order
+from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, make_controller
+from .plant import DEFAULT_ROBOT, plant
+from .scenarios import FAMILIES, LEVELS, perturbed_kinematics, perturbed_rig, scenario
+
+__all__ = ["Episode", "run_episode", "episodes_for", "run_suite", "summarize", "results_markdown", "plot_success",
+           "NOT_APPLICABLE"]
+
+#: (controller, family) pairs without rows: the family does not reach that controller's loop.
+NOT_APPLICABLE = {("thesis-continuous", "frame_rate"), ("thesis-continuous", "latency")}
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode to run (picklable)."""
+
+    controller: str
+    family: str
+    level: str
+    seed: int
+    rendered: bool = False
+    time_limit_s: float = 30.0
+    tolerance_px: float = 5.0
+    hold_s: float = 0.5
+    robot: str = DEFAULT_ROBOT
+
+
+def run_episode(ep: Episode) -> dict:
+    """Run one episode (module docstring) and return its metrics."""
+    from ..envs.base import SimulationDiverged
+    from ..envs.visual_servo import VisualServoEnv
+
+    t0 = time.perf_counter()
+    sc = scenario(ep.family, ep.level, ep.seed)
+    rng = np.random.default_rng(1_000_003 * ep.seed + 7)
+    pl = plant(ep.robot)
+    robot = pl.robot
+    offset, angle = sc.rig_scale if sc.rig_scale else (0.0, 0.0)
+    true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
+    fps = camera_rate(ep.controller, sc.env_kwargs.get("camera_fps", 22.0))
+    env_kwargs = {**sc.env_kwargs, "camera_fps": fps}
+    env = VisualServoEnv(robot, rig=true_rig, measurement="rendered" if ep.rendered else "projection",
+                         control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0, terminate_on_goal=False,
+                         **env_kwargs)
+    try:
+        obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
+        rig_now = env.rig  # the true rig as reset left it (θ1 applied)
+        ctx = Context(model=perturbed_kinematics(robot, sc.kinematic_error), true_robot=robot, true_rig=rig_now,
+                      gains=pl.gains, motor_scale=pl.motor_scale)
+        policy = make_controller(ep.controller, ctx)
+        policy.reset(obs)
+        goal = env.goal.copy()
+        e0 = env.true_image_point() - goal
+        d0 = e0 / max(float(np.linalg.norm(e0)), 1e-9)
+        hold_steps = int(round(ep.hold_s / CONTROL_PERIOD))
+        steps = int(round(ep.time_limit_s / CONTROL_PERIOD))
+        held, success_t, stop, overshoot, peak = 0, None, None, 0.0, 0.0
+        err = float(np.linalg.norm(e0))
+        for _ in range(steps):
+            action = policy(obs)
+            peak = max(peak, float(np.max(np.abs(action))))
+            try:
+                obs, _, terminated, truncated, info = env.step(action)
+            except SimulationDiverged:
+                stop = "diverged"
+                break
+            e = env.true_image_point() - goal
+            err = float(np.linalg.norm(e))
+            overshoot = max(overshoot, float(-(e @ d0)))
+            held = held + 1 if err <= ep.tolerance_px else 0
+            if held >= hold_steps:
+                success_t = float(env.data.time)
+                break
+            if terminated:
+                stop = info.get("termination") or "terminated"
+                break
+        gp = env.goal_point
+        marker = env.data.geom_xpos[env._marker]
+        mm = float(1e3 * np.linalg.norm(marker - gp)) if gp is not None else math.nan
+    finally:
+        env.close()
+    return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
+            "success": success_t is not None, "time_s": success_t, "final_px": err, "final_mm": mm,
+            "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "rendered": ep.rendered,
+            "wall_s": time.perf_counter() - t0}
+
+
+def episodes_for(controllers, families, goals: int, *, levels=LEVELS, rendered: bool = False,
+                 time_limit_s: float = 30.0, robot: str = DEFAULT_ROBOT) -> list[Episode]:
+    """Every episode of the suite; the "none" level once per controller (family ``"none"``)."""
+    number(goals, "goals", integer=True, minimum=1)
+    n = plant(robot).robot.n  # validates the robot
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f"unknown controller {c!r}; available: {', '.join(CONTROLLERS)}")
+        if c in THREE_JOINTS and n != 3:
+            others = [k for k in CONTROLLERS if k not in THREE_JOINTS]
+            raise ValueError(f"controller {c!r} needs a 3-joint robot (the thesis law's J is 3 × 3); {robot!r} has "
+                             f"{n} joints — choose among {', '.join(others)}")
+    for f in families:
+        choice(f, "family", FAMILIES)
+    eps = []
+    for c in controllers:
+        for seed in range(goals):
+            eps.append(Episode(c, "none", "none", seed, rendered, time_limit_s, robot=robot))
+        for f in families:
+            if (c, f) in NOT_APPLICABLE:
+                continue
+            for lev in levels:
+                if lev == "none":
+                    continue
+                for seed in range(goals):
+                    eps.append(Episode(c, f, lev, seed, rendered, time_limit_s, robot=robot))
+    return eps
+
+
+def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done=None) -> list[dict]:
+    """Run the episodes (in order), serially or through ``executor``; ``on_done(k)`` after each."""
+    return map_in_order(run_episode, episodes, executor, on_done)
+
+
+def _nan_pct(values, q):
+    v = np.array([x for x in values if x is not None and math.isfinite(x)], float)
+    return float(np.percentile(v, q)) if v.size else None
+
+
+def summarize(results: list[dict], families) -> list[dict]:
+    """One row per controller × family × level (the "none" episodes repeated as each family's
+    "none" row) with the suite's metrics."""
+    rows = []
+    controllers = list(dict.fromkeys(r["controller"] for r in results))
+    for c in controllers:
+        none = [r for r in results if r["controller"] == c and r["family"] == "none"]
+        for f in families:
+            if (c, f) in NOT_APPLICABLE:
+                continue
+            for lev in LEVELS:
+                sel = none if lev == "none" else [r for r in results if r["controller"] == c and r["family"] == f
+                                                   and r["level"] == lev]
+                if not sel:
+                    continue
+                ok = [r for r in sel if r["success"]]
+                rows.append({
+                    "controller": c, "family": f, "level": lev, "episodes": len(sel),
+                    "success_rate": len(ok) / len(sel),
+                    "median_time_s": _nan_pct([r["time_s"] for r in ok], 50),
+                    "p90_time_s": _nan_pct([r["time_s"] for r in ok], 90),
+                    "median_final_px": _nan_pct([r["final_px"] for r in sel], 50),
+                    "median_final_mm": _nan_pct([r["final_mm"] for r in sel], 50),
+                    "median_overshoot_px": _nan_pct([r["overshoot_px"] for r in sel], 50),
+                    "peak_v": max(r["peak_v"] for r in sel),
+                    "safe_stops": {s: sum(1 for r in sel if r["stop"] == s) for s in
+                                   sorted({r["stop"] for r in sel if r["stop"]})},
+                })
+    return rows
+
+
+def _f(v, spec=".3g"):
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def results_markdown(rows: list[dict], meta: dict) -> str:
+    lines = [f"# Servo benchmark: {meta['title']}", "", meta["description"], "",
+             "| controller | family | level | episodes | success | median time (s) | p90 time (s) | median final "
+             "(px) | median final (mm) | median overshoot (px) | peak \\|v\\| (V) | safe stops |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        stops = ", ".join(f"{k}: {v}" for k, v in r["safe_stops"].items()) or "—"
+        lines.append(f"| {r['controller']} | {r['family']} | {r['level']} | {r['episodes']} | "
+                     f"{100 * r['success_rate']:.0f} % | {_f(r['median_time_s'])} | {_f(r['p90_time_s'])} | "
+                     f"{_f(r['median_final_px'])} | {_f(r['median_final_mm'])} | {_f(r['median_overshoot_px'])} | "
+                     f"{_f(r['peak_v'])} | {stops} |")
+    return "\n".join(lines)
+
+
+def plot_success(rows: list[dict], families, path) -> None:
+    """Success rate against level, one panel per family, one line per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = 4
+    nrow = math.ceil(len(families) / cols)
+    fig, axes = plt.subplots(nrow, cols, figsize=(3.2 * cols, 2.6 * nrow), dpi=90, squeeze=False)
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    markers = "osD^vP*X"
+    for ax, f in zip(axes.flat, families):
+        for k, c in enumerate(controllers):
+            pts = [(LEVELS.index(r["level"]), 100 * r["success_rate"]) for r in rows
+                   if r["controller"] == c and r["family"] == f]
+            if pts:
+                x, y = zip(*sorted(pts))
+                dodge = 0.08 * (k - (len(controllers) - 1) / 2)  # equal rates stay visible side by side
+                ax.plot(np.add(x, dodge), y, "-", marker=markers[k % len(markers)], ms=4, lw=1.2,
+                        color=f"C{k}", label=c)
+        ax.set_xticks(range(len(LEVELS)))
+        ax.set_xticklabels(LEVELS, fontsize=7)
+        ax.set_ylim(-5, 105)
+        ax.set_title(f, fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(families):]:
+        ax.axis("off")
+    axes.flat[0].set_ylabel("success (%)")
+    axes.flat[0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
