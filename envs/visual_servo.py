@@ -246,6 +246,10 @@ class VisualServoEnv(MjManipEnv):
         self._visible[:] = seen
         self._measurements = sensor.last if sensor.last is not None else [None, None]
 
+    def marker_position(self) -> np.ndarray:
+        """World position of the end-effector marker now (m)."""
+        return self.data.geom_xpos[self._marker].copy()
+
     def true_image_point(self) -> np.ndarray:
         """y = (y1, y2, y3) of the marker now, through the true cameras' closed-form projection
         (what the benchmark judges success by, whatever the channel did to the frames)."""

@@ -106,6 +106,31 @@ def _zero_volts(ctx):
     return from_callable(lambda obs: np.zeros(3), name="zero-volts")
 
 
+def _nan_volts(ctx):
+    return from_callable(lambda obs: np.full(3, np.nan), name="nan-volts")
+
+
+def _raises(ctx):
+    def fail(obs):
+        raise RuntimeError("my controller is broken")
+    return from_callable(fail, name="raises")
+
+
+def test_a_broken_controller_is_a_safe_stop_with_its_reason():
+    register("nan-volts", _nan_volts)
+    register("raises", _raises)
+    try:
+        bad = run_episode(Episode("nan-volts", "none", "none", 0))
+        broken = run_episode(Episode("raises", "none", "none", 0))
+    finally:
+        CONTROLLERS.pop("nan-volts")
+        CONTROLLERS.pop("raises")
+    assert not bad["success"] and bad["stop"] == "invalid_action" and "expected 3 finite volts" in bad["error"]
+    assert broken["stop"] == "controller_error" and broken["error"] == "RuntimeError: my controller is broken"
+    rows = summarize([bad, broken], ["pixel_noise"])
+    assert rows[0]["safe_stops"] == {"invalid_action": 1} and rows[1]["safe_stops"] == {"controller_error": 1}
+
+
 def test_suite_rows_and_not_applicable_families():
     eps = episodes_for(["thesis-continuous", "calibrated-reference"], ["latency", "pixel_noise"], 2)
     assert not [e for e in eps if (e.controller, e.family) in NOT_APPLICABLE]

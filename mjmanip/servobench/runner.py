@@ -5,8 +5,9 @@ for the scenario, its goal seeded, driven by the controller at 1 kHz; it ends wh
 image point (the marker through the true cameras, whatever the frames went through) has stayed
 within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s) — success —, at the time limit
 (30 s, the environment's), when
-the marker is lost for 1 s (a safe stop), or if the simulation diverges (a safe stop; never a
-crash). Episodes are independent: any ``concurrent.futures.Executor`` runs them (a dask
+the marker is lost for 1 s (a safe stop), if the simulation diverges, or if the controller
+raises or returns anything but finite volts of the right size (safe stops with the reason in
+``error``; never a crash of the suite). Episodes are independent: any ``concurrent.futures.Executor`` runs them (a dask
 ``Client.get_executor()`` with ``--scheduler``); the table does not depend on where they ran.
 """
 from __future__ import annotations
@@ -75,10 +76,18 @@ def run_episode(ep: Episode) -> dict:
         d0 = e0 / max(float(np.linalg.norm(e0)), 1e-9)
         hold_steps = int(round(ep.hold_s / CONTROL_PERIOD))
         steps = int(round(ep.time_limit_s / CONTROL_PERIOD))
-        held, success_t, stop, overshoot, peak = 0, None, None, 0.0, 0.0
+        held, success_t, stop, error, overshoot, peak = 0, None, None, None, 0.0, 0.0
         err = float(np.linalg.norm(e0))
+        shape = env.action_space.shape
         for _ in range(steps):
-            action = policy(obs)
+            try:  # a controller that fails ends its episode as a safe stop, with the reason, not the suite
+                action = np.asarray(policy(obs), dtype=float)
+            except Exception as exc:  # noqa: BLE001  (any user controller's failure)
+                stop, error = "controller_error", f"{type(exc).__name__}: {exc}"
+                break
+            if action.shape != shape or not np.all(np.isfinite(action)):
+                stop, error = "invalid_action", f"the controller returned {action.tolist()}; expected {shape[0]} finite volts"
+                break
             peak = max(peak, float(np.max(np.abs(action))))
             try:
                 obs, _, terminated, truncated, info = env.step(action)
@@ -96,13 +105,12 @@ def run_episode(ep: Episode) -> dict:
                 stop = info.get("termination") or "terminated"
                 break
         gp = env.goal_point
-        marker = env.data.geom_xpos[env._marker]
-        mm = float(1e3 * np.linalg.norm(marker - gp)) if gp is not None else math.nan
+        mm = float(1e3 * np.linalg.norm(env.marker_position() - gp)) if gp is not None else math.nan
     finally:
         env.close()
     return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
             "success": success_t is not None, "time_s": success_t, "final_px": err, "final_mm": mm,
-            "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "rendered": ep.rendered,
+            "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "error": error, "rendered": ep.rendered,
             "wall_s": time.perf_counter() - t0}
 
 
