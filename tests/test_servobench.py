@@ -229,3 +229,10 @@ def test_a_channel_does_not_change_the_seeded_goal():
         np.testing.assert_array_equal(g_plain, g_noisy)
     plain.close()
     noisy.close()
+
+
+def test_rendered_suites_leave_out_the_millisecond_camera_unless_asked():
+    from mjmanip.benchmarks.servo_suite import default_controllers
+
+    assert default_controllers(False) == list(CONTROLLERS)
+    assert "thesis-continuous" not in default_controllers(True) and len(default_controllers(True)) == len(CONTROLLERS) - 1

@@ -30,7 +30,7 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.progress import advance, progress_bar
 
-__all__ = ["main", "throughput"]
+__all__ = ["main", "throughput", "default_controllers"]
 
 
 def throughput(seconds: float = 3.0) -> dict:
@@ -72,6 +72,12 @@ def throughput(seconds: float = 3.0) -> dict:
             "setup": "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, thesis policy at 1 kHz, one process"}
 
 
+def default_controllers(rendered: bool) -> list[str]:
+    """Every registered controller; with rendered frames all but ``thesis-continuous`` (a frame
+    every millisecond: 1000 renders per simulated second)."""
+    return [c for c in CONTROLLERS if not (rendered and c == "thesis-continuous")]
+
+
 def _executor(args):
     from contextlib import nullcontext
     from concurrent.futures import ProcessPoolExecutor
@@ -93,7 +99,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
     ap.add_argument("--quick", action="store_true", help="closed-form cameras, 3 goals (< 10 min on 2 cores)")
-    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help=f"comma-separated, of {', '.join(CONTROLLERS)}")
+    ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} (default all; "
+                    "with --rendered all but thesis-continuous, whose camera takes a frame every millisecond: "
+                    "1000 rendered frames per simulated second; docs/benchmark.md)")
     ap.add_argument("--families", default=",".join(FAMILIES), help=f"comma-separated, of {', '.join(FAMILIES)}")
     ap.add_argument("--goals", type=int, default=None, help="seeded goals per scenario (quick 3, else 20)")
     ap.add_argument("--robot", default="crs_a465", help="the plant: crs_a465 (the thesis' case, default), another "
@@ -104,11 +112,15 @@ def main(argv=None) -> int:
     ap.add_argument("--no-throughput", action="store_true", help="skip the rendered throughput measurement")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    rendered = args.rendered and not args.quick
+    if args.controllers is None:
+        controllers = default_controllers(rendered)
+    else:
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     goals = args.goals or (3 if args.quick else 20)
     try:
-        episodes = episodes_for(controllers, families, goals, rendered=args.rendered and not args.quick,
+        episodes = episodes_for(controllers, families, goals, rendered=rendered,
                                 robot=args.robot)
     except ValueError as exc:
         ap.error(str(exc))
