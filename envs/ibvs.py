@@ -17,8 +17,6 @@ On ``VisualServo-v0`` observations only (image point, visibility, encoders, goal
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from mjmanip.control.laws import motor_constants

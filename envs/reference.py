@@ -30,7 +30,7 @@ def triangulate(rig: CameraRig, y: np.ndarray) -> np.ndarray:
     """The world point whose image point (y1, y2, y3) [V 2.49] the rig sees: camera one's (u, v)
     and camera two's v, each a linear equation in the point (the pinhole's rows)."""
     y = np.asarray(y, float)
-    rows, rhs = [], []
+    rows = []
     for cam, coords in ((rig[0], ((0, y[0]), (1, y[1]))), (rig[1], ((1, y[2]),))):
         cal = cam.calibration()
         P = cal.P

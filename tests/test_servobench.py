@@ -172,7 +172,7 @@ def test_the_command_writes_the_table(tmp_path):
     assert len(doc["rows"]) == 4 and (out / "results.md").is_file() and (out / "success.png").is_file()
 
 
-def test_another_robot_gets_scaled_motors_placement_cameras_and_transferred_gains():
+def test_another_robot_gets_scaled_motors_placement_cameras_and_transferred_gains(tmp_path):
     from mjmanip.servobench.plant import plant
 
     crs = plant("crs_a465")
@@ -188,15 +188,13 @@ def test_another_robot_gets_scaled_motors_placement_cameras_and_transferred_gain
     with pytest.raises(ValueError, match="'thesis-multirate' needs a 3-joint robot.*puma560.*6 joints"):
         episodes_for(["thesis-multirate"], ["pixel_noise"], 1, robot="puma560")
     with pytest.raises(ValueError, match="2 joints"):
-        plant(_two_joint_file())
+        plant(_two_joint_file(tmp_path))
 
 
-def _two_joint_file() -> str:
-    import tempfile
-
-    path = Path(tempfile.mkdtemp()) / "two.toml"
+def _two_joint_file(folder: Path) -> str:
+    path = folder / "two.toml"
     path.write_text('name = "two"\n' + "".join(
-        f'[[link]]\ntype = "R"\nd = 0.0\na = 0.5\nalpha = 0.0\nmass = 1.0\ncom = [-0.25, 0.0, 0.0]\n' for _ in range(2)))
+        '[[link]]\ntype = "R"\nd = 0.0\na = 0.5\nalpha = 0.0\nmass = 1.0\ncom = [-0.25, 0.0, 0.0]\n' for _ in range(2)))
     return str(path)
 
 

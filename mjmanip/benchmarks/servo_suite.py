@@ -16,12 +16,9 @@ process (one core).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 from mjmanip.servobench.controllers import CONTROLLERS
 from mjmanip.servobench.plant import plant
@@ -153,9 +150,7 @@ def main(argv=None) -> int:
     print(results_markdown(rows, meta))
     print(f"\nwrote {args.out / 'results.json'}, results.md, success.png in {time.perf_counter() - t0:.0f} s",
           file=sys.stderr)
-    if not any(np.isfinite([r["success_rate"] for r in rows])):
-        return 1
-    return 0
+    return 0 if rows else 1
 
 
 if __name__ == "__main__":

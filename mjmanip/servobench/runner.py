@@ -1,14 +1,14 @@
 """Running the benchmark: one episode per (controller, family, level, goal), the table, the figure.
 
 An episode is ``VisualServo-v0`` (closed-form cameras, or rendered with ``rendered=True``) built
-for the scenario, its goal seeded, driven by the controller at 1 kHz; it ends when the *true*
-image point (the marker through the true cameras, whatever the frames went through) has stayed
-within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s) — success —, at the time limit
-(30 s, the environment's), when
-the marker is lost for 1 s (a safe stop), if the simulation diverges, or if the controller
-raises or returns anything but finite volts of the right size (safe stops with the reason in
-``error``; never a crash of the suite). Episodes are independent: any ``concurrent.futures.Executor`` runs them (a dask
-``Client.get_executor()`` with ``--scheduler``); the table does not depend on where they ran.
+for the scenario, its goal seeded, driven by the controller at 1 kHz. It ends with success when
+the *true* image point (the marker through the true cameras, whatever the frames went through)
+has stayed within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s); at the time limit
+(30 s, the environment's); or with a safe stop: the marker lost for 1 s, the simulation
+diverging, or the controller raising or returning anything but finite volts of the right size
+(the reason in ``error``) — never a crash of the suite. Episodes are independent: any
+``concurrent.futures.Executor`` runs them (a dask ``Client.get_executor()`` with
+``--scheduler``); the table does not depend on where they ran.
 """
 from __future__ import annotations
 
