@@ -234,3 +234,11 @@ def test_rendered_suites_leave_out_the_millisecond_camera_unless_asked():
 
     assert default_controllers(False) == list(CONTROLLERS)
     assert "thesis-continuous" not in default_controllers(True) and len(default_controllers(True)) == len(CONTROLLERS) - 1
+
+
+def test_a_moved_camera_that_cannot_see_the_start_is_drawn_again():
+    # seed 13's first 10 cm / 10° draw leaves the marker at home out of a camera's view: no visual
+    # controller could begin, so the rig is drawn again (the same draws for every controller)
+    r = run_episode(Episode("calibrated-reference", "camera_pose", "severe", 13))
+    assert r["rig_draws"] == 2 and r["success"] and r["stop"] is None
+    assert run_episode(Episode("calibrated-reference", "none", "none", 13, time_limit_s=1.0))["rig_draws"] == 1

@@ -28,6 +28,9 @@ from .scenarios import FAMILIES, LEVELS, perturbed_kinematics, perturbed_rig, sc
 __all__ = ["Episode", "run_episode", "episodes_for", "run_suite", "summarize", "results_markdown", "plot_success",
            "NOT_APPLICABLE"]
 
+#: Draws of a perturbed rig until both cameras see the marker at the start (then the last is kept).
+MAX_RIG_DRAWS = 20
+
 #: (controller, family) pairs without rows: the family does not reach that controller's loop.
 NOT_APPLICABLE = {("thesis-continuous", "frame_rate"), ("thesis-continuous", "latency")}
 
@@ -58,14 +61,21 @@ def run_episode(ep: Episode) -> dict:
     pl = plant(ep.robot)
     robot = pl.robot
     offset, angle = sc.rig_scale if sc.rig_scale else (0.0, 0.0)
-    true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
     fps = camera_rate(ep.controller, sc.env_kwargs.get("camera_fps", 22.0))
     env_kwargs = {**sc.env_kwargs, "camera_fps": fps}
-    env = VisualServoEnv(robot, rig=true_rig, measurement="rendered" if ep.rendered else "projection",
-                         control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0, terminate_on_goal=False,
-                         **env_kwargs)
-    try:
+    # A moved camera may not see the arm's start at all, and then no visual controller can begin:
+    # such a draw is not a perturbation to be robust to but a set-up without a task, so it is
+    # drawn again (the same draws for every controller: the generator is the episode's).
+    for draws in range(1, MAX_RIG_DRAWS + 1):
+        true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
+        env = VisualServoEnv(robot, rig=true_rig, measurement="rendered" if ep.rendered else "projection",
+                             control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0,
+                             terminate_on_goal=False, **env_kwargs)
         obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
+        if true_rig is pl.rig or np.all(obs["visible"]) or draws == MAX_RIG_DRAWS:
+            break
+        env.close()
+    try:
         rig_now = env.rig  # the true rig as reset left it (θ1 applied)
         ctx = Context(model=perturbed_kinematics(robot, sc.kinematic_error), true_robot=robot, true_rig=rig_now,
                       gains=pl.gains, motor_scale=pl.motor_scale)
@@ -110,7 +120,8 @@ def run_episode(ep: Episode) -> dict:
         env.close()
     return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
             "success": success_t is not None, "time_s": success_t, "final_px": err, "final_mm": mm,
-            "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "error": error, "rendered": ep.rendered,
+            "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "error": error, "rig_draws": draws,
+            "rendered": ep.rendered,
             "wall_s": time.perf_counter() - t0}
 
 

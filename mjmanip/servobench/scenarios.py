@@ -19,7 +19,7 @@ frame_rate        camera frame rate, frames/s (nominal 22)                     1
 ================  ==========================================================  =====  =====  ======
 
 Random directions and axes are drawn per episode from the episode's seed, the same for every
-controller. The calibrated reference knows the true cameras and kinematics, so the families that
+controller (drawn again, by the runner, while the cameras do not both see the arm's start). The calibrated reference knows the true cameras and kinematics, so the families that
 perturb knowledge (camera_pose, focal_length, theta1, kinematics) do not reach it; the
 continuous-equivalent thesis law sees a frame every millisecond, so frame_rate and latency (in
 frames) do not apply to it (no rows).
