@@ -36,19 +36,19 @@ def action_box(lo: np.ndarray, hi: np.ndarray, normalize: bool) -> gym.spaces.Bo
     return gym.spaces.Box(np.asarray(lo, np.float32), np.asarray(hi, np.float32), dtype=np.float32)
 
 
-def joint_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
-    """Observation bounds of qpos: the joint limits widened by :data:`QPOS_MARGIN`; [−π, π] for an
-    unlimited hinge (observed wrapped, :func:`observed_qpos`); ±inf for an unlimited slide."""
-    lim = robot.qlim.copy()
-    free = ~np.isfinite(lim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
-    lo, hi = lim[:, 0] - QPOS_MARGIN, lim[:, 1] + QPOS_MARGIN
-    lo[free], hi[free] = -np.pi, np.pi
-    return lo, hi
-
-
 def wrapped_joints(robot) -> np.ndarray:
     """(n,) bool: the unlimited hinges, observed wrapped into [−π, π) (:func:`observed_qpos`)."""
     return ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+
+
+def joint_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
+    """Observation bounds of qpos: the joint limits widened by :data:`QPOS_MARGIN`; [−π, π] for an
+    unlimited hinge (observed wrapped, :func:`observed_qpos`); ±inf for an unlimited slide."""
+    lim = robot.qlim
+    free = wrapped_joints(robot)
+    lo, hi = lim[:, 0] - QPOS_MARGIN, lim[:, 1] + QPOS_MARGIN
+    lo[free], hi[free] = -np.pi, np.pi
+    return lo, hi
 
 
 def observed_qpos(robot, qpos: np.ndarray, lo: np.ndarray, hi: np.ndarray, wrap: np.ndarray | None = None) -> np.ndarray:

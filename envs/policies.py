@@ -22,6 +22,8 @@ from mjmanip.control.sampling import make_sampling
 from mjmanip.kinematics.site import SiteKinematics
 from mjmanip.model.dh import DHRobot
 
+from .base import wrapped_joints
+
 __all__ = ["ThesisServo", "env_kwargs"]
 
 
@@ -62,7 +64,7 @@ class ThesisServo:
         self.servo = SampledServo(law, make_sampling(sampling, camera_period=None, control_period=None), self.dt)
         self._t: float | None = None
         # the environment observes unlimited hinges wrapped into [−π, π): the encoders are unwrapped
-        self._wrapped = ~np.isfinite(robot.qlim).all(axis=1) & np.array([l.is_revolute for l in robot.links])
+        self._wrapped = wrapped_joints(robot)
         self._q = np.zeros(robot.n)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:

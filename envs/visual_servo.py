@@ -170,6 +170,7 @@ class VisualServoEnv(MjManipEnv):
         self.normalize_action = bool(normalize_action)
         self.terminate_on_goal = bool(terminate_on_goal)
         self._channel = ImageChannel(pixel_noise_px=pixel_noise_px, drop_prob=drop_prob, latency_frames=latency_frames)
+        self._image_size = np.array([c.resolution for c in rig], float)  # (W, H) per camera; a roll keeps it
         self.goal_point: np.ndarray | None = None
         self._marker = model.geom("ee_marker").id
         self._wrap = wrapped_joints(self.robot)
@@ -236,8 +237,7 @@ class VisualServoEnv(MjManipEnv):
         uv, seen = sensor.frame_uv, sensor.frame_visible
         if self._channel.active:
             uv, seen = self._channel(uv, seen)
-            W = np.array([c.resolution for c in self.rig], float)
-            uv = np.clip(uv, 0.0, W)  # noise never moves a coordinate off its image
+            uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
         for k in range(2):
             if seen[k]:
                 self._coords[[0, 1] if k == 0 else [3, 2]] = uv[k]

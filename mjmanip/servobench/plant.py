@@ -58,9 +58,7 @@ def plant(spec: str = DEFAULT_ROBOT) -> Plant:
     robot, scaling = scaled_crs_motors(raw, q0[None])
     rig = thesis_placement(robot, q0)
     gains, factor = transfer_gains(loop_gain(robot, q0, rig))
-    crs = robots.crs_a465()
-    crs_damping = np.array([crs.links[min(j, 2)].damping for j in range(robot.n)])
-    scale = np.array([l.damping for l in robot.links]) / crs_damping
+    scale = scaling.k ** 2  # the rule scales the CRS motors' damping (and armature) by k²
     return Plant(raw.name, robot, rig, gains, scale,
                  f"{raw.name}: CRS A465 motors behind gears k = {np.round(scaling.k, 3).tolist()}, placement-rule "
                  f"cameras at home, thesis gains with Kp × {factor:.3g}")
