@@ -29,7 +29,7 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
-from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, observed_qpos, workspace_bounds, wrapped_joints
+from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, workspace_bounds, wrapped_joints
 
 __all__ = ["ReachEnv"]
 
@@ -90,14 +90,21 @@ class ReachEnv(MjManipEnv):
         self._act_lo, self._act_hi = np.asarray(lo, float), np.asarray(hi, float)
         self.normalize_action = bool(normalize_action)
         self.action_space = action_box(lo, hi, self.normalize_action)
-        qlo, qhi = self._qobs = joint_bounds(self.robot)
+        qlo, qhi = joint_bounds(self.robot)
         self._wrap = wrapped_joints(self.robot)
         wlo, whi = workspace_bounds(self.robot)
         self.observation_space = gym.spaces.Box(
             np.concatenate([qlo, np.full(n, -QVEL_BOUND), wlo, wlo, wlo - whi]),
             np.concatenate([qhi, np.full(n, QVEL_BOUND), whi, whi, whi - wlo]), dtype=np.float64)
         self.goal = np.zeros(3)
+        # the observation is assembled in one buffer through views made once (the step's hot path)
         self._obs = np.zeros(2 * n + 9)
+        o = self._obs
+        self._o_q, self._o_v, self._o_tip = o[:n], o[n:2 * n], o[2 * n:2 * n + 3]
+        self._o_goal, self._o_delta = o[2 * n + 3:2 * n + 6], o[2 * n + 6:]
+        self._wrap_idx = np.flatnonzero(self._wrap)
+        self._obs_lo, self._obs_hi = self.observation_space.low, self.observation_space.high
+        self._tip = self.data.site_xpos[self._site]  # a view: always the current tool point
 
     # -- construction helpers ----------------------------------------------------------------------
     def _torque_limits(self, torque_limit, servo_hz: float) -> np.ndarray:
@@ -162,16 +169,21 @@ class ReachEnv(MjManipEnv):
             self.goal = self.robot.fk(q_goal)[:3, 3]
 
     def _apply_action(self, action: np.ndarray) -> None:
-        self._check_action(action)
         if self.normalize_action:
             action = self._act_lo + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self._act_hi - self._act_lo)
         self.data.ctrl[:] = action  # MuJoCo clamps to ctrlrange
 
     def _observe(self) -> np.ndarray:
-        tip = self.data.site_xpos[self._site]
-        self._obs = np.concatenate((observed_qpos(self.robot, self.data.qpos, *self._qobs, self._wrap),
-                                    np.clip(self.data.qvel, -QVEL_BOUND, QVEL_BOUND), tip, self.goal, self.goal - tip))
-        return np.clip(self._obs, self.observation_space.low, self.observation_space.high)
+        d, w = self.data, self._wrap_idx
+        self._o_q[:] = d.qpos
+        if w.size:  # unlimited hinges wrapped into [−π, π) (observed_qpos)
+            self._o_q[w] = np.mod(self._o_q[w] + np.pi, 2 * np.pi) - np.pi
+        self._o_v[:] = d.qvel
+        self._o_tip[:] = self._tip
+        self._o_goal[:] = self.goal
+        np.subtract(self.goal, self._tip, out=self._o_delta)
+        # one clip to the observation space: the joint bounds, ±QVEL_BOUND, the workspace box
+        return np.minimum(np.maximum(self._obs, self._obs_lo), self._obs_hi)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         delta = self._obs[-3:]

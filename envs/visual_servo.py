@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import os
 import weakref
+from collections import deque
 
 import gymnasium as gym
 import mujoco
@@ -61,7 +62,7 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
-from .base import MjManipEnv, action_box, joint_bounds, observed_qpos, wrapped_joints
+from .base import MjManipEnv, action_box, joint_bounds, wrapped_joints
 from .channel import ImageChannel
 
 __all__ = ["VisualServoEnv", "PRESETS"]
@@ -204,11 +205,16 @@ class VisualServoEnv(MjManipEnv):
         for r, cam in zip(self._pixel_renderers, rig):
             spaces[f"pixels_{cam.name}"] = gym.spaces.Box(0, 255, shape=(r.height, r.width, 3), dtype=np.uint8)
         self.observation_space = gym.spaces.Dict(spaces)
+        self._q_lo, self._q_hi = spaces["qpos"].low, spaces["qpos"].high
+        self._wrap_idx = np.flatnonzero(self._wrap)
+        self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
+        self._step_s = self.dt
         self.goal = np.zeros(3)
         self._coords = np.zeros(4)
         self._visible = np.zeros(2, dtype=np.int8)
+        self._both = False
         self._measurements: list = [None, None]
-        self._trail: list[list] = [[], []]
+        self._trail = [deque(maxlen=300), deque(maxlen=300)]  # the video overlay's last sightings
 
     # -- the loop -----------------------------------------------------------------------------------
     def _make_loop(self) -> None:
@@ -238,12 +244,18 @@ class VisualServoEnv(MjManipEnv):
         if self._channel.active:
             uv, seen = self._channel(uv, seen)
             uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
-        for k in range(2):
-            if seen[k]:
-                self._coords[[0, 1] if k == 0 else [3, 2]] = uv[k]
-                self._trail[k].append(uv[k].copy())
-                del self._trail[k][:-300]
-        self._visible[:] = seen
+        c = self._coords
+        a, b = bool(seen[0]), bool(seen[1])
+        if a:
+            c[0], c[1] = uv[0]
+        if b:
+            c[3], c[2] = uv[1]
+        if self.render_mode is not None:  # the overlay's trails: only a rendering env draws them
+            for k in (0, 1):
+                if seen[k]:
+                    self._trail[k].append(uv[k].copy())
+        self._visible[0], self._visible[1] = a, b
+        self._both = a and b
         self._measurements = sensor.last if sensor.last is not None else [None, None]
 
     def marker_position(self) -> np.ndarray:
@@ -308,7 +320,7 @@ class VisualServoEnv(MjManipEnv):
             self.goal = self._sample_goal()
         self.goals.goals[0] = Goal(self.goal.copy())
         self._coords[:] = np.nan
-        self._trail = [[], []]
+        self._trail = [deque(maxlen=300), deque(maxlen=300)]
         self._measurements = [None, None]
         self._control.set_action(np.zeros(self.model.nu))
         if self._channel.active:  # drawn after the goal: a seed gives the same goal with or without a channel
@@ -341,31 +353,35 @@ class VisualServoEnv(MjManipEnv):
         raise RuntimeError("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
 
     def _apply_action(self, action: np.ndarray) -> None:
-        self._check_action(action)
         if self.normalize_action:
             action = self._ctrl_lo + (np.clip(action, -1, 1) + 1) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
         self._control.set_action(action)
 
     def _simulate(self) -> None:
         """One control period on the servo loop (frames on their clock, physics between them)."""
-        self.loop.advance(self.data.time + self.dt)
+        self.loop.advance(self.data.time + self._step_s)
 
     def _truncated(self) -> bool:
-        return bool(self.data.time >= self.time_limit - 0.5 * float(self.model.opt.timestep))
+        return self.data.time >= self._t_end
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)
         return obs, reward, terminated, bool(truncated and not terminated), info
 
     def _observe(self) -> dict:
-        sp = self.observation_space
+        d, w = self.data, self._wrap_idx
+        q = d.qpos.copy()
+        if w.size:  # unlimited hinges wrapped into [−π, π) (observed_qpos)
+            q[w] = np.mod(q[w] + np.pi, 2 * np.pi) - np.pi
         obs = {
             "image_coords": self._coords.copy(),
             "visible": self._visible.copy(),
-            "qpos": observed_qpos(self.robot, self.data.qpos, sp["qpos"].low, sp["qpos"].high, self._wrap),
+            "qpos": np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q),
             "goal": self.goal.copy(),
-            "frame_age": np.array([min(max(0.0, self.data.time - self.loop.frame_time), self.time_limit)]),
+            "frame_age": np.array([min(max(0.0, d.time - self.loop.frame_time), self.time_limit)]),
         }
+        if self._pixel_renderers:
+            mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only
         for r, cam in zip(self._pixel_renderers, self.rig):
             r.update_scene(self.data, camera=cam.name)
             obs[f"pixels_{cam.name}"] = r.render().copy()
@@ -378,12 +394,13 @@ class VisualServoEnv(MjManipEnv):
         return self.rig.calibration()
 
     def _error(self) -> float:
-        return float(np.linalg.norm(self._coords[:3] - self.goal))
+        e = self._coords[:3] - self.goal
+        return math.sqrt(float(e @ e))  # np.linalg.norm's arithmetic, without its cost
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         err = self._error()
-        t = float(self.data.time)
-        both = bool(self._visible.all())
+        t = self.data.time
+        both = self._both
         event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both)
         termination = None
         if event == "reached" and self.terminate_on_goal:
@@ -415,6 +432,7 @@ class VisualServoEnv(MjManipEnv):
             return None
         from mjmanip.vision.video import compose
 
+        mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only
         frames = self._sensor.render(self.data)
         desired = [self.goal[:2], (self._coords[3], self.goal[2])]
         img = compose(frames, scale=self.render_scale, measurements=self._measurements if self.measurement == "rendered"

@@ -126,7 +126,11 @@ class GoalSchedule:
         if self.done:
             return None
         g = self.current
-        ok = complete and y_frame is not None and float(np.linalg.norm(y_frame - g.y)) <= self.tolerance_px
+        if complete and y_frame is not None:
+            e = y_frame - g.y
+            ok = math.sqrt(float(e @ e)) <= self.tolerance_px  # np.linalg.norm's arithmetic, without its cost
+        else:
+            ok = False
         if ok and g.rotation is not None:
             ok = rotation is not None and rotation_angle(rotation, g.rotation) <= self.tolerance_rad
         if ok:

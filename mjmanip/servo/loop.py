@@ -36,7 +36,7 @@ from ..control.sampling import Clock
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
 
 __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
-           "SimulationDiverged", "step_physics"]
+           "SimulationDiverged", "PhysicsStepper", "step_physics"]
 
 #: Log columns: name → width (1 = scalar).
 LOG_COLUMNS = ("t", "goal", "y", "y_in", "y_hat", "y_d", "u", "tau", "q", "x", "y1p")
@@ -46,19 +46,50 @@ class SimulationDiverged(RuntimeError):
     """The physics state became non-finite (NaN or inf), or MuJoCo reset an unstable simulation."""
 
 
-_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+#: MuJoCo's own state checks, run at every sub-step of ``mj_step``: a NaN, inf or > 1e10 entry in
+#: qpos, qvel or qacc is warned about and the simulation is reset to ``qpos0`` (it would then go
+#: on from there silently).
+_BAD_STATE = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "position", int(mujoco.mjtWarning.mjWARN_BADQVEL): "velocity",
+              int(mujoco.mjtWarning.mjWARN_BADQACC): "acceleration"}
+_WQPOS, _WQVEL, _WQACC = _BAD_STATE
+
+
+class PhysicsStepper:
+    """``nstep`` physics steps of one ``(model, data)`` in one ``mj_step`` call with the current
+    controls; raises :class:`SimulationDiverged` when MuJoCo found a bad state and reset the
+    simulation during them (its warning counters for qpos, qvel and qacc, read through a view made
+    once) or when the final velocities are not finite.
+
+    The final state needs no more than that: MuJoCo checks qpos and qvel before and qacc after each
+    sub-step's forward pass, so the last integration starts from finite, bounded values; its qvel is
+    checked here, and qpos = qpos + h·qvel is then finite too. This is the hot path of the
+    environments and the servo loop: one call costs about 1 µs of Python besides ``mj_step``.
+    """
+
+    __slots__ = ("model", "data", "_warn", "_qvel")
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.model, self.data = model, data
+        self._warn = data.warning.number  # a live view of MuJoCo's counters
+        self._qvel = data.qvel
+
+    def __call__(self, nstep: int = 1) -> None:
+        w = self._warn
+        before = int(w[_WQPOS]) + int(w[_WQVEL]) + int(w[_WQACC])
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        if int(w[_WQPOS]) + int(w[_WQVEL]) + int(w[_WQACC]) != before:
+            bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
+            raise SimulationDiverged(f"MuJoCo reset the simulation at t = {self.data.time:.4f} s (unstable: "
+                                     f"non-finite or huge {' and '.join(bad) or 'state'})")
+        if not all(map(math.isfinite, self._qvel.tolist())):
+            raise SimulationDiverged(f"non-finite state at t = {self.data.time:.4f} s (qpos={self.data.qpos}, "
+                                     f"qvel={self._qvel})")
 
 
 def step_physics(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
-    """``nstep`` physics steps (one ``mj_step`` call) with the current controls; raises
-    :class:`SimulationDiverged` on a non-finite state, or when MuJoCo reset an unstable simulation
-    on its own (``mjWARN_BADQACC``: it would otherwise go on from ``qpos0`` silently)."""
-    before = int(data.warning[_BADQACC].number)
-    mujoco.mj_step(model, data, nstep=nstep)
-    if int(data.warning[_BADQACC].number) != before:
-        raise SimulationDiverged(f"MuJoCo reset the simulation at t = {data.time:.4f} s (unstable acceleration)")
-    if not math.isfinite(float(data.qpos.sum()) + float(data.qvel.sum())):
-        raise SimulationDiverged(f"non-finite state at t = {data.time:.4f} s (qpos={data.qpos}, qvel={data.qvel})")
+    """``nstep`` physics steps (one ``mj_step`` call) with the current controls, checked as
+    :class:`PhysicsStepper` does (keep a stepper where this is called every step)."""
+    PhysicsStepper(model, data)(nstep)
 
 
 # --------------------------------------------------------------------------------------------
@@ -112,6 +143,7 @@ class ExternalControl:
         y0 = np.asarray(y0, dtype=float)
         self.y_held = np.where(np.isfinite(y0), y0, 0.0)
         self.last_seen = np.full(len(y0), float(t0))  # "lost" counts from the start
+        self._seen_min = float(t0)  # last_seen.min(), kept as frames arrive
         self.lost_time = 0.0
         self.frame_clock.reset(t0)
         self.frames, self.updates, self._t = 1, 0, float(t0)
@@ -134,14 +166,23 @@ class ExternalControl:
     def step(self, t: float, q, frame: tuple | None = None) -> np.ndarray:
         self._t = float(t)
         if frame is not None:
-            y, vis = frame
-            vis = np.asarray(vis, dtype=bool) & np.isfinite(y)
-            self.y_held = np.where(vis, y, self.y_held)
-            self.last_seen = np.where(vis, t, self.last_seen)
-            self.frames += 1
-            self.frame_clock.advance(t)
-        self.lost_time = float(t - self.last_seen.min())
+            self._frame(float(t), *frame)
+        self.lost_time = float(t) - self._seen_min
         return self.v
+
+    def _frame(self, t: float, y, vis) -> None:
+        # a few coordinates: Python scalars cost less than numpy's per-call overhead (env hot path)
+        yl = np.asarray(y, dtype=float).tolist()
+        vis = np.asarray(vis, dtype=bool)
+        vl = vis.tolist() if vis.ndim else [bool(vis)] * len(yl)
+        held, seen = self.y_held.tolist(), self.last_seen.tolist()
+        for i, (yi, vi) in enumerate(zip(yl, vl)):
+            if vi and math.isfinite(yi):
+                held[i], seen[i] = yi, t
+        self.y_held, self.last_seen = np.array(held), np.array(seen)
+        self._seen_min = min(seen)
+        self.frames += 1
+        self.frame_clock.advance(t)
 
 
 # --------------------------------------------------------------------------------------------
@@ -207,6 +248,7 @@ class ServoLoop:
         limited = model.actuator_ctrllimited.astype(bool)
         self._sat_level = np.where(limited, np.abs(model.actuator_ctrlrange).max(axis=1), np.inf) * (1 - 1e-9)
         self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self._stepper = PhysicsStepper(model, data)
         self._rendering = (hasattr(sensor, "render") or video is not None) if rendering is None else bool(rendering)
         self.stop_reason: str | None = None
         self.started = False
@@ -222,8 +264,8 @@ class ServoLoop:
 
     def sense(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The frame due now (y, visible), or None; records the latest frame."""
-        t = float(self.data.time)
-        if not self.servo.frame_due(t):
+        t = self.data.time
+        if not self.servo.frame_clock.due(t):
             return None
         self._scene_now()
         y, vis = self.sensor.measure(self.data)
@@ -233,8 +275,8 @@ class ServoLoop:
         return y, vis
 
     def physics(self, nstep: int = 1) -> None:
-        """``nstep`` physics steps with the current controls (:func:`step_physics`)."""
-        step_physics(self.model, self.data, nstep)
+        """``nstep`` physics steps with the current controls (:class:`PhysicsStepper`)."""
+        self._stepper(nstep)
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def start(self, *, y0=None, law_kwargs: dict | None = None) -> bool:
@@ -446,18 +488,27 @@ class ServoLoop:
                           updates=getattr(self.servo, "updates", 0))
 
     def advance(self, t_end: float) -> None:
-        """Run the physics to ``t_end`` with the servo's held controls (an :class:`ExternalControl`),
-        taking the camera frames on their clock; between frames the physics runs in one
-        ``mj_step(nstep)`` call. Raises :class:`SimulationDiverged` (the environments' contract)."""
-        d, tol = self.data, 1e-6 * self.dt
+        """Run the physics to ``t_end`` with the controls an :class:`ExternalControl` holds, taking
+        the camera frames on their clock (the one at ``t_end`` included); between frames the
+        physics runs in one ``mj_step(nstep)`` call. Raises :class:`SimulationDiverged` (the
+        environments' contract)."""
+        d, servo = self.data, self.servo
+        if not isinstance(servo, ExternalControl):
+            raise TypeError(f"ServoLoop.advance runs the controls an ExternalControl holds; this loop's servo is a "
+                            f"{type(servo).__name__} (use step() or run())")
+        clock = servo.frame_clock
+        n_left = int(round((t_end - d.time) / self.dt))
+        d.ctrl[:] = servo.v
         while True:
-            t = float(d.time)
-            frame = self.sense()
-            u = self.servo.step(t, d.qpos, frame)
-            n_end = int(round((t_end - t) / self.dt))
-            if n_end <= 0 or t >= t_end - tol:
+            t = d.time
+            frame = self.sense() if clock.due(t) else None
+            if n_left <= 0:
+                servo.step(t, d.qpos, frame)  # the frame and the lost time at t_end
                 break
-            n = min(self.servo.steps_until_event(t), n_end)
-            d.ctrl[:] = u
-            self.physics(max(n, 1))
-        self._scene_now()
+            if frame is not None:
+                servo._frame(t, *frame)
+            n = min(clock.steps_until_due(t), n_left)
+            self._stepper(n)
+            n_left -= n
+        if self._scene_time != d.time:  # positions of the new state (cameras and lights: at the next frame)
+            mujoco.mj_kinematics(self.model, d)

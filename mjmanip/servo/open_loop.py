@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 
 from ..util.compat import warning_counts
-from .loop import SimulationDiverged, step_physics
+from .loop import PhysicsStepper, SimulationDiverged, step_physics
 
 __all__ = ["ModelCheck", "check_model", "run_controls"]
 
@@ -33,8 +33,8 @@ def check_model(model: mujoco.MjModel, *, seconds: float = 1.0, seed: int = 0, t
 
     Controls are drawn uniformly in each actuator's ``ctrlrange`` (new ones every 10 steps);
     unlimited actuators get ``±torque_scale``. The model starts from its ``home`` keyframe when it
-    has one. A non-finite state or a MuJoCo instability reset ends the check (``nan`` / the
-    ``mjWARN_BADQACC`` counter say which).
+    has one. A non-finite state or a MuJoCo instability reset ends the check (``nan`` / MuJoCo's
+    warning counters say which).
     """
     rng = np.random.default_rng(seed)
     data = _home(model)
@@ -43,11 +43,12 @@ def check_model(model: mujoco.MjModel, *, seconds: float = 1.0, seed: int = 0, t
     steps = int(round(seconds / model.opt.timestep))
     nan = False
     k = 0
+    stepper = PhysicsStepper(model, data)
     for k in range(steps):
         if k % 10 == 0:
             data.ctrl[:] = rng.uniform(lo, hi)
         try:
-            step_physics(model, data)
+            stepper()
         except SimulationDiverged:
             nan = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
             break
