@@ -65,6 +65,7 @@ class ThesisServo:
         self._t: float | None = None
         # the environment observes unlimited hinges wrapped into [−π, π): the encoders are unwrapped
         self._wrapped = wrapped_joints(robot)
+        self._any_wrapped = bool(self._wrapped.any())
         self._q = np.zeros(robot.n)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
@@ -84,9 +85,9 @@ class ThesisServo:
         self._t = None
 
     def _encoders(self, obs: dict) -> np.ndarray:
-        q = np.asarray(obs["qpos"], dtype=float).copy()
+        q = np.array(obs["qpos"], dtype=float)
         w = self._wrapped
-        if w.any():  # continuous angle: the previous one plus the wrapped change
+        if self._any_wrapped:  # continuous angle: the previous one plus the wrapped change
             q[w] = self._q[w] + (np.mod(q[w] - self._q[w] + np.pi, 2 * np.pi) - np.pi)
         self._q = q
         return q

@@ -166,8 +166,10 @@ class ObserverPID:
         self._ly = g.diagonal("lambda_y", m)
         self._kb = g.diagonal("k_beta", m)
         self._kg = g.diagonal("k_gamma", m)
+        self._kdlz, self._lzkd = self._kd * self._lz, self._lz + self._kd  # k_d Λz and Λz + k_d, once
         self._A, self._B = self._continuous_matrices()
         self._disc = {}
+        self._last_disc: tuple | None = None  # (h, Φ, Γ) of the last call: the loop's h rarely changes
         self.x = np.zeros(_NVAR * m)
         self._u = np.zeros(_NIN * m)
         self._y_in = np.zeros(m)
@@ -202,6 +204,9 @@ class ObserverPID:
         return A, B
 
     def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        last = self._last_disc
+        if last is not None and last[0] == h:
+            return last[1], last[2]
         key = round(h, 12)
         d = self._disc.get(key)
         if d is None:
@@ -213,16 +218,46 @@ class ObserverPID:
             if len(self._disc) > 64:
                 self._disc.clear()
             self._disc[key] = d
+        self._last_disc = (h, *d)
         return d
 
     # -- lifecycle -------------------------------------------------------------------------------
     def _zero_signals(self) -> None:
-        m = self.m or 0
-        for name in ("y_hat", "y_d", "yd_dot", "yhat_dot", "z", "int_z", "s", "s_d", "s1", "sigma", "s0"):
-            setattr(self, name, np.zeros(m))
+        self._out = None  # (x, y, y_f) of the last output: the signals are derived from it on demand
+        self._sig: dict[str, np.ndarray] | None = None
+        self.s0 = np.zeros(self.m or 0)
         self.tau = np.zeros(0)
         self.v = np.zeros(0)
         self.v_unsat = np.zeros(0)
+
+    def _signal(self, name: str) -> np.ndarray:
+        """An internal signal at the last output (computed once per output, when first read: the
+        control step itself needs only s0)."""
+        if self._out is None:
+            return np.zeros(self.m or 0)
+        if self._sig is None:
+            x, y, y_goal = self._out
+            m, g = self.m, self.gains
+            y_hat, int_z, sigma, y_d, s_d = x[0:m], x[m:2 * m], x[2 * m:3 * m], x[3 * m:4 * m], x[4 * m:5 * m]
+            z = y - y_hat                                                    # [V 3.5]
+            e = y - y_goal
+            yd_dot = (-g.k0 / (math.sqrt(float(e @ e)) + g.eps)) * e - g.k1 * (y_d - y_goal)  # [V 3.3]
+            yhat_dot = yd_dot - self._ly * (y_hat - y_d) + s_d + self._kdlz * int_z + self._lzkd * z
+            s = yhat_dot - yd_dot + self._ly * (y_hat - y_d)                 # [V 3.10]
+            self._sig = dict(y_hat=y_hat, int_z=int_z, sigma=sigma, y_d=y_d, s_d=s_d, z=z, yd_dot=yd_dot,
+                             yhat_dot=yhat_dot, s=s, s1=s - s_d)
+        return self._sig[name]
+
+    y_hat = property(lambda self: self._signal("y_hat"), doc="ŷ at the last output, px.")
+    int_z = property(lambda self: self._signal("int_z"), doc="∫z at the last output, px·s.")
+    sigma = property(lambda self: self._signal("sigma"), doc="σ at the last output [V 3.16].")
+    y_d = property(lambda self: self._signal("y_d"), doc="y_d at the last output, px.")
+    s_d = property(lambda self: self._signal("s_d"), doc="s_d at the last output, px/s.")
+    z = property(lambda self: self._signal("z"), doc="z = y − ŷ at the last output, px.")
+    yd_dot = property(lambda self: self._signal("yd_dot"), doc="ẏ_d at the last output, px/s [V 3.3].")
+    yhat_dot = property(lambda self: self._signal("yhat_dot"), doc="dŷ/dt at the last output, px/s.")
+    s = property(lambda self: self._signal("s"), doc="s at the last output, px/s [V 3.10].")
+    s1 = property(lambda self: self._signal("s1"), doc="s1 = s − s_d at the last output, px/s.")
 
     def reset(self, y0, y_goal, t0: float = 0.0, *, y_hat0=None, y_d0=None, s_init=None, sigma0=None,
               int_z0=None) -> None:
@@ -270,8 +305,8 @@ class ObserverPID:
         return np.sign(s1)
 
     def _s1(self, y: np.ndarray) -> np.ndarray:
-        m, x, lz = self.m, self.x, self._lz
-        return self._kd * lz * x[m:2 * m] + (lz + self._kd) * (y - x[0:m])
+        m, x = self.m, self.x
+        return self._kdlz * x[m:2 * m] + self._lzkd * (y - x[0:m])
 
     def _integrate(self, dt: float) -> None:
         n = max(1, int(math.ceil(dt / self.max_substep - 1e-9)))
@@ -291,10 +326,10 @@ class ObserverPID:
             raise RuntimeError("ObserverPID: call reset(y0, y_goal) first")
         y = np.asarray(y, dtype=float)
         q = np.asarray(q, dtype=float)
-        if y.shape != (self.m,) or not np.isfinite(y).all():
+        if y.shape != (self.m,) or not all(map(math.isfinite, y.tolist())):
             raise ValueError(f"ObserverPID: y must be {self.m} finite image coordinates (px), "
                              f"got {y.tolist() if y.size < 10 else y.shape}")
-        if q.ndim != 1 or q.size == 0 or not np.isfinite(q).all():
+        if q.ndim != 1 or q.size == 0 or not all(map(math.isfinite, q.tolist())):
             raise ValueError(f"ObserverPID: q must be finite joint positions (rad), "
                              f"got {q.tolist() if q.size < 10 else q.shape}")
         dt = float(t) - self._t
@@ -303,17 +338,14 @@ class ObserverPID:
         if dt > 0:
             self._integrate(dt)
         self._t = float(t)
-        self._y_in = y.copy()
+        self._y_in = y = y.copy()  # held for the next integration; the signals read it too
         return self._output(y, q)
 
     def _output(self, y: np.ndarray, q: np.ndarray) -> np.ndarray:
-        m, x, g = self.m, self.x, self.gains
-        y_hat, int_z, sigma, y_d, s_d = x[0:m], x[m:2 * m], x[2 * m:3 * m], x[3 * m:4 * m], x[4 * m:5 * m]
-        z = y - y_hat                                                    # [V 3.5]
-        yd_dot = self._field_term(y) - g.k1 * (y_d - self.y_goal)       # [V 3.3]
-        yhat_dot = yd_dot - self._ly * (y_hat - y_d) + s_d + self._kd * self._lz * int_z + (self._lz + self._kd) * z
-        s = yhat_dot - yd_dot + self._ly * (y_hat - y_d)                 # [V 3.10]
-        s0 = self._kd * self._lz * int_z + self._kd * z + self._kg * sigma  # [V 3.17] with 3.6, 3.12
+        m, x = self.m, self.x
+        # s0 = k_d Λz ∫z + k_d z + Kγ σ, z = y − ŷ [V 3.17 with 3.5, 3.6, 3.12]; the other signals
+        # are derived from (x, y, y_f) only when read (_signal)
+        s0 = self._kdlz * x[m:2 * m] + self._kd * (y - x[0:m]) + self._kg * x[2 * m:3 * m]
         J = np.asarray(self.jacobian(q))
         if len(self._Kp) != J.shape[1]:
             self._Kp = self.gains.diagonal("k_p", J.shape[1])
@@ -321,10 +353,9 @@ class ObserverPID:
         tau = -self._Kp * (J.T @ w)                                     # [V 3.1]
         v_unsat = tau * self._out_scale
         v = np.minimum(np.maximum(v_unsat, -self.v_max), self.v_max)  # np.clip, without its dispatch cost
-        # views, not copies: self.x is only ever replaced (reset, _integrate, set_state), never written in place
-        self.y_hat, self.int_z, self.sigma, self.y_d, self.s_d = y_hat, int_z, sigma, y_d, s_d
-        self.z, self.yd_dot, self.yhat_dot, self.s, self.s1, self.s0 = z, yd_dot, yhat_dot, s, s - s_d, s0
-        self.tau, self.v_unsat, self.v = tau, v_unsat, v
+        # x is only ever replaced (reset, _integrate, set_state), never written in place: no copy
+        self._out, self._sig = (x, y, self.y_goal), None
+        self.s0, self.tau, self.v_unsat, self.v = s0, tau, v_unsat, v
         return v
 
     # -- introspection ---------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 or predicted image input, the held output — driven once per physics step by the servo loop."""
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -80,6 +81,7 @@ class SampledServo:
         self.updates = 1
         self.lost_time = 0.0
         self.last_seen = np.full(len(y0), float(t0))
+        self._seen_min = float(t0)
         self._q_last = q0
         self.v = np.array(self.law(t0, y0, q0), dtype=float)
 
@@ -105,7 +107,7 @@ class SampledServo:
         if self._t is None:
             raise RuntimeError("SampledServo: call reset() first")
         q = np.asarray(q, dtype=float)
-        if q.shape != self._q_last.shape or not np.isfinite(q).all():
+        if q.shape != self._q_last.shape or not all(map(math.isfinite, q.tolist())):
             raise ValueError(f"SampledServo.step: q must be {len(self._q_last)} finite joint positions, got {q}")
         self._t = float(t)
         self._q_last = q
@@ -120,10 +122,11 @@ class SampledServo:
             self.frames += 1
             self.y_held = np.where(vis, y, self.y_held)
             self.last_seen = np.where(vis, t, self.last_seen)
+            self._seen_min = float(self.last_seen.min())
             if self.predictor is not None:
                 self.predictor.correct(y, vis)
             self.frame_clock.advance(t)
-        self.lost_time = float(t - self.last_seen.min())
+        self.lost_time = float(t) - self._seen_min
         if self.control_clock.due(t):
             self.v = np.array(self.law(t, self.y_input, q), dtype=float)
             self.updates += 1
@@ -172,6 +175,7 @@ class SampledServo:
         self._t, self.frame_clock.next, self.control_clock.next = snap["t"], snap["next_frame"], snap["next_ctrl"]
         self.law.time = snap["law_t"]
         self.last_seen = snap["last_seen"].copy()
+        self._seen_min = float(self.last_seen.min())
         self.frames, self.updates, self._q_last = snap["frames"], snap["updates"], snap["q_last"].copy()
         if self.predictor is not None:
             p = self.predictor

@@ -126,18 +126,19 @@ class SiteKinematics:
         self.n = self.model.nv
         self._jp = np.zeros((3, self.n))
         self._jr = np.zeros((3, self.n))
-        self._q = np.full(self.n, np.nan)
+        self._q: list[float] | None = None  # the configuration data holds
 
     def _at(self, q) -> None:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ValueError(f"SiteKinematics: q must have shape ({self.n},), got {q.shape}")
-        if not (q == self._q).all():  # one MuJoCo pass per configuration (NaN at first: never equal)
+        key = q.tolist()
+        if key != self._q:  # one MuJoCo pass per configuration (a list compare: cheaper than numpy's)
             self.data.qpos[:] = q
             mujoco.mj_kinematics(self.model, self.data)
             mujoco.mj_comPos(self.model, self.data)
             mujoco.mj_jacSite(self.model, self.data, self._jp, self._jr, self.site_id)
-            self._q = q.copy()
+            self._q = key
 
     def position(self, q) -> np.ndarray:
         """Site position (3,), m."""
