@@ -209,6 +209,49 @@ def test_roi_matches_full_frame(thesis_scenes):
     assert worst < 0.05
 
 
+def test_culled_window_pixels_equal_unculled(thesis_scenes):
+    """Leaving the geoms outside a window out of its render changes no pixel (the floor, the links,
+    an occluder half across the window all tested)."""
+    from mjmanip.vision import roi
+
+    s = thesis_scenes[0.0]
+    r = s.sensor[0]._live()
+    culled_any = 0
+    try:
+        for k, q in enumerate(random_poses(s, 4)):
+            x = s.pose(q)
+            if k == 3:  # an occluder across camera one's view of the marker
+                s.place_occluder([x[0] + 0.03, 1.0, x[2]], [0.02, 0.005, 0.02])
+            ms = s.sensor.measure(s.data)
+            windows = []
+            for sensor, m in zip(s.sensor.sensors, ms):
+                side = sensor.roi_side(sensor.expected_area(s.data))
+                windows.append((sensor.cam_id, sensor.camera, *sensor.roi_origin(m.centroid, side), side, side))
+                culled_any += int(roi.outside_window(s.model, s.data, sensor.camera, windows[-1][2:]).sum())
+            on = roi.render_windows(r, s.data, windows, s.sensor._cameras)
+            off = roi.render_windows(r, s.data, windows, s.sensor._cameras, cull=False)
+            for a, b in zip(on, off):
+                assert np.array_equal(a, b)
+    finally:
+        s.place_occluder([0, -5, -5], [0.01, 0.01, 0.01])
+    assert culled_any > 0  # the test culled something
+
+
+def test_batched_windows_match_one_render_per_camera(thesis_scenes):
+    """Both cameras' windows in one render pass measure what one render per camera does."""
+    s = thesis_scenes[22.5]
+    worst = 0.0
+    for q in random_poses(s, 6):
+        s.pose(q)
+        predicted = [m.centroid + RNG.uniform(-8, 8, 2) for m in s.sensor.measure(s.data)]
+        both = s.sensor.measure(s.data, predicted)
+        one = [sensor.measure(s.data, p) for sensor, p in zip(s.sensor.sensors, predicted)]
+        for a, b in zip(both, one):
+            assert a.visible and b.visible and a.roi == b.roi and not a.fallback and not b.fallback
+            worst = max(worst, float(np.abs(a.centroid - b.centroid).max()))
+    assert worst < 0.01
+
+
 def test_roi_fallback(small):
     s = small
     x = s.pose(s.robot.qhome + [0.05, -0.05, 0.08])

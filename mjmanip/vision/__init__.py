@@ -8,6 +8,7 @@ segmentation of the end-effector marker, the sensors the servo loop reads, video
 * :mod:`~mjmanip.vision.segmentation` — the marker in an image, :class:`Measurement`;
 * :mod:`~mjmanip.vision.features` — the image point y and the one visibility rule;
 * :mod:`~mjmanip.vision.sensors` — rendered and closed-form sensors;
+* :mod:`~mjmanip.vision.roi` — several cameras' region-of-interest windows in one render pass;
 * :mod:`~mjmanip.vision.video` — side-by-side views with overlays, MP4 and PNG;
 * :mod:`~mjmanip.vision.views` — snapshots and motion videos of a robot's two views;
 * :mod:`~mjmanip.vision.scenes` — the committed robot + scene files of the thesis set-up.

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import mujoco
 import numpy as np
 
-from . import gl
-from .cameras import Camera, CameraRig, write_intrinsics
+from . import gl, roi
+from .cameras import Camera, CameraRig
 from .features import feature_visibility, image_point, marker_in_frame
 from .segmentation import MIN_AREA_RATIO, Measurement, assess, find_marker
 
@@ -34,9 +34,9 @@ __all__ = ["CameraSensor", "RigSensor", "ClosedFormSensor", "RenderedSensor", "P
 # sensors
 # --------------------------------------------------------------------------------------------
 def _check_renderer_internals(r: mujoco.Renderer) -> None:
-    # ROI rendering resizes the viewport of the existing renderer (mujoco.Renderer has no public
-    # API for it); fail loudly if a MuJoCo release renames these attributes.
-    for key in ("_width", "_height", "_rect"):
+    # ROI rendering draws into the existing renderer's buffer with its scene and context
+    # (mujoco.Renderer has no public API for a viewport); fail loudly if a release renames them.
+    for key in ("_scene", "_scene_option", "_mjr_context", "_gl_context"):
         if not hasattr(r, key):
             raise RuntimeError(
                 f"mujoco.Renderer {mujoco.__version__} has no attribute {key!r}; region-of-interest "
@@ -132,6 +132,9 @@ class CameraSensor:
         self.info: gl.RendererInfo = gl.renderer_info()
         self._renderer = mujoco.Renderer(model, height=H, width=W)
         _check_renderer_internals(self._renderer)
+        cam = mujoco.MjvCamera()
+        cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, cid
+        self._cameras = {cid: cam}
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -169,21 +172,6 @@ class CameraSensor:
         r.update_scene(data, self.cam_id)
         return r.render()
 
-    @contextlib.contextmanager
-    def _window(self, x0: int, y0: int, w: int, h: int) -> Iterator[None]:
-        r = self._live()
-        saved = (self.model.cam_resolution[self.cam_id].copy(), self.model.cam_sensorsize[self.cam_id].copy(),
-                 self.model.cam_intrinsic[self.cam_id].copy())
-        write_intrinsics(self.model, self.camera, (x0, y0, w, h), cam_id=self.cam_id)
-        r._width, r._height, r._rect = w, h, mujoco.MjrRect(0, 0, w, h)
-        try:
-            yield
-        finally:
-            W, H = self.camera.resolution
-            r._width, r._height, r._rect = W, H, mujoco.MjrRect(0, 0, W, H)
-            (self.model.cam_resolution[self.cam_id], self.model.cam_sensorsize[self.cam_id],
-             self.model.cam_intrinsic[self.cam_id]) = saved
-
     def roi_side(self, expected_area: float | None) -> int:
         """Side of the ROI window for a marker of ``expected_area`` px² (a multiple of 8)."""
         W, H = self.camera.resolution
@@ -216,10 +204,7 @@ class CameraSensor:
                 f"CameraSensor({self.camera.name}).render_window: window ({x0}, {y0}, {w}, {h}) must lie "
                 f"inside the {W}x{H} image"
             )
-        r = self._live()
-        with self._window(x0, y0, w, h):
-            r.update_scene(data, self.cam_id)
-            return r.render()
+        return roi.render_windows(self._live(), data, [(self.cam_id, self.camera, x0, y0, w, h)], self._cameras)[0]
 
     # -- measuring ---------------------------------------------------------------------------------
     def _expected_image(self, data: mujoco.MjData) -> tuple[np.ndarray, float] | None:
@@ -263,6 +248,16 @@ class CameraSensor:
         A marker whose image lies wholly outside the frame is reported "out of view" without
         rendering (a full-frame search would cost ~70 ms at 2452 × 1026 on a CPU rasteriser).
         """
+        done, window, kw = self._plan(data, predicted, frame)
+        if done is not None:
+            return done
+        img = None if window is None else self.render_window(data, *window[2:])
+        return self._finish(data, img, window, kw)
+
+    def _plan(self, data: mujoco.MjData, predicted, frame: int | None):
+        """The first half of :meth:`measure`: (a finished "out of view" measurement or None, the
+        ROI window to render (:data:`mjmanip.vision.roi.Window`) or None for a full frame, the
+        keywords of :func:`~mjmanip.vision.segmentation.assess`)."""
         self._live()
         fid = self.frame if frame is None else int(frame)
         self.frame += 1
@@ -272,13 +267,20 @@ class CameraSensor:
         kw = dict(camera=self.camera.name, frame=fid, time=t, expected_area=expected if self.check_area else None,
                   min_area_ratio=self.min_area_ratio)
         if self._outside(image):
-            return Measurement(self.camera.name, np.full(2, np.nan), 0.0, False, False, fid, t,
-                               kw["expected_area"], None, False, "out of view")
-        fallback = False
+            return (Measurement(self.camera.name, np.full(2, np.nan), 0.0, False, False, fid, t,
+                                kw["expected_area"], None, False, "out of view"), None, kw)
         if predicted is not None and np.all(np.isfinite(np.asarray(predicted, dtype=float))):
             side = self.roi_side(expected)
             x0, y0 = self.roi_origin(predicted, side)
-            img = self.render_window(data, x0, y0, side, side)
+            return None, (self.cam_id, self.camera, x0, y0, side, side), kw
+        return None, None, kw
+
+    def _finish(self, data: mujoco.MjData, img: np.ndarray | None, window, kw: dict) -> Measurement:
+        """The second half of :meth:`measure`: segment the window's pixels ``img`` (or, with no
+        window or a marker not complete in it, the full frame)."""
+        fallback = False
+        if window is not None:
+            x0, y0, side = window[2], window[3], window[4]
             blob = find_marker(img, rgba=self.marker_rgba, offset=(x0, y0), full_size=self.camera.resolution)
             if blob is not None and not (blob.touches_edge and not blob.touches_border):
                 return assess(blob, roi=(x0, y0, side, side), **kw)
@@ -306,6 +308,7 @@ class RigSensor:
         except BaseException:
             self.close()
             raise
+        self._cameras = {cid: cam for sensor in self.sensors for cid, cam in sensor._cameras.items()}
 
     def __len__(self) -> int:
         return len(self.sensors)
@@ -320,13 +323,32 @@ class RigSensor:
         return gl.renderer_info()
 
     def measure(self, data: mujoco.MjData, predicted: Sequence | None = None) -> list[Measurement]:
-        """Measure with every camera; ``predicted`` is None or one (u, v)/None per camera."""
+        """Measure with every camera; ``predicted`` is None or one (u, v)/None per camera. The ROI
+        windows of all cameras are rendered in one pass (:func:`mjmanip.vision.roi.render_windows`;
+        the same pixels as one render per camera, at about 0.7 of the cost)."""
         if predicted is None:
             predicted = [None] * len(self.sensors)
         if len(predicted) != len(self.sensors):
             raise ValueError(f"RigSensor.measure: predicted must have one entry per camera "
                              f"({len(self.sensors)}), got {len(predicted)}")
-        return [s.measure(data, p) for s, p in zip(self.sensors, predicted)]
+        plans = [s._plan(data, p, None) for s, p in zip(self.sensors, predicted)]
+        windows = [w for done, w, _ in plans if done is None and w is not None]
+        images: list = []
+        if len(windows) > 1 and roi.fits(self.sensors[0]._live(), windows):
+            images = roi.render_windows(self.sensors[0]._live(), data, windows, self._cameras)
+        else:
+            images = [s.render_window(data, *w[2:]) for s, (done, w, _) in zip(self.sensors, plans)
+                      if done is None and w is not None]
+        out, k = [], 0
+        for s, (done, w, kw) in zip(self.sensors, plans):
+            if done is not None:
+                out.append(done)
+                continue
+            img = None
+            if w is not None:
+                img, k = images[k], k + 1
+            out.append(s._finish(data, img, w, kw))
+        return out
 
     def render(self, data: mujoco.MjData) -> list[np.ndarray]:
         """The full frame of every camera."""
@@ -370,36 +392,49 @@ class ClosedFormSensor:
         if self.gid < 0:
             raise ValueError(f"ClosedFormSensor: no geom named {marker_geom!r}")
         self.radius = float(model.geom_size[self.gid, 0])
-        self._cams = [(c.position.copy(), c.rotation.copy(), c.focal_pixels, *c.principal_point, *c.resolution)
-                      for c in rig]
+        # per camera, as Python floats (two cameras: scalar arithmetic beats numpy's per-call cost)
+        self._cams = [(*c.position.tolist(), *c.rotation.T.ravel().tolist(), c.focal_pixels, *c.principal_point,
+                       *c.resolution) for c in rig]
         self.uv = np.zeros((len(rig), 2))
         self.last = None  # no rendered measurements
         self.frame_uv = np.full((len(rig), 2), np.nan)  # the latest frame, per camera
         self.frame_visible = np.zeros(len(rig), dtype=bool)
 
+    def _project(self, p) -> tuple[list[tuple[float, float]], list[bool]]:
+        px, py, pz = p.tolist() if isinstance(p, np.ndarray) else (float(v) for v in p)
+        r, out, vis = self.radius, [], []
+        for x0, y0, z0, a0, a1, a2, b0, b1, b2, c0, c1, c2, f, cx, cy, W, H in self._cams:
+            dx, dy, dz = px - x0, py - y0, pz - z0
+            d = -(c0 * dx + c1 * dy + c2 * dz)  # depth along the viewing direction
+            if d <= r:
+                out.append((math.nan, math.nan))
+                vis.append(False)
+                continue
+            u = cx + f * (a0 * dx + a1 * dy + a2 * dz) / d
+            v = cy - f * (b0 * dx + b1 * dy + b2 * dz) / d
+            out.append((u, v))
+            vis.append(marker_in_frame(u, v, f * r / d, W, H))
+        return out, vis
+
     def project(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u, v) of the world point ``p`` per camera (cams, 2) and whether each camera sees the
         marker there (cams,)."""
-        vis = np.zeros(len(self._cams), dtype=bool)
-        for i, (pos, R, f, cx, cy, W, H) in enumerate(self._cams):
-            pc = (p - pos) @ R
-            d = -pc[2]
-            if d <= self.radius:
-                self.uv[i] = np.nan
-                continue
-            u, v = cx + f * pc[0] / d, cy - f * pc[1] / d
-            self.uv[i] = (u, v)
-            vis[i] = marker_in_frame(u, v, f * self.radius / d, W, H)
-        return self.uv, vis
+        out, vis = self._project(p)
+        self.uv = np.array(out)
+        return self.uv, np.array(vis)
 
     def marker_position(self, data: mujoco.MjData) -> np.ndarray:
         return data.geom_xpos[self.gid]
 
     def measure(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        uv, vis = self.project(data.geom_xpos[self.gid])
-        self.frame_uv, self.frame_visible = np.where(vis[:, None], uv, np.nan), vis
-        visible = feature_visibility(vis)
-        return np.where(visible, image_point(uv), np.nan), visible
+        out, vis = self._project(data.geom_xpos[self.gid])
+        nan = (math.nan, math.nan)
+        self.frame_uv = np.array([uv if seen else nan for uv, seen in zip(out, vis)])
+        self.frame_visible = np.array(vis)
+        (u1, v1), (_, v2) = out[0], out[1]  # y = (y1, y2, y3) [V 2.49]
+        a, b = vis[0], vis[1]
+        return (np.array([u1 if a else math.nan, v1 if a else math.nan, v2 if b else math.nan]),
+                np.array([a, a, b]))
 
     def true_y(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """The noise-free y and camera two's column y'1 (whatever the visibility)."""

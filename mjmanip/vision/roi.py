@@ -1,0 +1,129 @@
+"""Region-of-interest windows of several cameras rendered in one pass.
+
+Each camera's window is rendered by giving the MuJoCo camera the intrinsics of its pixel window
+(:func:`mjmanip.vision.cameras.write_intrinsics`), as one camera's ROI render does; here the
+windows are drawn side by side into one renderer's offscreen buffer and read back with one
+``mjr_readPixels``. On a software rasteriser (llvmpipe) most of a small render's cost is fixed —
+the context switch, the pipeline flush a read forces, the multisample resolve — so one read for
+both cameras of a frame costs about 0.7 of two renders; the pixels are those of the separate
+renders but for an occasional edge pixel that differs by one multisample (the centroids agree to
+< 0.01 px; tests/test_vision.py).
+
+Geoms that cannot reach a window are left out of its render (:func:`outside_window`): each
+geom's bounding sphere — a finite plane's corners — tested against the four side planes of the
+window's frustum, with a pixel to spare. A geom wholly outside the frustum draws no pixel in it,
+so the pixels are unchanged; on llvmpipe the vertex work of the geoms left out is most of a small
+render's variable cost.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from .cameras import Camera, write_intrinsics
+
+__all__ = ["Window", "render_windows", "fits", "outside_window", "bounding_radius"]
+
+#: (MuJoCo camera id, the camera, x0, y0, width, height): one pixel window of one camera.
+Window = tuple[int, Camera, int, int, int, int]
+
+
+def fits(renderer: mujoco.Renderer, windows: Sequence[Window]) -> bool:
+    """Whether the windows fit side by side in the renderer's offscreen buffer."""
+    model = renderer.model
+    return (sum(w[4] for w in windows) <= model.vis.global_.offwidth
+            and max(w[5] for w in windows) <= model.vis.global_.offheight)
+
+
+_G = mujoco.mjtGeom
+
+
+def bounding_radius(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom,) radius of a sphere about each geom's centre that holds it, from its type and size
+    *now* (the model's ``geom_rbound`` is fixed at compile time, and geom sizes are edited in
+    place, e.g. by a test's occluder or the design editor); ``inf`` for planes and height fields
+    (never culled by a sphere), the compiled bound for meshes (their vertices are fixed)."""
+    t, size = model.geom_type, model.geom_size
+    r = np.full(model.ngeom, np.inf)
+    r = np.where(t == _G.mjGEOM_SPHERE, size[:, 0], r)
+    r = np.where(t == _G.mjGEOM_CAPSULE, size[:, 0] + size[:, 1], r)
+    r = np.where(t == _G.mjGEOM_CYLINDER, np.hypot(size[:, 0], size[:, 1]), r)
+    r = np.where((t == _G.mjGEOM_BOX) | (t == _G.mjGEOM_ELLIPSOID), np.linalg.norm(size, axis=1), r)
+    return np.where(t == _G.mjGEOM_MESH, model.geom_rbound, r)
+
+
+def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, window: tuple[int, int, int, int],
+                   margin_px: float = 1.0) -> np.ndarray:
+    """(ngeom,) bool: the geoms wholly outside the frustum of ``camera``'s pixel ``window``
+    (x0, y0, w, h), widened by ``margin_px``: their bounding spheres (:func:`bounding_radius`
+    about ``geom_xpos``) lie behind one of its four side planes, or behind the camera; a finite
+    plane is outside when its four corners are behind one side plane; an infinite plane never is."""
+    x0, y0, w, h = window
+    f = camera.focal_pixels
+    cx, cy = camera.principal_point
+    # tangents of the side planes: X/d in [a0, a1], Y/d in [b0, b1] (u right, v down, d = −Z)
+    a0, a1 = (x0 - margin_px - cx) / f, (x0 + w + margin_px - cx) / f
+    b0, b1 = (cy - (y0 + h + margin_px)) / f, (cy - (y0 - margin_px)) / f
+    pc = (data.geom_xpos - camera.position) @ camera.rotation  # camera coordinates, (ngeom, 3)
+    X, Y, d = pc[:, 0], pc[:, 1], -pc[:, 2]
+    # signed distances to the four side planes (positive inside)
+    dist = np.stack([(X - a0 * d) / np.hypot(1.0, a0), (a1 * d - X) / np.hypot(1.0, a1),
+                     (Y - b0 * d) / np.hypot(1.0, b0), (b1 * d - Y) / np.hypot(1.0, b1)])
+    r = bounding_radius(model)
+    out = ((dist < -r).any(axis=0) | (d < -r)) & np.isfinite(r)
+    for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+        sx, sy = model.geom_size[g, :2]
+        if sx <= 0 or sy <= 0:
+            continue  # an infinite plane
+        R = data.geom_xmat[g].reshape(3, 3)
+        corners = data.geom_xpos[g] + np.array([[i * sx, j * sy, 0.0] for i in (-1, 1) for j in (-1, 1)]) @ R.T
+        q = (corners - camera.position) @ camera.rotation
+        Xc, Yc, dc = q[:, 0], q[:, 1], -q[:, 2]
+        sides = np.stack([Xc - a0 * dc, a1 * dc - Xc, Yc - b0 * dc, b1 * dc - Yc])
+        out[g] = bool((sides < 0).all(axis=1).any() or (dc < 0).all())
+    return out
+
+
+def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequence[Window],
+                   cameras: dict[int, mujoco.MjvCamera], *, cull: bool = True) -> list[np.ndarray]:
+    """The RGB pixels (h, w, 3) of every window, rendered side by side in ``renderer``'s buffer
+    and read with one call. ``cameras``: one ``MjvCamera`` per camera id (fixed cameras; reused
+    across calls). ``cull``: leave out the geoms outside each window (:func:`outside_window`; the
+    pixels are the same). The model's camera intrinsics and geom groups are restored before
+    returning."""
+    model = renderer.model
+    if not fits(renderer, windows):
+        raise ValueError(f"render_windows: windows {[w[2:] for w in windows]} do not fit side by side in the "
+                         f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} offscreen buffer")
+    saved = [(cid, model.cam_resolution[cid].copy(), model.cam_sensorsize[cid].copy(), model.cam_intrinsic[cid].copy())
+             for cid, *_ in windows]
+    scene, ctx, option = renderer._scene, renderer._mjr_context, renderer._scene_option
+    if ctx is None:
+        raise RuntimeError("render_windows: the renderer is closed")
+    hidden = np.flatnonzero(np.asarray(option.geomgroup) == 0) if cull else np.zeros(0, int)  # a group not drawn
+    groups = model.geom_group.copy()
+    try:
+        if renderer._gl_context:
+            renderer._gl_context.make_current()
+        x = 0
+        for cid, cam, x0, y0, w, h in windows:
+            write_intrinsics(model, cam, (x0, y0, w, h), cam_id=cid)
+            if hidden.size:
+                model.geom_group[:] = np.where(outside_window(model, data, cam, (x0, y0, w, h)), hidden[0], groups)
+            mujoco.mjv_updateScene(model, data, option, None, cameras[cid], mujoco.mjtCatBit.mjCAT_ALL, scene)
+            mujoco.mjr_render(mujoco.MjrRect(x, 0, w, h), scene, ctx)
+            x += w
+        H = max(w[5] for w in windows)
+        buf = np.empty((H, x, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, x, H), ctx)
+    finally:
+        model.geom_group[:] = groups
+        for cid, res, size, intr in saved:
+            model.cam_resolution[cid], model.cam_sensorsize[cid], model.cam_intrinsic[cid] = res, size, intr
+    out, x = [], 0
+    for *_, w, h in windows:  # OpenGL's rows run bottom-up: a window drawn at y = 0 is the last h rows
+        out.append(np.ascontiguousarray(buf[h - 1::-1, x:x + w]))
+        x += w
+    return out
