@@ -169,6 +169,26 @@ def test_bench_lists_the_scripts(capsys):
     assert {"design", "evonorm", "ik", "model", "vision"} <= set(doc["benchmarks"])
 
 
+def test_bench_all_writes_rows_with_their_anchors(tmp_path, capfd):
+    """`mjmanip bench all --json FILE`: rows with value, unit, anchor, anchor_value, ratio (one cheap
+    section here; the benchmark itself is never part of the test run)."""
+    out = tmp_path / "rows.json"
+    assert main(["bench", "all", "--only", "vision", "--quick", "--json", str(out)]) == 0
+    assert "roi_measurement_ms" in capfd.readouterr().out  # the table, on stdout
+    doc = json.loads(out.read_text())
+    rows = {r["name"]: r for r in doc["rows"]}
+    assert {"roi_measurement_ms", "roi_measurement_one_window_ms"} <= set(rows)
+    for r in rows.values():
+        assert {"name", "value", "unit", "anchor", "anchor_value", "ratio"} <= set(r)
+        assert r["value"] > 0 and r["anchor_value"] > 0
+        assert r["ratio"] == pytest.approx(r["value"] / r["anchor_value"])
+        assert r["max_centroid_diff_px"] < 0.01  # ROI, full frame and one-window centroids agree
+    roi = rows["roi_measurement_ms"]
+    assert roi["unit"] == "ms per camera" and roi["target"] == "value <= 1.5" and isinstance(roi["met"], bool)
+    assert doc["machine"]["cpus"] >= 1 and doc["sections"] == ["vision"]
+    assert main(["bench", "all", "--only", "no_such_section"]) == 2
+
+
 def test_scripts_are_thin_wrappers_that_still_work(tmp_path):
     run = lambda *a: subprocess.run([sys.executable, *a], capture_output=True, text=True, cwd=ROOT)  # noqa: E731
     r = run("scripts/design.py", "--case", "predefined-weld-line", "--quick", "--no-render", "--out", str(tmp_path / "d"))

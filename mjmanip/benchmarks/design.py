@@ -229,6 +229,22 @@ def rate_table(results) -> list[str]:
     return lines
 
 
+def rows(quick: bool = False) -> list[dict]:
+    """This benchmark's rows for ``mjmanip bench all``: design evaluations per second in place
+    (batch) for the 3-DOF and 6-DOF problems, against recompiling an MJCF per design (batch) and
+    against Robotics Toolbox, all measured on the same population in this run."""
+    n, repeat = (60, 2) if quick else (200, 3)
+    out = []
+    for (label, spec), key in zip(PROBLEMS.items(), ("3dof", "6dof")):
+        rates, _, agree = bench_problem(label, *spec, n, repeat)
+        for name, anchor in (("", BATCH_MJCF), ("_vs_rtb", "RTB DHRobot per design, ik_LM")):
+            out.append({"name": f"design_evals_{key}{name}", "what": f"design evaluation in place, batch — {label}",
+                        "value": rates["in place, batch"], "unit": "evaluations/s", "anchor": anchor,
+                        "anchor_value": rates[anchor], "ratio": rates["in place, batch"] / rates[anchor],
+                        "population": n, "index_values_agree_with_recompiled": agree})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=200, help="population size for the rate measurements")

@@ -1,17 +1,19 @@
-"""Environment step costs, side by side in one run.
+"""Environment step costs against their own raw physics, side by side in one run.
 
-* raw ``mujoco.mj_step(nstep=frame_skip)`` on the same model as Reach-v0 (the floor of any
-  environment running that physics);
-* ``mjmanip/Reach-v0`` step (unwrapped, and through ``gymnasium.make``'s wrappers);
-* ``mjmanip/VisualServo-v0`` step with the closed-form projection, with ROI rendering and with
+* ``mjmanip/Reach-v0`` (unwrapped and through ``gymnasium.make``'s wrappers) against raw
+  ``mujoco.mj_step(nstep=frame_skip)`` on the same model, replaying the same actions from the same
+  states — the floor of any environment running that physics;
+* ``mjmanip/VisualServo-v0`` with the closed-form projection, with ROI rendering and with
   full-frame rendering at the thesis' 2452 × 1026 px (CRS A465, thesis rig, 0.05 s per step,
-  cameras at 22 frames/s), and its real-time factor — driven by a joint PD around home so that
-  the marker stays in view (see :func:`servo_stepper`);
+  cameras at 22 frames/s) against the raw physics of its 50 steps, driven by a joint PD around
+  home so that the marker stays in both views (:func:`servo_actions`; random volts throw it out);
 * Gymnasium's own ``Reacher-v5`` against its own raw physics, for reference.
 
     python -m mjmanip.benchmarks.env [--steps 2000] [--markdown FILE]
 
-Random actions (except VisualServo-v0, above); medians of 3 repeats.
+Paired timing (:func:`paired`): each environment step and the raw step on the same action are
+timed one after the other, call by call, on two copies of the simulation that stay in the same
+state; the ratio is of the medians, so a burst of load on a shared machine hits both sides alike.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import argparse
 import statistics
 import time
 from pathlib import Path
+from typing import Callable
 
 import gymnasium as gym
 import mujoco
@@ -26,119 +29,150 @@ import numpy as np
 
 import mjmanip  # noqa: F401  (headless GL, registers the environments)
 
-
-def timed(fn, n: int, repeats: int = 3) -> float:
-    """Median seconds per call of ``fn`` over ``repeats`` batches of ``n`` calls."""
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        out.append((time.perf_counter() - t0) / n)
-    return statistics.median(out)
+__all__ = ["paired", "servo_actions", "reach_row", "visual_servo_row", "reacher_row", "rows", "main"]
 
 
-def env_stepper(env, seed: int = 0):
+def paired(env_step: Callable[[int], None], raw_step: Callable[[int], None], n: int) -> tuple[float, float]:
+    """Median seconds per call of ``env_step(k)`` and ``raw_step(k)``, k = 0 … n−1, called
+    alternately (the environment first)."""
+    clock = time.perf_counter_ns
+    te, tr = np.empty(n), np.empty(n)
+    for k in range(n):
+        t0 = clock()
+        env_step(k)
+        t1 = clock()
+        raw_step(k)
+        t2 = clock()
+        te[k], tr[k] = t1 - t0, t2 - t1
+    return float(np.median(te)) * 1e-9, float(np.median(tr)) * 1e-9
+
+
+def _raw(model: mujoco.MjModel, nstep: int):
+    """A second MjData of ``model`` and ``(reset, step(action))`` on it."""
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+
+    def reset() -> None:
+        mujoco.mj_resetDataKeyframe(model, data, key) if key >= 0 else mujoco.mj_resetData(model, data)
+        mujoco.mj_forward(model, data)
+
+    def step(action) -> None:
+        data.ctrl[:] = action
+        mujoco.mj_step(model, data, nstep=nstep)
+
+    return data, reset, step
+
+
+def _pair_random(env, n: int, seed: int, episode: int) -> tuple[float, float]:
+    """Random actions (64 drawn once), both sides reset every ``episode`` steps or when the
+    environment ends an episode."""
+    base = env.unwrapped
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(64)]
-    k = [0]
+    _, raw_reset, raw_step = _raw(base.model, base.frame_skip)
+    raw_reset()
+    state = {"k": 0}
 
-    def step():
-        k[0] += 1
-        _, _, term, trunc, _ = env.step(actions[k[0] % 64])
-        if term or trunc:
+    def e(k: int) -> None:
+        _, _, term, trunc, _ = env.step(actions[k % 64])
+        state["k"] += 1
+        if term or trunc or state["k"] >= episode:
             env.reset()
+            raw_reset()
+            state["k"] = 0
 
-    return step
+    return paired(e, lambda k: raw_step(actions[k % 64]), n)
 
 
-def servo_stepper(env, seed: int = 0):
-    """VisualServo-v0 driven by a joint-space PD with gravity feed-forward around a slowly moving
-    reference near home, so the marker stays in both views (random volts throw it out of view,
-    and a lost marker is not what the rendering cost should be measured on)."""
+def servo_actions(env, steps: int, seed: int = 0) -> np.ndarray:
+    """Motor volts of a joint-space PD with gravity feed-forward around a slowly moving reference
+    near home, run on ``env`` (VisualServo-v0, CRS A465) from the ``test-one`` reset: actions that
+    keep the marker in both views, to replay."""
     from mjmanip.model import crs_a465
 
     env.reset(seed=seed, options={"preset": "test-one"})
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0, 2 * np.pi, 3)
     home = env.robot.qhome
-
-    def step():
+    out = np.empty((steps, env.model.nu), dtype=np.float32)
+    for k in range(steps):
         t, q, qd = env.data.time, env.data.qpos, env.data.qvel
         ref = home + 0.08 * np.sin(0.7 * t + phase)
         tau = crs_a465.gravity(q) + 400.0 * (ref - q) - 20.0 * qd
-        _, _, term, trunc, _ = env.step(np.clip(tau / crs_a465.VOLT_TO_TORQUE, -70, 70))
-        if term or trunc:
-            env.reset(options={"preset": "test-one"})
-
-    return step
+        out[k] = np.clip(tau / crs_a465.VOLT_TO_TORQUE, -70, 70)
+        env.step(out[k])
+    return out
 
 
-def raw_stepper(model, nstep: int, seed: int = 0):
-    data = mujoco.MjData(model)
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-    if key >= 0:
-        mujoco.mj_resetDataKeyframe(model, data, key)
-    rng = np.random.default_rng(seed)
-    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
-    controls = [rng.uniform(lo, hi) if model.actuator_ctrllimited.all() else rng.uniform(-1, 1, model.nu)
-                for _ in range(64)]
-    k = [0]
+def _row(name: str, what: str, sec: float, raw: float, dt: float, anchor: str) -> dict:
+    return {"name": name, "what": what, "value": sec * 1e6, "unit": "µs per step", "anchor": anchor,
+            "anchor_value": raw * 1e6, "ratio": sec / raw, "realtime_factor": dt / sec}
 
-    def step():
-        k[0] += 1
-        data.ctrl[:] = controls[k[0] % 64]
-        mujoco.mj_step(model, data, nstep=nstep)
-        if k[0] % 500 == 0:
-            mujoco.mj_resetDataKeyframe(model, data, key) if key >= 0 else mujoco.mj_resetData(model, data)
 
-    return step
+def reach_row(n: int = 3000, *, wrapped: bool = False) -> dict:
+    """Reach-v0 (CRS A465, 0.02 s per step, random volts) against raw ``mj_step(nstep=20)``."""
+    env = gym.make("mjmanip/Reach-v0") if wrapped else gym.make("mjmanip/Reach-v0").unwrapped
+    sec, raw = _pair_random(env, n, 0, 500)
+    dt = env.unwrapped.dt
+    env.close()
+    name = "env_step_reach_wrapped" if wrapped else "env_step_reach"
+    what = "Reach-v0 via gymnasium.make (its wrappers)" if wrapped else "Reach-v0 step, unwrapped"
+    return _row(name, what, sec, raw, dt, "raw mj_step(nstep=20), same model and actions")
+
+
+def visual_servo_row(measurement: str = "projection", n: int = 600, *, roi: bool = True) -> dict:
+    """VisualServo-v0 (thesis CRS A465 and rig, 0.05 s per step) replaying PD actions, against raw
+    ``mj_step(nstep=50)`` on the same actions."""
+    env = gym.make("mjmanip/VisualServo-v0", measurement=measurement, roi=roi).unwrapped
+    actions = servo_actions(env, n)
+    env.reset(seed=0, options={"preset": "test-one"})
+    _, raw_reset, raw_step = _raw(env.model, env.frame_skip)
+    raw_reset()
+    sec, raw = paired(lambda k: env.step(actions[k]), lambda k: raw_step(actions[k]), n)
+    dt = env.dt
+    env.close()
+    label = {"projection": "projection"}.get(measurement, "ROI rendering" if roi else "full-frame rendering")
+    name = {"projection": "env_step_visual_servo_projection"}.get(
+        measurement, "env_step_visual_servo_roi" if roi else "env_step_visual_servo_full_frame")
+    return _row(name, f"VisualServo-v0 step, {label}", sec, raw, dt, "raw mj_step(nstep=50), same model and actions")
+
+
+def reacher_row(n: int = 3000) -> dict:
+    """Gymnasium's Reacher-v5 against its own raw physics (the reference for a MuJoCo env's cost)."""
+    env = gym.make("Reacher-v5").unwrapped
+    sec, raw = _pair_random(env, n, 0, 50)
+    dt = env.dt
+    env.close()
+    return _row("env_step_reacher_v5", "Gymnasium Reacher-v5 step, unwrapped (reference)", sec, raw, dt,
+                "raw mj_step(nstep=2), Reacher-v5's model and actions")
+
+
+def rows(quick: bool = False) -> list[dict]:
+    """Every row of this benchmark (``quick``: fewer steps)."""
+    n = 1000 if quick else 3000
+    out = [reach_row(n), reach_row(n, wrapped=True), visual_servo_row("projection", n // 3)]
+    out.append(visual_servo_row("rendered", n // 30 if quick else n // 15))
+    if not quick:
+        out.append(visual_servo_row("rendered", 30, roi=False))
+    out.append(reacher_row(n))
+    return out
+
+
+def markdown(rows_: list[dict]) -> str:
+    lines = ["| what | µs per step | anchor | anchor µs | ratio | real-time factor |", "|---|---|---|---|---|---|"]
+    for r in rows_:
+        lines.append(f"| {r['what']} | {r['value']:.1f} | {r['anchor']} | {r['anchor_value']:.1f} | {r['ratio']:.2f} "
+                     f"| {r['realtime_factor']:.1f}× |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--quick", action="store_true", help="fewer steps")
     ap.add_argument("--markdown", type=Path)
     args = ap.parse_args(argv)
-    n = args.steps
-    rows = []
-
-    reach = gym.make("mjmanip/Reach-v0")
-    base = reach.unwrapped
-    raw = timed(raw_stepper(base.model, base.frame_skip), n)
-    rows.append(("raw mj_step, Reach-v0's model (CRS A465, 9.81 m/s²)", base.dt, raw, 1.0))
-    t = timed(env_stepper(base), n)
-    rows.append(("Reach-v0, unwrapped", base.dt, t, t / raw))
-    t = timed(env_stepper(reach), n)
-    rows.append(("Reach-v0 via gymnasium.make (wrappers)", base.dt, t, t / raw))
-    reach.close()
-
-    servo_raw = None
-    for label, kw in (("projection", dict(measurement="projection")),
-                      ("ROI rendering", dict(measurement="rendered")),
-                      ("full-frame rendering", dict(measurement="rendered", roi=False))):
-        env = gym.make("mjmanip/VisualServo-v0", **kw).unwrapped
-        if servo_raw is None:
-            servo_raw = timed(raw_stepper(env.model, env.frame_skip), max(n // 4, 50))
-            rows.append(("raw mj_step, VisualServo-v0's model (thesis CRS A465)", env.dt, servo_raw, 1.0))
-        steps = n // 4 if label == "projection" else max(n // 40, 20)
-        t = timed(servo_stepper(env), steps)
-        rows.append((f"VisualServo-v0, {label}", env.dt, t, t / servo_raw))
-        env.close()
-
-    ref = gym.make("Reacher-v5").unwrapped
-    ref_raw = timed(raw_stepper(ref.model, ref.frame_skip), n)
-    rows.append(("raw mj_step, Reacher-v5's model", ref.dt, ref_raw, 1.0))
-    t = timed(env_stepper(ref), n)
-    rows.append(("Gymnasium Reacher-v5, unwrapped", ref.dt, t, t / ref_raw))
-    ref.close()
-
-    lines = ["| what | simulated s per step | µs per step | × its raw physics | real-time factor |",
-             "|---|---|---|---|---|"]
-    for what, dt, sec, ratio in rows:
-        lines.append(f"| {what} | {dt:g} | {sec * 1e6:.1f} | {ratio:.2f} | {dt / sec:.1f}× |")
-    text = "\n".join(lines)
+    text = markdown(rows(args.quick))
     print(text)
     if args.markdown:
         args.markdown.write_text(text + "\n")

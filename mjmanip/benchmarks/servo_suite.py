@@ -27,7 +27,7 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.progress import advance, progress_bar
 
-__all__ = ["main", "throughput", "default_controllers"]
+__all__ = ["main", "throughput", "throughput_row", "default_controllers"]
 
 
 def throughput(seconds: float = 3.0) -> dict:
@@ -67,6 +67,17 @@ def throughput(seconds: float = 3.0) -> dict:
             "render_floor_factor": 1.0 / render, "physics_factor": 1.0 / physics,
             "of_floor": (seconds / wall) / (1.0 / render),
             "setup": "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, thesis policy at 1 kHz, one process"}
+
+
+def throughput_row(seconds: float = 3.0) -> dict:
+    """``thesis_policy_rendered_realtime``: :func:`throughput` as a row of ``mjmanip bench all``
+    (simulated s per wall s; anchor: the rendering floor measured in the same process)."""
+    tp = throughput(seconds)
+    return {"name": "thesis_policy_rendered_realtime",
+            "what": "VisualServo-v0 rendered (2452x1026, both cameras at 22 frames/s, ROI) under the thesis policy "
+                    "(multirate, 1 kHz), one process", "value": tp["realtime_factor"], "unit": "simulated s per wall s",
+            "anchor": "the same frames' rendering and segmentation alone", "anchor_value": tp["render_floor_factor"],
+            "ratio": tp["of_floor"], "physics_alone": tp["physics_factor"]}
 
 
 def default_controllers(rendered: bool) -> list[str]:

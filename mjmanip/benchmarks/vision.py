@@ -85,6 +85,63 @@ def bench(resolution: tuple[int, int], n_full: int, n_roi: int) -> dict:
     return out
 
 
+def roi_rows(n_roi: int = 300, n_full: int = 6) -> list[dict]:
+    """``roi_measurement_ms``: one frame of both thesis cameras at the thesis resolution measured in
+    ROI mode (:meth:`RigSensor.measure`: both windows in one render pass, then segmentation), ms
+    per camera, against a full-frame render + segmentation per camera in the same run; and
+    ``roi_measurement_one_window_ms``: the same windows rendered one camera at a time (the
+    per-camera path). Medians over a slow motion about home; the centroids of the three paths are
+    compared (``max_centroid_diff_px``)."""
+    robot = crs_a465()
+    rig = CameraRig.thesis()
+    model = rig.to_model(robot)
+    data = mujoco.MjData(model)
+    clock = time.perf_counter
+    with RigSensor(model, rig) as sensor:
+        poses = _poses(robot, n_roi)
+        data.qpos[:] = poses[0]
+        mujoco.mj_forward(model, data)
+        predicted = [m.centroid for m in sensor.measure(data)]
+        both, one, full, diff = [], [], [], 0.0
+        for k, q in enumerate(poses):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            t0 = clock()
+            ms = sensor.measure(data, predicted)
+            t1 = clock()
+            singles = [s.measure(data, p) for s, p in zip(sensor.sensors, predicted)]
+            t2 = clock()
+            both.append((t1 - t0) / len(ms))
+            one.append((t2 - t1) / len(ms))
+            for a, b in zip(ms, singles):
+                if not (a.visible and b.visible) or a.fallback or b.fallback:
+                    raise RuntimeError(f"roi benchmark: the marker must stay in view, got {a} / {b}")
+                diff = max(diff, float(np.abs(a.centroid - b.centroid).max()))
+            if k < n_full:
+                for s, a in zip(sensor.sensors, ms):
+                    t3 = clock()
+                    m = s.measure(data)
+                    full.append(clock() - t3)
+                    diff = max(diff, float(np.abs(a.centroid - m.centroid).max()))
+            predicted = [m.centroid for m in ms]
+    W, H = rig[0].resolution
+    med = lambda v: float(np.median(v)) * 1e3  # noqa: E731
+    anchor = f"full-frame render + segmentation at {W}x{H}, same run"
+    rows = []
+    for name, what, v in (("roi_measurement_ms", "ROI measurement, both cameras' windows in one render pass", both),
+                          ("roi_measurement_one_window_ms", "ROI measurement, one render per camera's window", one)):
+        rows.append({"name": name, "what": f"{what} (thesis {W}x{H}, segmentation included)", "value": med(v),
+                     "unit": "ms per camera", "anchor": anchor, "anchor_value": med(full), "ratio": med(v) / med(full),
+                     "max_centroid_diff_px": diff})
+    return rows
+
+
+def rows(quick: bool = False) -> list[dict]:
+    """This benchmark's rows for ``mjmanip bench all``."""
+    return roi_rows(100 if quick else 300, 4 if quick else 8)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--full", type=int, default=8, help="full-frame measurements per camera and resolution")

@@ -1,5 +1,8 @@
 """``mjmanip bench``: run the benchmarks that ship inside the package (:mod:`mjmanip.benchmarks`;
-``scripts/bench_*.py`` are thin wrappers of the same modules), each in its own process."""
+``scripts/bench_*.py`` are thin wrappers of the same modules), each in its own process.
+
+``mjmanip bench all [--quick] [--json FILE]`` runs :mod:`mjmanip.benchmarks.all`: every benchmark's
+headline rows in one process, each beside its anchor measured in the same run."""
 from __future__ import annotations
 
 import argparse
@@ -10,12 +13,14 @@ import sys
 import time
 
 from .. import benchmarks as _benchmarks
-from .common import CliError, add_json, say_for
+from .common import CliError, say_for
 
 __all__ = ["available", "add_parser", "cmd_bench"]
 
 #: Modules of :mod:`mjmanip.benchmarks` that are helpers, not benchmarks.
 _HELPERS = ("oracles", "common")
+#: Run only when named: ``all`` repeats the others' headline rows.
+_ON_REQUEST = ("all",)
 
 
 def available() -> dict[str, str]:
@@ -35,6 +40,9 @@ def _takes_quick(module: str) -> bool:
 
 
 def cmd_bench(args: argparse.Namespace) -> dict:
+    json_file = args.json if isinstance(args.json, str) else None
+    if json_file is not None:  # --json FILE: the result goes to the file, the human text to stdout
+        args.json = False
     say = say_for(args)
     modules = available()
     if not modules:
@@ -46,12 +54,14 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     bad = [n for n in args.names if n.replace("_", "-") not in modules]  # servo_suite = servo-suite
     if bad:
         raise CliError(f"bench: unknown benchmark {bad[0]!r}; available: {', '.join(modules)}")
-    names = [n.replace("_", "-") for n in args.names] or list(modules)
+    names = [n.replace("_", "-") for n in args.names] or [n for n in modules if n not in _ON_REQUEST]
     results = {}
     for name in names:
         cmd = [sys.executable, "-m", modules[name], *args.extra]
         if args.quick and _takes_quick(modules[name]):
             cmd.append("--quick")
+        if name == "all" and json_file is not None:
+            cmd += ["--json", json_file]
         say(f"== bench {name}: {' '.join(cmd[1:])}")
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=sys.stderr if args.json else None)
@@ -60,15 +70,23 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     if any(r["exit_code"] for r in results.values()):
         failed = [n for n, r in results.items() if r["exit_code"]]
         raise CliError(f"bench: {', '.join(failed)} failed (see above)")
+    if json_file is not None and names != ["all"]:
+        from ..util.jsonio import write_json
+
+        write_json(json_file, {"benchmarks": results})
     return {"benchmarks": results}
 
 
 def add_parser(sub) -> None:
     b = sub.add_parser("bench", help="run the benchmarks that ship with the package (all, or those named)")
-    b.add_argument("names", nargs="*", help="benchmarks to run, default all (see --list); options a benchmark "
-                   "takes (e.g. servo-suite --out DIR) are passed to it")
+    b.add_argument("names", nargs="*", help="benchmarks to run, default every one but `all` (see --list); `all`: "
+                   "every headline row in one run; options a benchmark takes (e.g. servo-suite --out DIR) are "
+                   "passed to it")
     b.add_argument("--list", action="store_true", help="list them")
     b.add_argument("--quick", action="store_true", help="pass --quick to the benchmarks that take it")
     b.add_argument("--extra", nargs=argparse.REMAINDER, default=[], help="further arguments for the benchmarks")
-    add_json(b)
+    b.add_argument("--json", nargs="?", const=True, default=False, metavar="FILE",
+                   help="print the result as JSON on standard output; --json FILE writes it to FILE instead "
+                   "(with `all`: the rows, {\"rows\": [{\"name\", \"value\", \"unit\", \"anchor\", "
+                   "\"anchor_value\", \"ratio\"}, …]})")
     b.set_defaults(func=cmd_bench)
