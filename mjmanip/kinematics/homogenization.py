@@ -12,7 +12,8 @@ from scipy.optimize import minimize_scalar
 from scipy.optimize.elementwise import find_root
 
 from ..util.checks import matrices
-from .indices import SINGULAR_RTOL, _cn2, _cnf, _task_sv, task_rows
+from .indices import SINGULAR_RTOL, _task_sv, task_rows
+from .length_fit import FitSpec, fast_fit, lever_arms
 
 __all__ = ["CharacteristicLength", "characteristic_length", "characteristic_lengths", "lever_arm",
            "homogenizing_length", "homogenizing_lengths", "thesis_condition_number"]
@@ -123,9 +124,15 @@ def characteristic_lengths(
     aggregate: str = "mean",
     bounds: tuple[float, float] | None = None,
     rtol: float | None = None,
+    fast: bool = True,
 ) -> list[CharacteristicLength]:
     """:func:`characteristic_length` of every group of poses of J (G, k, 6, n) — e.g. designs ×
-    task poses — vectorised over the groups (one batched SVD per grid point or bisection step)."""
+    task poses — vectorised over the groups.
+
+    ``fast`` (default): groups with a square, well-conditioned task Jacobian take the fast paths
+    of :mod:`mjmanip.kinematics.length_fit` (the same L to round-off, the same grid decisions);
+    ``False``: every group takes the reference path (one batched SVD per grid point and root
+    bracketing step), e.g. to check the fast paths against it."""
     J = matrices(J, "J")
     if J.ndim != 4 or J.shape[2] != 6:
         raise ValueError(f"J must be (G, k, 6, n) groups of full [v; ω] Jacobians, got shape {J.shape}")
@@ -138,28 +145,13 @@ def characteristic_lengths(
     p = np.zeros(n, bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
     if p.shape != (n,):
         raise ValueError(f"prismatic must be {n} booleans (one per joint), got shape {p.shape}")
-    cn = _cn2 if index == "cn" else _cnf
-    rowsel = np.array(idx)
-    trans = rowsel < 3
-
-    def scaled(Js: np.ndarray, logL: np.ndarray) -> np.ndarray:  # (g, k, 6, n), (g, …) → task rows of J̄
-        L = np.exp(logL)[..., None, None, None]
-        Jh = np.broadcast_to(Js, L.shape[:-3] + Js.shape[-3:]).copy()
-        Jh[..., :3, :] /= L
-        Jh[..., :, p] *= L
-        return Jh[..., rowsel, :]
-
-    raw = cn(_task_sv(J[:, :, rowsel, :], rtol))  # (G, k)
+    spec = FitSpec(p, np.array(idx), index, aggregate, rtol)
+    s_raw = _task_sv(J[:, :, spec.rows, :], rtol)
+    raw = spec.cn(s_raw)  # (G, k)
     regular = np.isfinite(raw)
     counts = regular.sum(axis=1)
-
-    def aggregate_over(vals: np.ndarray, reg: np.ndarray) -> np.ndarray:  # (..., k) → (...)
-        if aggregate == "mean":
-            return np.where(reg, vals, 0.0).sum(axis=-1) / np.maximum(reg.sum(axis=-1), 1)
-        return np.where(reg, vals, -np.inf).max(axis=-1)
-
     if bounds is None:
-        arms = np.array([lever_arm(Jg, p) for Jg in J]) if G > 1 else np.array([lever_arm(J[0], p)])
+        arms = lever_arms(J, p)
         lo, hi = arms * 1e-3, arms * 1e3
     else:
         lo_, hi_ = (float(b) for b in bounds)
@@ -169,62 +161,54 @@ def characteristic_lengths(
     out: list[CharacteristicLength | None] = [None] * G
     fit = np.flatnonzero(counts > 0) if _homogenization_matters(idx, p) else np.zeros(0, int)
     for g in np.setdiff1d(np.arange(G), fit):
-        value = float(aggregate_over(raw[g], regular[g])) if counts[g] else math.inf
+        value = float(spec.aggregate_over(raw[g], regular[g])) if counts[g] else math.inf
         out[g] = CharacteristicLength(1.0, value, index, aggregate, (float(lo[g]), float(hi[g])), False,
                                       int(k - counts[g]), "no effect")
     if fit.size:
-        Jf, reg = J[fit], regular[fit]
-
-        def objective(Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> np.ndarray:  # (g, j) → (g, j)
-            vals = cn(_task_sv(scaled(Js[:, None], logL), rtol))  # (g, j, k)
-            return aggregate_over(vals, rg[:, None, :])
-
-        def slope(Js: np.ndarray, rg: np.ndarray, x: np.ndarray) -> np.ndarray:  # d aggregate / d log L, (g,)
-            U, s, Vt = np.linalg.svd(scaled(Js, x), full_matrices=False)  # (g, k, m, …)
-            gi = np.sum(Vt[..., p] ** 2, axis=-1) - np.sum(U[..., trans, :] ** 2, axis=-2)  # d ln σ_i / d ln L
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                if index == "cn":
-                    val = s[..., 0] / s[..., -1]
-                    d = val * (gi[..., 0] - gi[..., -1])
-                else:
-                    A, B = np.sum(s * s, axis=-1), np.sum(s ** -2.0, axis=-1)
-                    val = np.sqrt(A * B) / len(idx)
-                    d = val * (np.sum(s * s * gi, axis=-1) / A - np.sum(s ** -2.0 * gi, axis=-1) / B)
-            if aggregate == "mean":
-                return np.where(rg, d, 0.0).sum(axis=-1) / rg.sum(axis=-1)
-            worst = np.argmax(np.where(rg, val, -np.inf), axis=-1)
-            return np.take_along_axis(d, worst[:, None], axis=-1)[:, 0]
-
-        r = np.arange(fit.size)
         ng = _GRID[index]
         grid = np.log(lo[fit])[:, None] + np.linspace(0.0, 1.0, ng)[None, :] * np.log(hi[fit] / lo[fit])[:, None]
-        vals = objective(Jf, reg, grid)
-        i = np.argmin(vals, axis=1)
-        a, b = grid[r, np.maximum(i - 1, 0)], grid[r, np.minimum(i + 1, ng - 1)]
-        ga, gb = slope(Jf, reg, a), slope(Jf, reg, b)
-        root = (ga < 0) & (gb > 0)
-        x = grid[r, i].copy()
-        if root.any():  # the stationary point, to round-off
-            Jr, rr = Jf[root], reg[root]
-            res = find_root(lambda y, sel: slope(Jr[sel.astype(int)], rr[sel.astype(int)], y), (a[root], b[root]),
-                            args=(np.arange(len(Jr)),), tolerances=_ROOT_TOLERANCES)
-            x[root] = res.x
-        fx = objective(Jf, reg, x[:, None])[:, 0]
-        va, vb = vals[r, np.maximum(i - 1, 0)], vals[r, np.minimum(i + 1, ng - 1)]
-        # flat on a side (the SCARA's 2-norm CN): the grid point is already a minimiser
-        flat = np.minimum(va, vb) - vals[r, i] <= 1e-12 * np.abs(vals[r, i])
-        for j in np.flatnonzero(~root & ~flat):  # the minimum is at a bound of the bracket: minimise the values
-            Jj, rj = Jf[j:j + 1], reg[j:j + 1]
-            res = minimize_scalar(lambda y: float(objective(Jj, rj, np.array([[y]]))[0, 0]), bounds=(a[j], b[j]),
-                                  method="bounded", options={"xatol": 1e-9})
-            x[j], fx[j] = float(res.x), float(res.fun)
-        grid_best = vals[r, i]
-        take_grid = ~(fx <= grid_best)
-        x[take_grid], fx[take_grid] = grid[r, i][take_grid], grid_best[take_grid]
+        x, fx, done = fast_fit(spec, J[fit], regular[fit], s_raw[fit], grid) if fast else (
+            np.zeros(fit.size), np.zeros(fit.size), np.zeros(fit.size, bool))
+        ref = np.flatnonzero(~done)
+        if ref.size:
+            x[ref], fx[ref] = _fit_reference(spec, J[fit[ref]], regular[fit[ref]], grid[ref])
         for j, g in enumerate(fit):
             out[g] = CharacteristicLength(math.exp(float(x[j])), float(fx[j]), index, aggregate,
                                           (float(lo[g]), float(hi[g])), True, int(k - counts[g]))
     return out  # type: ignore[return-value]
+
+
+def _fit_reference(spec: FitSpec, Jf: np.ndarray, reg: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference fit of groups Jf (g, k, 6, n) on their log-L grids (g, ng): the objective at
+    every grid point, then the slope's root around the best one (Chandrupatla), or a bounded
+    search on the values where the slope has no sign change; returns log L and the value (g,)."""
+    objective, slope = spec.objective, spec.slope
+    ng = grid.shape[1]
+    r = np.arange(len(Jf))
+    vals = objective(Jf, reg, grid)
+    i = np.argmin(vals, axis=1)
+    a, b = grid[r, np.maximum(i - 1, 0)], grid[r, np.minimum(i + 1, ng - 1)]
+    ga, gb = slope(Jf, reg, a), slope(Jf, reg, b)
+    root = (ga < 0) & (gb > 0)
+    x = grid[r, i].copy()
+    if root.any():  # the stationary point, to round-off
+        Jr, rr = Jf[root], reg[root]
+        res = find_root(lambda y, sel: slope(Jr[sel.astype(int)], rr[sel.astype(int)], y), (a[root], b[root]),
+                        args=(np.arange(len(Jr)),), tolerances=_ROOT_TOLERANCES)
+        x[root] = res.x
+    fx = objective(Jf, reg, x[:, None])[:, 0]
+    va, vb = vals[r, np.maximum(i - 1, 0)], vals[r, np.minimum(i + 1, ng - 1)]
+    # flat on a side (the SCARA's 2-norm CN): the grid point is already a minimiser
+    flat = np.minimum(va, vb) - vals[r, i] <= 1e-12 * np.abs(vals[r, i])
+    for j in np.flatnonzero(~root & ~flat):  # the minimum is at a bound of the bracket: minimise the values
+        Jj, rj = Jf[j:j + 1], reg[j:j + 1]
+        res = minimize_scalar(lambda y: float(objective(Jj, rj, np.array([[y]]))[0, 0]), bounds=(a[j], b[j]),
+                              method="bounded", options={"xatol": 1e-9})
+        x[j], fx[j] = float(res.x), float(res.fun)
+    grid_best = vals[r, i]
+    take_grid = ~(fx <= grid_best)
+    x[take_grid], fx[take_grid] = grid[r, i][take_grid], grid_best[take_grid]
+    return x, fx
 
 
 def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
@@ -235,11 +219,7 @@ def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
     if J.ndim == 2:
         J = J[None]
     p = np.zeros(J.shape[-1], bool) if prismatic is None else np.asarray(prismatic, dtype=bool)
-    rev = ~p
-    if not rev.any():
-        return 1.0
-    arm = float(np.mean(np.linalg.norm(J[:, :3, rev], axis=(1, 2)))) / math.sqrt(rev.sum())
-    return arm if arm > 0 and math.isfinite(arm) else 1.0
+    return float(lever_arms(J[None], p)[0])
 
 
 def homogenizing_length(J, *, rows: str | Sequence[int] = "pose", prismatic: Sequence[bool] | None = None,
