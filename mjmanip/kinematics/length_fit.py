@@ -41,7 +41,7 @@ MARGIN = 1e-8
 _MAX_NEWTON = 60
 #: A Newton step this small (relative to 1 + |log L|) ends the root search: the error left is of
 #: the order of its square times the slope's curvature ratio, below round-off.
-NEWTON_STEP = 1e-8
+NEWTON_STEP = 1e-7
 _EPS = np.finfo(float).eps
 
 
@@ -187,6 +187,22 @@ def _hermite_start(a, b, va, vb, ga, gb) -> np.ndarray:
     return np.where(np.isfinite(va) & np.isfinite(vb), a + t * h, 0.5 * (a + b))
 
 
+def _slope_hermite_start(a, b, ga, gb, ca, cb) -> np.ndarray:
+    """The root in (a, b) of the cubic through the slopes ga = S(a) < 0 < S(b) = gb with
+    derivatives ca, cb (bisection on the cubic; the midpoint where a derivative is not finite)."""
+    h = b - a
+    with np.errstate(invalid="ignore", over="ignore"):
+        ma, mb = np.where(np.isfinite(ca), ca, 0.0) * h, np.where(np.isfinite(cb), cb, 0.0) * h
+        lo, hi = np.zeros(len(a)), np.ones(len(a))
+        for _ in range(40):
+            t = 0.5 * (lo + hi)
+            t2, t3 = t * t, t * t * t
+            v = (2 * t3 - 3 * t2 + 1) * ga + (t3 - 2 * t2 + t) * ma + (-2 * t3 + 3 * t2) * gb + (t3 - t2) * mb
+            lo, hi = np.where(v < 0, t, lo), np.where(v < 0, hi, t)
+    t = 0.5 * (lo + hi)
+    return np.where(np.isfinite(ca) & np.isfinite(cb), a + t * h, 0.5 * (a + b))
+
+
 def _newton(fun: Callable, a: np.ndarray, b: np.ndarray, x0: np.ndarray):
     """Roots of slopes with S(a) < 0 < S(b), vectorised over groups: Newton from x0, each step kept
     inside the shrinking bracket (bisection otherwise). A group stops after a Newton step of at
@@ -276,38 +292,35 @@ def _fit_frobenius(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.ndar
 
 
 def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Lower bounds (G, ng) of the mean 2-norm CN at the grid points (regular poses)."""
+    """Lower bounds (G, ng) of the mean 2-norm CN at the grid points (regular poses):
+    σ_max(J̄) ≥ max(‖J̄‖_F/√n, its row and column norms), 1/σ_min the same of J̄⁻¹."""
     n = Jt.shape[-1]
-    t = spec.trans
-    p = spec.prismatic
+    t, p = spec.trans, spec.prismatic
     J2 = Jt * Jt
     Ji2 = np.swapaxes(_inverse(Jt, reg), -1, -2) ** 2  # entry (i, j) = (J⁻¹)_ji², scaled by e^{-2cx}
     cls = _classes(spec)
     alpha, beta = _sums(J2, cls), _sums(Ji2, cls)
-    # row i of J̄: e^{-2 t_i x} (Σ_{rev} J² + e^{2x} Σ_{pri} J²); column j: e^{2 p_j x} (Σ_{rot} + e^{-2x} Σ_{trans})
-    row0, row1 = J2[..., ~p].sum(axis=-1), J2[..., p].sum(axis=-1)  # (G, k, m)
-    col0, col1 = J2[..., ~t, :].sum(axis=-2), J2[..., t, :].sum(axis=-2)  # (G, k, n)
-    # J̄⁻¹ (n × m): its row j ↔ column j of the (i, j) layout, its column i ↔ row i
-    irow0, irow1 = Ji2[..., ~t, :].sum(axis=-2), Ji2[..., t, :].sum(axis=-2)  # e^{-2 p_j x}(· + e^{2x} ·)
-    icol0, icol1 = Ji2[..., ~p].sum(axis=-1), Ji2[..., p].sum(axis=-1)  # e^{2 t_i x}(· + e^{-2x} ·)
-    e = np.exp(2.0 * grid)[:, :, None, None]  # (G, ng, 1, 1)
+    e = np.exp(2.0 * grid)[:, None, :]  # (G, 1, ng); every term below is (…, G, k, ng)
     ei = 1.0 / e
 
-    def P(a):  # (G, k, q) → (G, 1, k, q)
-        return a[:, None]
+    def lines(c0, c1, scale_up: np.ndarray, up: bool):  # (G, k, q) → (q, G, k, ng)
+        # per row (col): factor e^{±2x} where scale_up, times (c0 + e^{±2x} c1)
+        c0, c1 = np.moveaxis(c0, -1, 0)[..., None], np.moveaxis(c1, -1, 0)[..., None]
+        f = np.where(scale_up[:, None, None, None], e if up else ei, 1.0)
+        return f * (c0 + (ei if up else e) * c1)
 
-    F = P(alpha[..., 0:1]) * ei + P(alpha[..., 1:2]) + P(alpha[..., 2:3]) * e
-    Fi = P(beta[..., 0:1]) * e + P(beta[..., 1:2]) + P(beta[..., 2:3]) * ei
-    te, pe = t.astype(float), p.astype(float)
-    rows = np.where(te, ei, 1.0) * (P(row0) + e * P(row1))
-    cols = np.where(pe, e, 1.0) * (P(col0) + ei * P(col1))
-    irows = np.where(pe, ei, 1.0) * (P(irow0) + e * P(irow1))
-    icols = np.where(te, e, 1.0) * (P(icol0) + ei * P(icol1))
-    smax2 = np.maximum(np.maximum(F[..., 0] / n, rows.max(axis=-1)), cols.max(axis=-1))
-    sinv2 = np.maximum(np.maximum(Fi[..., 0] / n, irows.max(axis=-1)), icols.max(axis=-1))
-    lb = np.sqrt(smax2 * sinv2)  # (G, ng, k)
-    rg = reg[:, None, :]
-    return np.where(rg, lb, 0.0).sum(axis=-1) / np.maximum(rg.sum(axis=-1), 1)
+    # row i of J̄: e^{-2 t_i x} (Σ_rev J² + e^{2x} Σ_pri J²); column j: e^{2 p_j x} (Σ_rot + e^{-2x} Σ_trans)
+    rows = lines(J2[..., ~p].sum(axis=-1), J2[..., p].sum(axis=-1), t, False)
+    cols = lines(J2[..., ~t, :].sum(axis=-2), J2[..., t, :].sum(axis=-2), p, True)
+    # J̄⁻¹: row j e^{-2 p_j x} (Σ_rot + e^{2x} Σ_trans), column i e^{2 t_i x} (Σ_rev + e^{-2x} Σ_pri)
+    irows = lines(Ji2[..., ~t, :].sum(axis=-2), Ji2[..., t, :].sum(axis=-2), p, False)
+    icols = lines(Ji2[..., ~p].sum(axis=-1), Ji2[..., p].sum(axis=-1), t, True)
+    F = alpha[..., 0:1] * ei + alpha[..., 1:2] + alpha[..., 2:3] * e
+    Fi = beta[..., 0:1] * e + beta[..., 1:2] + beta[..., 2:3] * ei
+    smax2 = np.maximum(np.maximum(F / n, rows.max(axis=0)), cols.max(axis=0))
+    sinv2 = np.maximum(np.maximum(Fi / n, irows.max(axis=0)), icols.max(axis=0))
+    lb = np.where(reg[..., None], np.sqrt(smax2 * sinv2), 0.0)  # (G, k, ng)
+    return lb.sum(axis=1) / np.maximum(reg.sum(axis=1), 1)[:, None]
 
 
 def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray, grid: np.ndarray,
@@ -325,7 +338,7 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
         vals[gsel, jsel] = spec.objective(J[gsel], reg[gsel], grid[gsel, jsel][:, None])[:, 0]
     i = np.argmin(vals, axis=1)
     a, b = grid[r, np.maximum(i - 1, 0)], grid[r, np.minimum(i + 1, ng - 1)]
-    ga, gb = spec.slope(J, reg, a), spec.slope(J, reg, b)
+    (ga, ca), (gb, cb) = spec.slope(J, reg, a, curvature=True), spec.slope(J, reg, b, curvature=True)
     decided = (ga < 0) & (gb > 0) & np.isfinite(vals[r, i])
     x = grid[r, i].copy()
     fx = vals[r, i].copy()
@@ -334,8 +347,7 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
         def fun(sel, y):
             return spec.slope(J[d[sel]], reg[d[sel]], y, curvature=True)
 
-        va, vb = vals[d, np.maximum(i[d] - 1, 0)], vals[d, np.minimum(i[d] + 1, ng - 1)]
-        xr, conv = _newton(fun, a[d], b[d], _hermite_start(a[d], b[d], va, vb, ga[d], gb[d]))
+        xr, conv = _newton(fun, a[d], b[d], _slope_hermite_start(a[d], b[d], ga[d], gb[d], ca[d], cb[d]))
         fr = spec.objective(J[d], reg[d], xr[:, None])[:, 0]
         take_grid = ~(fr <= vals[d, i[d]])
         x[d] = np.where(take_grid, grid[d, i[d]], xr)
