@@ -210,13 +210,13 @@ def test_roi_matches_full_frame(thesis_scenes):
 
 
 def test_culled_window_pixels_equal_unculled(thesis_scenes):
-    """Leaving the geoms outside a window out of its render changes no pixel (the floor, the links,
-    an occluder half across the window all tested)."""
+    """Leaving the geoms outside a window out of its render — and the skybox out of a window the
+    floor fills — changes no pixel (the floor, the links, an occluder half across the window)."""
     from mjmanip.vision import roi
 
     s = thesis_scenes[0.0]
     r = s.sensor[0]._live()
-    culled_any = 0
+    culled_any = filled = 0
     try:
         for k, q in enumerate(random_poses(s, 4)):
             x = s.pose(q)
@@ -228,13 +228,14 @@ def test_culled_window_pixels_equal_unculled(thesis_scenes):
                 side = sensor.roi_side(sensor.expected_area(s.data))
                 windows.append((sensor.cam_id, sensor.camera, *sensor.roi_origin(m.centroid, side), side, side))
                 culled_any += int(roi.outside_window(s.model, s.data, sensor.camera, windows[-1][2:]).sum())
+                filled += int(roi.plane_fills_window(s.model, s.data, sensor.camera, windows[-1][2:]))
             on = roi.render_windows(r, s.data, windows, s.sensor._cameras)
             off = roi.render_windows(r, s.data, windows, s.sensor._cameras, cull=False)
             for a, b in zip(on, off):
                 assert np.array_equal(a, b)
     finally:
         s.place_occluder([0, -5, -5], [0.01, 0.01, 0.01])
-    assert culled_any > 0  # the test culled something
+    assert culled_any > 0 and filled > 0  # the test culled geoms and left the skybox out somewhere
 
 
 def test_batched_windows_match_one_render_per_camera(thesis_scenes):

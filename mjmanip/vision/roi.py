@@ -13,7 +13,8 @@ Geoms that cannot reach a window are left out of its render (:func:`outside_wind
 geom's bounding sphere — a finite plane's corners — tested against the four side planes of the
 window's frustum, with a pixel to spare. A geom wholly outside the frustum draws no pixel in it,
 so the pixels are unchanged; on llvmpipe the vertex work of the geoms left out is most of a small
-render's variable cost.
+render's variable cost. Likewise the skybox is not drawn in a window that an opaque finite plane
+(the floor) fills completely (:func:`plane_fills_window`): every sample there sees the plane.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from .cameras import Camera, write_intrinsics
 
-__all__ = ["Window", "render_windows", "fits", "outside_window", "bounding_radius"]
+__all__ = ["Window", "render_windows", "fits", "outside_window", "bounding_radius", "plane_fills_window"]
 
 #: (MuJoCo camera id, the camera, x0, y0, width, height): one pixel window of one camera.
 Window = tuple[int, Camera, int, int, int, int]
@@ -55,11 +56,12 @@ def bounding_radius(model: mujoco.MjModel) -> np.ndarray:
 
 
 def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, window: tuple[int, int, int, int],
-                   margin_px: float = 1.0) -> np.ndarray:
+                   margin_px: float = 1.0, radius: np.ndarray | None = None) -> np.ndarray:
     """(ngeom,) bool: the geoms wholly outside the frustum of ``camera``'s pixel ``window``
     (x0, y0, w, h), widened by ``margin_px``: their bounding spheres (:func:`bounding_radius`
     about ``geom_xpos``) lie behind one of its four side planes, or behind the camera; a finite
-    plane is outside when its four corners are behind one side plane; an infinite plane never is."""
+    plane is outside when its four corners are behind one side plane; an infinite plane never is.
+    ``radius``: :func:`bounding_radius` of the model, when the caller has it."""
     x0, y0, w, h = window
     f = camera.focal_pixels
     cx, cy = camera.principal_point
@@ -71,7 +73,7 @@ def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, w
     # signed distances to the four side planes (positive inside)
     dist = np.stack([(X - a0 * d) / np.hypot(1.0, a0), (a1 * d - X) / np.hypot(1.0, a1),
                      (Y - b0 * d) / np.hypot(1.0, b0), (b1 * d - Y) / np.hypot(1.0, b1)])
-    r = bounding_radius(model)
+    r = bounding_radius(model) if radius is None else radius
     out = ((dist < -r).any(axis=0) | (d < -r)) & np.isfinite(r)
     for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
         sx, sy = model.geom_size[g, :2]
@@ -84,6 +86,52 @@ def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, w
         sides = np.stack([Xc - a0 * dc, a1 * dc - Xc, Yc - b0 * dc, b1 * dc - Yc])
         out[g] = bool((sides < 0).all(axis=1).any() or (dc < 0).all())
     return out
+
+
+def _opaque(model: mujoco.MjModel, g: int) -> bool:
+    mat = model.geom_matid[g]
+    rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+    if rgba[3] < 1.0:
+        return False
+    tex = model.mat_texid[mat].max() if mat >= 0 else -1
+    return tex < 0 or model.tex_nchannel[tex] == 3  # an RGB texture has no alpha to see through
+
+
+def plane_fills_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, window: tuple[int, int, int, int],
+                       margin_px: float = 1.0) -> bool:
+    """Whether an opaque finite plane fills ``camera``'s pixel ``window`` (widened by
+    ``margin_px``): the rays through its four corners all meet the plane's visible side inside its
+    rectangle, nearer than the far clipping plane. The window's frustum meets the plane in the
+    convex hull of those four points, so every sample ray then ends on the plane."""
+    x0, y0, w, h = window
+    f = camera.focal_pixels
+    cx, cy = camera.principal_point
+    zfar = model.vis.map.zfar * model.stat.extent
+    rays = []
+    for u in (x0 - margin_px, x0 + w + margin_px):
+        for v in (y0 - margin_px, y0 + h + margin_px):
+            rays.append(camera.rotation @ np.array([(u - cx) / f, -(v - cy) / f, -1.0]))  # world, unit depth
+    rays = np.array(rays)
+    for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+        sx, sy = model.geom_size[g, :2]
+        if sx <= 0 or sy <= 0 or not _opaque(model, g):
+            continue
+        R = data.geom_xmat[g].reshape(3, 3)
+        n, c = R[:, 2], data.geom_xpos[g]
+        height = float(n @ (camera.position - c))
+        if height <= 0:  # the camera is behind the plane: its back face is not drawn
+            continue
+        dn = rays @ n
+        if np.any(dn >= 0):
+            continue  # a corner ray runs parallel to or away from the plane
+        depth = -height / dn  # along each ray, in units of depth
+        if np.any(depth >= zfar):
+            continue
+        hit = camera.position + depth[:, None] * rays - c
+        local = hit @ R[:, :2]
+        if np.all(np.abs(local[:, 0]) <= sx) and np.all(np.abs(local[:, 1]) <= sy):
+            return True
+    return False
 
 
 def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequence[Window],
@@ -104,16 +152,25 @@ def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequ
         raise RuntimeError("render_windows: the renderer is closed")
     hidden = np.flatnonzero(np.asarray(option.geomgroup) == 0) if cull else np.zeros(0, int)  # a group not drawn
     groups = model.geom_group.copy()
+    radius = bounding_radius(model) if hidden.size else None
+    skybox = bool(scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX])
     try:
         if renderer._gl_context:
             renderer._gl_context.make_current()
         x = 0
         for cid, cam, x0, y0, w, h in windows:
             write_intrinsics(model, cam, (x0, y0, w, h), cam_id=cid)
+            sky = False
             if hidden.size:
-                model.geom_group[:] = np.where(outside_window(model, data, cam, (x0, y0, w, h)), hidden[0], groups)
+                out = outside_window(model, data, cam, (x0, y0, w, h), radius=radius)
+                model.geom_group[:] = np.where(out, hidden[0], groups)
+                sky = skybox and plane_fills_window(model, data, cam, (x0, y0, w, h))
             mujoco.mjv_updateScene(model, data, option, None, cameras[cid], mujoco.mjtCatBit.mjCAT_ALL, scene)
+            if sky:
+                scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
             mujoco.mjr_render(mujoco.MjrRect(x, 0, w, h), scene, ctx)
+            if sky:
+                scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
             x += w
         H = max(w[5] for w in windows)
         buf = np.empty((H, x, 3), dtype=np.uint8)

@@ -186,9 +186,9 @@ class CameraSensor:
         ``predicted`` (u, v), kept inside the image."""
         W, H = self.camera.resolution
         s = self.roi_size if side is None else int(side)
-        x0 = int(np.clip(math.floor(predicted[0] - s / 2 + 0.5), 0, W - s))
-        y0 = int(np.clip(math.floor(predicted[1] - s / 2 + 0.5), 0, H - s))
-        return x0, y0
+        x0 = min(max(math.floor(predicted[0] - s / 2 + 0.5), 0), W - s)
+        y0 = min(max(math.floor(predicted[1] - s / 2 + 0.5), 0), H - s)
+        return int(x0), int(y0)
 
     def render_window(self, data: mujoco.MjData, x0: int, y0: int, w: int | None = None,
                       h: int | None = None) -> np.ndarray:
