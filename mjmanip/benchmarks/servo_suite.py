@@ -27,7 +27,7 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.progress import advance, progress_bar
 
-__all__ = ["main", "throughput", "throughput_row", "default_controllers"]
+__all__ = ["main", "throughput", "one_core_throughput", "throughput_row", "default_controllers"]
 
 
 def throughput(seconds: float = 3.0) -> dict:
@@ -69,15 +69,47 @@ def throughput(seconds: float = 3.0) -> dict:
             "setup": "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, thesis policy at 1 kHz, one process"}
 
 
-def throughput_row(seconds: float = 3.0) -> dict:
-    """``thesis_policy_rendered_realtime``: :func:`throughput` as a row of ``mjmanip bench all``
-    (simulated s per wall s; anchor: the rendering floor measured in the same process)."""
-    tp = throughput(seconds)
-    return {"name": "thesis_policy_rendered_realtime",
-            "what": "VisualServo-v0 rendered (2452x1026, both cameras at 22 frames/s, ROI) under the thesis policy "
-                    "(multirate, 1 kHz), one process", "value": tp["realtime_factor"], "unit": "simulated s per wall s",
-            "anchor": "the same frames' rendering and segmentation alone", "anchor_value": tp["render_floor_factor"],
-            "ratio": tp["of_floor"], "physics_alone": tp["physics_factor"]}
+def one_core_throughput(seconds: float = 3.0) -> dict:
+    """:func:`throughput` on one core: in a child process pinned to one CPU
+    (``sched_setaffinity``) with Mesa's llvmpipe rasterising on the calling thread
+    (``LP_NUM_THREADS=0``), so that simulation, control and rendering share that core. On
+    llvmpipe this is also the faster setting for small ROI renders: each read-back otherwise waits
+    for a hand-off to the rasteriser threads (≈ 0.1 ms), while full frames render about 1.6×
+    slower (docs/benchmarks.md)."""
+    import json
+    import os
+    import subprocess
+
+    code = ("import json, os, sys\n"
+            "if hasattr(os, 'sched_setaffinity'):\n"
+            "    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+            "from mjmanip.benchmarks.servo_suite import throughput\n"
+            f"print(json.dumps(throughput({float(seconds)!r})))\n")
+    env = dict(os.environ, LP_NUM_THREADS="0")
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"one-core throughput run failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["setup"] += "; one CPU (sched_setaffinity), LP_NUM_THREADS=0"
+    return out
+
+
+def throughput_row(seconds: float = 3.0) -> list[dict]:
+    """``thesis_policy_rendered_realtime`` (one core, :func:`one_core_throughput`) and
+    ``thesis_policy_rendered_realtime_default_gl`` (this process, Mesa's default rasteriser
+    threads): :func:`throughput` as rows of ``mjmanip bench all`` (simulated s per wall s; anchor:
+    the rendering floor measured in the same process)."""
+    rows = []
+    for name, tp, how in (("thesis_policy_rendered_realtime", one_core_throughput(seconds), "one core"),
+                          ("thesis_policy_rendered_realtime_default_gl", throughput(seconds),
+                           "this process, default llvmpipe threads")):
+        rows.append({"name": name,
+                     "what": "VisualServo-v0 rendered (2452x1026, both cameras at 22 frames/s, ROI) under the thesis "
+                             f"policy (multirate, 1 kHz), {how}", "value": tp["realtime_factor"],
+                     "unit": "simulated s per wall s", "anchor": "the same frames' rendering and segmentation alone",
+                     "anchor_value": tp["render_floor_factor"], "ratio": tp["of_floor"],
+                     "physics_alone": tp["physics_factor"], "setup": tp["setup"]})
+    return rows
 
 
 def default_controllers(rendered: bool) -> list[str]:
