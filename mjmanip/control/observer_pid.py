@@ -349,14 +349,34 @@ class ObserverPID:
         J = np.asarray(self.jacobian(q))
         if len(self._Kp) != J.shape[1]:
             self._Kp = self.gains.diagonal("k_p", J.shape[1])
-        w = s0 if self.image_map is None else self.image_map.T @ s0
+        w = s0 if self._GT is None else self._GT @ s0
         tau = -self._Kp * (J.T @ w)                                     # [V 3.1]
         v_unsat = tau * self._out_scale
-        v = np.minimum(np.maximum(v_unsat, -self.v_max), self.v_max)  # np.clip, without its dispatch cost
+        v = np.minimum(np.maximum(v_unsat, self._v_min), self._v_max)  # np.clip, without its dispatch cost
         # x is only ever replaced (reset, _integrate, set_state), never written in place: no copy
         self._out, self._sig = (x, y, self.y_goal), None
         self.s0, self.tau, self.v_unsat, self.v = s0, tau, v_unsat, v
         return v
+
+    @property
+    def image_map(self) -> np.ndarray | None:
+        """G, the (m, d) image map the law assumes (None: the identity)."""
+        return self._G
+
+    @image_map.setter
+    def image_map(self, G) -> None:
+        self._G = G
+        self._GT = None if G is None else G.T  # a view, as the expression G.T @ s0 forms it
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """The voltage saturation, V (one entry, or one per joint)."""
+        return self._v_max
+
+    @v_max.setter
+    def v_max(self, value) -> None:
+        self._v_max = value
+        self._v_min = -value
 
     # -- introspection ---------------------------------------------------------------------------
     @property

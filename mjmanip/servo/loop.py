@@ -68,6 +68,12 @@ class PhysicsStepper:
 
     __slots__ = ("model", "data", "_warn", "_qvel")
 
+    def _reset_happened(self, counts: bytes) -> bool:
+        """Whether a bad-state counter changed since the snapshot ``counts`` (other warnings, e.g.
+        a full contact buffer, are MuJoCo's to report)."""
+        was = np.frombuffer(counts, dtype=self._warn.dtype)
+        return any(int(self._warn[k]) != int(was[k]) for k in _BAD_STATE)
+
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self.model, self.data = model, data
         self._warn = data.warning.number  # a live view of MuJoCo's counters
@@ -75,9 +81,9 @@ class PhysicsStepper:
 
     def __call__(self, nstep: int = 1) -> None:
         w = self._warn
-        before = int(w[_WQPOS]) + int(w[_WQVEL]) + int(w[_WQACC])
+        counts = w.tobytes()  # every counter in one cheap snapshot
         mujoco.mj_step(self.model, self.data, nstep=nstep)
-        if int(w[_WQPOS]) + int(w[_WQVEL]) + int(w[_WQACC]) != before:
+        if w.tobytes() != counts and self._reset_happened(counts):
             bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
             raise SimulationDiverged(f"MuJoCo reset the simulation at t = {self.data.time:.4f} s (unstable: "
                                      f"non-finite or huge {' and '.join(bad) or 'state'})")
