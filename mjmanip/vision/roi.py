@@ -39,6 +39,7 @@ def fits(renderer: mujoco.Renderer, windows: Sequence[Window]) -> bool:
 
 
 _G = mujoco.mjtGeom
+_RADIUS_CACHE: dict[tuple[bytes, bytes, bytes], np.ndarray] = {}  # keyed by the geoms' types and sizes
 
 
 def bounding_radius(model: mujoco.MjModel) -> np.ndarray:
@@ -46,13 +47,36 @@ def bounding_radius(model: mujoco.MjModel) -> np.ndarray:
     *now* (the model's ``geom_rbound`` is fixed at compile time, and geom sizes are edited in
     place, e.g. by a test's occluder or the design editor); ``inf`` for planes and height fields
     (never culled by a sphere), the compiled bound for meshes (their vertices are fixed)."""
+    key = (model.geom_type.tobytes(), model.geom_size.tobytes(), model.geom_rbound.tobytes())
+    hit = _RADIUS_CACHE.get(key)
+    if hit is not None:
+        return hit
     t, size = model.geom_type, model.geom_size
     r = np.full(model.ngeom, np.inf)
     r = np.where(t == _G.mjGEOM_SPHERE, size[:, 0], r)
     r = np.where(t == _G.mjGEOM_CAPSULE, size[:, 0] + size[:, 1], r)
     r = np.where(t == _G.mjGEOM_CYLINDER, np.hypot(size[:, 0], size[:, 1]), r)
     r = np.where((t == _G.mjGEOM_BOX) | (t == _G.mjGEOM_ELLIPSOID), np.linalg.norm(size, axis=1), r)
-    return np.where(t == _G.mjGEOM_MESH, model.geom_rbound, r)
+    r = np.where(t == _G.mjGEOM_MESH, model.geom_rbound, r)
+    r.flags.writeable = False
+    if len(_RADIUS_CACHE) > 32:
+        _RADIUS_CACHE.clear()
+    _RADIUS_CACHE[key] = r
+    return r
+
+
+def _side_planes(camera: Camera, window: tuple[int, int, int, int], margin_px: float) -> np.ndarray:
+    """(3, 5) world-frame normals: the window frustum's four side planes (unit, pointing inwards)
+    and the viewing direction; ``(p − camera.position) @`` them gives signed distances and depth."""
+    x0, y0, w, h = window
+    f = camera.focal_pixels
+    cx, cy = camera.principal_point
+    # X/d in [a0, a1], Y/d in [b0, b1] inside (camera axes: u right, v down, d = −Z the depth)
+    a0, a1 = (x0 - margin_px - cx) / f, (x0 + w + margin_px - cx) / f
+    b0, b1 = (cy - (y0 + h + margin_px)) / f, (cy - (y0 - margin_px)) / f
+    n = np.array([[1.0, 0.0, a0], [-1.0, 0.0, -a1], [0.0, 1.0, b0], [0.0, -1.0, -b1]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return camera.rotation @ np.vstack([n, [0.0, 0.0, -1.0]]).T
 
 
 def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, window: tuple[int, int, int, int],
@@ -62,29 +86,17 @@ def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, w
     about ``geom_xpos``) lie behind one of its four side planes, or behind the camera; a finite
     plane is outside when its four corners are behind one side plane; an infinite plane never is.
     ``radius``: :func:`bounding_radius` of the model, when the caller has it."""
-    x0, y0, w, h = window
-    f = camera.focal_pixels
-    cx, cy = camera.principal_point
-    # tangents of the side planes: X/d in [a0, a1], Y/d in [b0, b1] (u right, v down, d = −Z)
-    a0, a1 = (x0 - margin_px - cx) / f, (x0 + w + margin_px - cx) / f
-    b0, b1 = (cy - (y0 + h + margin_px)) / f, (cy - (y0 - margin_px)) / f
-    pc = (data.geom_xpos - camera.position) @ camera.rotation  # camera coordinates, (ngeom, 3)
-    X, Y, d = pc[:, 0], pc[:, 1], -pc[:, 2]
-    # signed distances to the four side planes (positive inside)
-    dist = np.stack([(X - a0 * d) / np.hypot(1.0, a0), (a1 * d - X) / np.hypot(1.0, a1),
-                     (Y - b0 * d) / np.hypot(1.0, b0), (b1 * d - Y) / np.hypot(1.0, b1)])
+    W = _side_planes(camera, window, margin_px)
+    D = (data.geom_xpos - camera.position) @ W  # (ngeom, 5): side distances, then depth
     r = bounding_radius(model) if radius is None else radius
-    out = ((dist < -r).any(axis=0) | (d < -r)) & np.isfinite(r)
+    out = (D < -r[:, None]).any(axis=1) & np.isfinite(r)
     for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
         sx, sy = model.geom_size[g, :2]
         if sx <= 0 or sy <= 0:
             continue  # an infinite plane
         R = data.geom_xmat[g].reshape(3, 3)
         corners = data.geom_xpos[g] + np.array([[i * sx, j * sy, 0.0] for i in (-1, 1) for j in (-1, 1)]) @ R.T
-        q = (corners - camera.position) @ camera.rotation
-        Xc, Yc, dc = q[:, 0], q[:, 1], -q[:, 2]
-        sides = np.stack([Xc - a0 * dc, a1 * dc - Xc, Yc - b0 * dc, b1 * dc - Yc])
-        out[g] = bool((sides < 0).all(axis=1).any() or (dc < 0).all())
+        out[g] = bool(((corners - camera.position) @ W < 0).all(axis=0).any())
     return out
 
 
