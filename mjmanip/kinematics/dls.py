@@ -213,54 +213,78 @@ def dls_solve(
     pose = rotation is not None
     w = float(orientation_weight)
     row_weight = np.array([1.0, 1.0, 1.0, w, w, w])[:, None]
+    position = np.asarray(position, dtype=float)
+    rotation = None if rotation is None else np.asarray(rotation, dtype=float)
 
-    def residual(Qc: np.ndarray, rows: np.ndarray):
+    def residual(Qc: np.ndarray, rows: np.ndarray, pos: np.ndarray, rot: np.ndarray | None):
         P, R, J = kinematics(Qc, rows)
-        e, pe, oe = pose_error(position[rows], rotation[rows] if pose else None, P, R, w)
+        e, pe, oe = pose_error(pos, rot, P, R, w)
         return (J * row_weight if pose else J[:, :3]), e, pe, oe
 
     def converged(pe, oe):
         return (pe <= tol_position) & (oe <= tol_orientation) if pose else pe <= tol_position
 
-    J, e, pe, oe = residual(Q, np.arange(k))
+    J, e, pe, oe = residual(Q, np.arange(k), position, rotation)
     cost = np.einsum("ki,ki->k", e, e)
     lam = np.full(k, 1e-3)
     iters = np.zeros(k, int)
-    stalled = np.zeros(k, bool)
-    slow = np.zeros(k, int)  # consecutive accepted steps with a negligible decrease of ‖e‖²
     ok = converged(pe, oe)
     done = None
     if group is not None:
         group = np.asarray(group)
         done = np.zeros(int(group.max(initial=-1)) + 1, bool)
         done[group[ok]] = True
-    active = ~ok if done is None else ~ok & ~done[group]
+    # The loop works on compact copies of the active rows (suffix a), written back to the full
+    # arrays only when rows leave: a row's arithmetic is the same, without a gather and a scatter
+    # of every array per iteration.
+    a = np.flatnonzero(~ok if done is None else ~ok & ~done[group])
+    Qa, Ja, ea, pea, oea, ca = Q[a], J[a], e[a], pe[a], oe[a] if pose else None, cost[a]
+    lama, ita = lam[a], iters[a]
+    sta, slowa = np.zeros(a.size, bool), np.zeros(a.size, int)  # stalled; consecutive negligible decreases
+    posa, rota, grpa = position[a], rotation[a] if pose else None, None if done is None else group[a]
     for _ in range(max_iter):
-        a = np.flatnonzero(active)
         if a.size == 0:
             break
-        dq = dls_step(J[a], e[a], lam[a])
-        Qc = np.clip(Q[a] + dq, lower, upper)
-        Jc, ec, pec, oec = residual(Qc, a)
+        dq = dls_step(Ja, ea, lama)
+        Qc = np.clip(Qa + dq, lower, upper)
+        Jc, ec, pec, oec = residual(Qc, a, posa, rota)
         cc = np.einsum("ki,ki->k", ec, ec)
-        better = cc < cost[a]
-        iters[a] += 1
-        acc = a[better]
-        tiny = cost[acc] - cc[better] <= 1e-8 * cost[acc]
-        slow[acc] = np.where(tiny, slow[acc] + 1, 0)
-        Q[acc], J[acc], e[acc], pe[acc], cost[acc] = Qc[better], Jc[better], ec[better], pec[better], cc[better]
+        better = cc < ca
+        ita += 1
+        tiny = ca - cc <= 1e-8 * ca
+        slowa = np.where(better, np.where(tiny, slowa + 1, 0), slowa)
+        np.copyto(Qa, Qc, where=better[:, None])
+        np.copyto(Ja, Jc, where=better[:, None, None])
+        np.copyto(ea, ec, where=better[:, None])
+        np.copyto(pea, pec, where=better)
+        np.copyto(ca, cc, where=better)
         if pose:
-            oe[acc] = oec[better]
-        lam[acc] = np.maximum(lam[acc] / 3.0, 1e-12)
+            np.copyto(oea, oec, where=better)
+        lama = np.where(better, np.maximum(lama / 3.0, 1e-12), lama * 4.0)
         # an accepted step too small to matter: a stationary point of ‖e‖² (not a solution)
-        stalled[acc] = (np.max(np.abs(dq[better]), axis=1) <= 1e-13 * (1.0 + np.max(np.abs(Q[acc]), axis=1))) | (
-            slow[acc] >= 3)
-        lam[a[~better]] *= 4.0
-        ok = converged(pe, oe)
-        active = ~ok & ~stalled & (lam < 1e10) & (iters < max_iter)
+        st_new = (np.max(np.abs(dq), axis=1) <= 1e-13 * (1.0 + np.max(np.abs(Qa), axis=1))) | (slowa >= 3)
+        sta = np.where(better, st_new, sta)
+        oka = converged(pea, oea)
+        keep = ~oka & ~sta & (lama < 1e10) & (ita < max_iter)
         if done is not None:
-            done[group[ok]] = True
-            active &= ~done[group]
+            done[grpa[oka]] = True
+            keep &= ~done[grpa]
+        if not keep.all():
+            Q[a], J[a], e[a], pe[a], cost[a], lam[a], iters[a] = Qa, Ja, ea, pea, ca, lama, ita
+            if pose:
+                oe[a] = oea
+            a = a[keep]
+            Qa, Ja, ea, pea, ca, lama, ita = Qa[keep], Ja[keep], ea[keep], pea[keep], ca[keep], lama[keep], ita[keep]
+            sta, slowa, posa = sta[keep], slowa[keep], posa[keep]
+            if pose:
+                oea, rota = oea[keep], rota[keep]
+            if grpa is not None:
+                grpa = grpa[keep]
+    if a.size:  # max_iter reached with rows still active
+        Q[a], J[a], e[a], pe[a], cost[a], lam[a], iters[a] = Qa, Ja, ea, pea, ca, lama, ita
+        if pose:
+            oe[a] = oea
+    ok = converged(pe, oe)
     if wrap is not None and np.any(wrap):
         Q[:, wrap] = (Q[:, wrap] + np.pi) % (2 * np.pi) - np.pi
     return DLSBatch(Q, pe, oe, ok, iters, J)
