@@ -15,7 +15,7 @@ from ..util.checks import matrices
 from .indices import SINGULAR_RTOL, _task_sv, task_rows
 from .length_fit import FitSpec, fast_fit, lever_arms
 
-__all__ = ["CharacteristicLength", "characteristic_length", "characteristic_lengths", "lever_arm",
+__all__ = ["CharacteristicLength", "characteristic_length", "characteristic_lengths", "task_singular_values", "lever_arm",
            "homogenizing_length", "homogenizing_lengths", "thesis_condition_number"]
 
 #: Points of the coarse log-grid over the 6 decades of the bounds: 4 per decade for the 2-norm CN
@@ -125,6 +125,7 @@ def characteristic_lengths(
     bounds: tuple[float, float] | None = None,
     rtol: float | None = None,
     fast: bool = True,
+    task_sv: np.ndarray | None = None,
 ) -> list[CharacteristicLength]:
     """:func:`characteristic_length` of every group of poses of J (G, k, 6, n) — e.g. designs ×
     task poses — vectorised over the groups.
@@ -132,7 +133,11 @@ def characteristic_lengths(
     ``fast`` (default): groups with a square, well-conditioned task Jacobian take the fast paths
     of :mod:`mjmanip.kinematics.length_fit` (the same L to round-off, the same grid decisions);
     ``False``: every group takes the reference path (one batched SVD per grid point and root
-    bracketing step), e.g. to check the fast paths against it."""
+    bracketing step), e.g. to check the fast paths against it.
+
+    ``task_sv`` : the raw task singular values of J, (G, k, m), as :func:`task_singular_values`
+    returns them for these ``rows`` and ``rtol`` — pass them when fitting both condition numbers
+    on the same J, so that the SVD of J runs once (they are not checked)."""
     J = matrices(J, "J")
     if J.ndim != 4 or J.shape[2] != 6:
         raise ValueError(f"J must be (G, k, 6, n) groups of full [v; ω] Jacobians, got shape {J.shape}")
@@ -146,7 +151,7 @@ def characteristic_lengths(
     if p.shape != (n,):
         raise ValueError(f"prismatic must be {n} booleans (one per joint), got shape {p.shape}")
     spec = FitSpec(p, np.array(idx), index, aggregate, rtol)
-    s_raw = _task_sv(J[:, :, spec.rows, :], rtol)
+    s_raw = task_singular_values(J, rows=idx, rtol=rtol) if task_sv is None else task_sv
     raw = spec.cn(s_raw)  # (G, k)
     regular = np.isfinite(raw)
     counts = regular.sum(axis=1)
@@ -211,6 +216,14 @@ def _fit_reference(spec: FitSpec, Jf: np.ndarray, reg: np.ndarray, grid: np.ndar
     return x, fx
 
 
+def task_singular_values(J: np.ndarray, *, rows: str | Sequence[int] = "pose", rtol: float | None = None) -> np.ndarray:
+    """Raw task singular values (..., k, m) of full Jacobians J (..., k, 6, n) on ``rows``, descending,
+    round-off zeroed — what :func:`characteristic_lengths` starts from (its ``task_sv``)."""
+    idx, _ = task_rows(rows)
+    J = np.asarray(J, dtype=float)
+    return _task_sv(J[..., list(idx), :], rtol)
+
+
 def lever_arm(J, prismatic: Sequence[bool] | None = None) -> float:
     """RMS lever arm of the revolute joints over the poses, m: mean over the poses of
     ‖J_v,R‖_F / √n_R (J_v,R the translational rows of the revolute columns). A length of the
@@ -242,9 +255,10 @@ def homogenizing_length(J, *, rows: str | Sequence[int] = "pose", prismatic: Seq
 
 
 def homogenizing_lengths(J, *, rows: str | Sequence[int] = "pose", prismatic: Sequence[bool] | None = None,
-                         rtol: float | None = None) -> list[CharacteristicLength]:
-    """:func:`homogenizing_length` of every group of poses of J (G, k, 6, n), vectorised."""
-    cls = characteristic_lengths(J, rows=rows, prismatic=prismatic, index="cn_fro", rtol=rtol)
+                         rtol: float | None = None, task_sv: np.ndarray | None = None) -> list[CharacteristicLength]:
+    """:func:`homogenizing_length` of every group of poses of J (G, k, 6, n), vectorised
+    (``task_sv`` as in :func:`characteristic_lengths`)."""
+    cls = characteristic_lengths(J, rows=rows, prismatic=prismatic, index="cn_fro", rtol=rtol, task_sv=task_sv)
     return [cl if cl.effective else dataclasses.replace(cl, L=lever_arm(Jg, prismatic), how="lever arm")
             for cl, Jg in zip(cls, matrices(J, "J"))]
 

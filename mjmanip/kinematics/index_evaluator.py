@@ -12,7 +12,8 @@ import numpy as np
 from ..model.dh import DHRobot
 from ..model.transforms import rpy_from_matrix
 from ..util.checks import matrices, number, vector
-from .homogenization import CharacteristicLength, characteristic_length, characteristic_lengths, homogenizing_lengths
+from .homogenization import (CharacteristicLength, characteristic_length, characteristic_lengths, homogenizing_lengths,
+                             task_singular_values)
 from .indices import (INDICES, _JACOBIANS, _cn2, _cnf, _fm, _j_minv, _km, _sv, _task_sv, _wi,
                       mixes_units, task_rows)
 from .site import serial_site_model, site_kinematics
@@ -189,12 +190,13 @@ class IndexEvaluator:
         raw = [c for c, name in enumerate(self.names) if not INDICES[name].homogenized]
         if raw:
             out[:, raw] = self._kernel([self.names[c] for c in raw], J6[:, self._rows, :], M)
+        sv: list[np.ndarray] = []  # raw task singular values, shared by the two fits
         for own in (True, False):  # cn_h at its own L; every other homogenised index on one J̄, M̄
             cols = [c for c, name in enumerate(self.names)
                     if INDICES[name].homogenized and (name == "cn_h") == own]
             if cols:
                 group = [self.names[c] for c in cols]
-                out[:, cols], cls = self._homogenized(group, J6.reshape((-1, k, 6, n)), M, L, own)
+                out[:, cols], cls = self._homogenized(group, J6.reshape((-1, k, 6, n)), M, L, own, sv)
                 for nm in group:  # one group (evaluate): its CharacteristicLength; several: a list
                     lengths[nm] = cls[0] if len(cls) == 1 else cls
         return out.reshape(batch + (k, len(self.names))), lengths
@@ -215,19 +217,23 @@ class IndexEvaluator:
         return out
 
     def _homogenized(self, names: Sequence[str], Jg: np.ndarray, M: np.ndarray | None, L,
-                     own: bool) -> tuple[np.ndarray, list[CharacteristicLength]]:
+                     own: bool, sv: list[np.ndarray]) -> tuple[np.ndarray, list[CharacteristicLength]]:
         """Homogenised indices of groups of poses Jg (G, k, 6, n) (M flat, (G·k, n, n)), L fixed or
         fitted per group: ``cn_h`` (``own``) at the L minimising its mean
         (:func:`characteristic_lengths`); the others on J̄ and M̄ with one L,
-        :func:`homogenizing_lengths` (the Frobenius characteristic length)."""
+        :func:`homogenizing_lengths` (the Frobenius characteristic length). ``sv``: [] or [the raw
+        task singular values of Jg], filled on first use."""
         G, k = Jg.shape[:2]
+        if L == "fit" and not sv:
+            sv.append(task_singular_values(Jg, rows=self.rows, rtol=self.rtol))
         if L != "fit":
             cls = [CharacteristicLength(float(L), math.nan, "cn" if own else "cn_fro", "mean",
                                         (float(L), float(L)), True, 0, "fixed")] * G
         elif own:
-            cls = characteristic_lengths(Jg, rows=self.rows, prismatic=self.prismatic, index="cn", rtol=self.rtol)
+            cls = characteristic_lengths(Jg, rows=self.rows, prismatic=self.prismatic, index="cn", rtol=self.rtol,
+                                         task_sv=sv[0])
         else:
-            cls = homogenizing_lengths(Jg, rows=self.rows, prismatic=self.prismatic, rtol=self.rtol)
+            cls = homogenizing_lengths(Jg, rows=self.rows, prismatic=self.prismatic, rtol=self.rtol, task_sv=sv[0])
         J6 = Jg.reshape((-1, 6, self.n))
         if all(cl.how == "no effect" for cl in cls):  # L = 1: J̄ is J
             return self._kernel(names, J6[:, self._rows, :], M), cls
