@@ -217,6 +217,22 @@ def test_slot_model_equals_the_one_robot_model(name, free, inertia):
         D.SlotModel(sp, 0)
 
 
+def test_slot_model_reloads_slots_left_by_an_earlier_state():
+    """Slots past a short load hold the designs of whatever state was loaded before: a later,
+    longer load of a new state with the same design numbers must write them (a stale slot once
+    made one-design-per-call evaluations differ from batch ones)."""
+    sp = D.DesignSpace(robots.angular3(), FREE3)
+    ed, slots = D.ModelEditor(sp), D.SlotModel(sp, 4)
+    X = _random_designs(sp, 2, 9)
+    st_a, st_b = ed.states(X[:1]), ed.states(X[1:])
+    Q = np.random.default_rng(5).uniform(-1, 1, (4, sp.n))
+    slots.kinematics(st_a, np.zeros(4, int), Q)
+    slots.kinematics(st_b, np.zeros(1, int), Q[:1])
+    P = slots.kinematics(st_b, np.zeros(4, int), Q)[0]
+    ed.apply(st_b, 0)
+    np.testing.assert_array_equal(P, site_kinematics(ed.model, ed.data, ed.site_id, Q)[0])
+
+
 # --------------------------------------------------------------------------------------------
 # evaluation
 # --------------------------------------------------------------------------------------------

@@ -242,7 +242,11 @@ class SlotModel:
         self._root = m.body_rootid[m.site_bodyid]
         self._full_m = np.zeros((m.nv, m.nv))
         self._packed: tuple[str, np.ndarray] = ("", np.zeros((0, widths[-1])))
-        self._loaded: tuple[str, np.ndarray] = ("", np.zeros(0, int))
+        self._loaded: tuple[str, bytes] = ("", b"")  # token and owner bytes of the designs in the slots
+        # views of the data arrays a pass reads (MjData arrays never move)
+        d = self.data
+        self._qpos, self._site_xpos, self._site_xmat = d.qpos, d.site_xpos, d.site_xmat.reshape(S, 3, 3)
+        self._cdof, self._root_com = d.cdof.reshape(S, n, 6), d.subtree_com
 
     def _check_layout(self, S: int, n: int) -> None:
         """Slot k = bodies 1 + k(n+1) … (k+1)(n+1), dofs kn … (k+1)n − 1 in a chain, site k at its end."""
@@ -260,8 +264,9 @@ class SlotModel:
 
     def _load(self, st: ModelState, owner: np.ndarray) -> None:
         """Write design ``owner[s]`` of ``st`` into slot s (skipped if already there)."""
+        key = owner.tobytes()
         token, loaded = self._loaded
-        if token == st.token and np.array_equal(loaded[: len(owner)], owner):
+        if token == st.token and loaded[: len(key)] == key:
             return
         if self._packed[0] != st.token:  # every slot field of every design in one row: one gather per load
             cols = [getattr(st, f) if c is None else getattr(st, f)[:, c] for f, c in self._fields]
@@ -270,7 +275,8 @@ class SlotModel:
         c = len(owner)
         for dst, cols in self._writes:
             dst[:c] = rows[:, cols]
-        self._loaded = (st.token, np.concatenate([owner, loaded[c:]]))
+        # slots past c keep what they hold, valid for this token only
+        self._loaded = (st.token, key + (loaded[len(key):] if token == st.token else b""))
 
     def kinematics(self, st: ModelState, owner: np.ndarray, Q: np.ndarray, *, mass: bool = False):
         """Site positions (C, 3), rotations (C, 3, 3), Jacobians ``[v; ω]`` (C, 6, n) and, with
@@ -281,17 +287,18 @@ class SlotModel:
         M = np.empty((C, n, n)) if mass else None
         cdof, offset = np.empty((C, n, 6)), np.empty((C, 3))
         Q = np.ascontiguousarray(Q)
+        qpos, xpos, xmat, cd, com, root = self._qpos, self._site_xpos, self._site_xmat, self._cdof, self._root_com, self._root
         for a in range(0, C, S):
             b = min(a + S, C)
             c = b - a
             self._load(st, owner[a:b])
-            d.qpos[: c * n] = Q[a:b].ravel()
+            qpos[: c * n] = Q[a:b].ravel()
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            P[a:b] = d.site_xpos[:c]
-            R[a:b] = d.site_xmat[:c].reshape(c, 3, 3)
-            cdof[a:b] = d.cdof[: c * n].reshape(c, n, 6)
-            offset[a:b] = d.site_xpos[:c] - d.subtree_com[self._root[:c]]
+            P[a:b] = xpos[:c]
+            R[a:b] = xmat[:c]
+            cdof[a:b] = cd[:c]
+            np.subtract(xpos[:c], com[root[:c]], out=offset[a:b])
             if mass:
                 mujoco.mj_crb(m, d)
                 full = full_inertia(m, d, self._full_m)[: c * n, : c * n].reshape(c, n, c, n)
