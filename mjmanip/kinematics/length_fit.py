@@ -168,7 +168,9 @@ def _inverse(Jt: np.ndarray, reg: np.ndarray) -> np.ndarray:
 
 def _sums(X2: np.ndarray, classes: np.ndarray) -> np.ndarray:
     """(..., m, n) squared entries → (..., 3) sums per class c = −1, 0, 1."""
-    return np.stack([np.where(classes == c, X2, 0.0).sum(axis=(-2, -1)) for c in (-1, 0, 1)], axis=-1)
+    zero = np.zeros(X2.shape[:-2])  # a class without entries sums to +0 exactly
+    return np.stack([np.where(classes == c, X2, 0.0).sum(axis=(-2, -1)) if (classes == c).any() else zero
+                     for c in (-1, 0, 1)], axis=-1)
 
 
 def _hermite_start(a, b, va, vb, ga, gb) -> np.ndarray:
@@ -303,11 +305,25 @@ def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.nd
     e = np.exp(2.0 * grid)[:, None, :]  # (G, 1, ng); every term below is (…, G, k, ng)
     ei = 1.0 / e
 
-    def lines(c0, c1, scale_up: np.ndarray, up: bool):  # (G, k, q) → (q, G, k, ng)
-        # per row (col): factor e^{±2x} where scale_up, times (c0 + e^{±2x} c1)
-        c0, c1 = np.moveaxis(c0, -1, 0)[..., None], np.moveaxis(c1, -1, 0)[..., None]
-        f = np.where(scale_up[:, None, None, None], e if up else ei, 1.0)
-        return f * (c0 + (ei if up else e) * c1)
+    def lines(c0, c1, scale_up: np.ndarray, up: bool):  # (G, k, q) → (G, k, ng or 1): max over q
+        # per row (col): factor e^{±2x} where scale_up, times (c0 + e^{±2x} c1). The factor is
+        # applied after the max (rounding is monotone, so the max of the products is the product
+        # of the max, bit for bit), and lines without c1 are constant in x: c0 + e·0 is c0 exactly.
+        g, h = (ei, e) if up else (e, ei)
+        out = None
+        for scaled in (False, True):
+            sel = scale_up == scaled
+            if not sel.any():
+                continue
+            a0, a1 = c0[..., sel], c1[..., sel]
+            if a1.any():
+                v = (a0[..., None] + g[:, :, None, :] * a1[..., None]).max(axis=-2)
+            else:
+                v = a0.max(axis=-1)[..., None]
+            if scaled:
+                v = h * v
+            out = v if out is None else np.maximum(out, v)
+        return out
 
     # row i of J̄: e^{-2 t_i x} (Σ_rev J² + e^{2x} Σ_pri J²); column j: e^{2 p_j x} (Σ_rot + e^{-2x} Σ_trans)
     rows = lines(J2[..., ~p].sum(axis=-1), J2[..., p].sum(axis=-1), t, False)
@@ -317,8 +333,8 @@ def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.nd
     icols = lines(Ji2[..., ~p].sum(axis=-1), Ji2[..., p].sum(axis=-1), t, True)
     F = alpha[..., 0:1] * ei + alpha[..., 1:2] + alpha[..., 2:3] * e
     Fi = beta[..., 0:1] * e + beta[..., 1:2] + beta[..., 2:3] * ei
-    smax2 = np.maximum(np.maximum(F / n, rows.max(axis=0)), cols.max(axis=0))
-    sinv2 = np.maximum(np.maximum(Fi / n, irows.max(axis=0)), icols.max(axis=0))
+    smax2 = np.maximum(np.maximum(F / n, rows), cols)
+    sinv2 = np.maximum(np.maximum(Fi / n, irows), icols)
     lb = np.where(reg[..., None], np.sqrt(smax2 * sinv2), 0.0)  # (G, k, ng)
     return lb.sum(axis=1) / np.maximum(reg.sum(axis=1), 1)[:, None]
 
