@@ -2,6 +2,8 @@
 path (an SVD at every grid point, Chandrupatla's root): the same L to round-off, the same values."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,29 @@ def test_groups_without_a_fast_path_take_the_reference():
     Js = J.copy()
     Js[0, 0, :, 0] = 0.0
     np.testing.assert_allclose(_lengths(Js, rows="pose")[0], _lengths(Js, rows="pose", fast=False)[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("prismatic", [None, [False, False, True, False, False, False]])
+def test_kept_singular_values_are_those_of_the_homogenised_jacobian(prismatic, monkeypatch):
+    """The 2-norm fit hands its singular values at the root to the cn_h kernel: they are _task_sv
+    of J̄ at exactly the reported L, and cn_h is the same, bit for bit, without them."""
+    J = _fanuc_groups(G=40, seed=3)
+    p = np.zeros(6, bool) if prismatic is None else np.array(prismatic)
+    cls = characteristic_lengths(J, rows="pose", prismatic=p, index="cn")
+    kept = [j for j, c in enumerate(cls) if c.task_sv is not None]
+    assert len(kept) > len(cls) // 2
+    for j in kept:
+        Jh = J[j].copy()
+        Jh[:, :3, :] /= cls[j].L
+        Jh[:, :, p] *= cls[j].L
+        np.testing.assert_array_equal(cls[j].task_sv, _task_sv(Jh, None))
+    from mjmanip.kinematics import index_evaluator
+    ev = IndexEvaluator(robots.fanuc_arc_mate_100(), rows="pose", indices=["cn_h", "km_h"])
+    with_sv = ev.values_from(J)
+    plain = characteristic_lengths
+
+    def without_sv(*a, **kw):
+        return [dataclasses.replace(c, task_sv=None) for c in plain(*a, **kw)]
+
+    monkeypatch.setattr(index_evaluator, "characteristic_lengths", without_sv)
+    np.testing.assert_array_equal(ev.values_from(J), with_sv)

@@ -44,6 +44,8 @@ class CharacteristicLength:
     how : how L was chosen: ``"fitted"`` (minimises ``index`` over the task), ``"no effect"``
         (L = 1 because it cannot change ``index``), ``"lever arm"`` (the RMS lever arm, see
         :func:`homogenizing_length`) or ``"fixed"`` (given by the caller).
+    task_sv : (k, m) task singular values of J̄ at L per pose, where the fit computed them at
+        exactly this L (so indices of J̄ need no second SVD); None otherwise.
     """
 
     L: float
@@ -54,6 +56,7 @@ class CharacteristicLength:
     effective: bool
     n_singular: int
     how: str = "fitted"
+    task_sv: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def describe(self) -> str:
         """E.g. ``"L = 0.412 m (fitted)"``."""
@@ -172,14 +175,18 @@ def characteristic_lengths(
     if fit.size:
         ng = _GRID[index]
         grid = np.log(lo[fit])[:, None] + np.linspace(0.0, 1.0, ng)[None, :] * np.log(hi[fit] / lo[fit])[:, None]
-        x, fx, done = fast_fit(spec, J[fit], regular[fit], s_raw[fit], grid) if fast else (
-            np.zeros(fit.size), np.zeros(fit.size), np.zeros(fit.size, bool))
+        x, fx, done, sv = fast_fit(spec, J[fit], regular[fit], s_raw[fit], grid, keep_sv=True) if fast else (
+            np.zeros(fit.size), np.zeros(fit.size), np.zeros(fit.size, bool), None)
         ref = np.flatnonzero(~done)
         if ref.size:
             x[ref], fx[ref] = _fit_reference(spec, J[fit[ref]], regular[fit[ref]], grid[ref])
+        # singular values at the root, kept where L = exp(x) is the float they were computed at
+        keep = np.zeros(fit.size, bool) if sv is None else done & ~np.isnan(sv[:, 0, 0])
         for j, g in enumerate(fit):
-            out[g] = CharacteristicLength(math.exp(float(x[j])), float(fx[j]), index, aggregate,
-                                          (float(lo[g]), float(hi[g])), True, int(k - counts[g]))
+            L = math.exp(float(x[j]))
+            out[g] = CharacteristicLength(L, float(fx[j]), index, aggregate, (float(lo[g]), float(hi[g])), True,
+                                          int(k - counts[g]),
+                                          task_sv=sv[j] if keep[j] and L == np.exp(x[j]) else None)
     return out  # type: ignore[return-value]
 
 

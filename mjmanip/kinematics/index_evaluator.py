@@ -201,11 +201,12 @@ class IndexEvaluator:
                     lengths[nm] = cls[0] if len(cls) == 1 else cls
         return out.reshape(batch + (k, len(self.names))), lengths
 
-    def _kernel(self, names: Sequence[str], Jt: np.ndarray, M: np.ndarray | None) -> np.ndarray:
+    def _kernel(self, names: Sequence[str], Jt: np.ndarray, M: np.ndarray | None,
+                s: np.ndarray | None = None) -> np.ndarray:
         """(k, len(names)) values of task-row Jacobians Jt (k, m, n) and M (k, n, n); a homogenised
-        name is the base index of its (already homogenised) arguments."""
+        name is the base index of its (already homogenised) arguments. ``s``: the task singular
+        values of Jt, if known."""
         out = np.empty((len(Jt), len(names)))
-        s = None
         for c, name in enumerate(names):
             base = name[:-2] if INDICES[name].homogenized and name[:-2] in _KERNELS else name
             if base in _KERNELS:
@@ -245,7 +246,19 @@ class IndexEvaluator:
         if M is not None:
             S = np.where(self.prismatic[None, :], Ls[:, None], 1.0)  # (G·k, n): S = diag(L on slides)
             Mh = M * S[:, :, None] * S[:, None, :]
-        return self._kernel(names, Jh[:, self._rows, :], Mh), cls
+        Jt, s = Jh[:, self._rows, :], None
+        known = [cl.task_sv is not None for cl in cls]
+        if any(known) and all(INDICES[nm].homogenized and nm[:-2] in ("cn", "cn_fro", "km", "fm", "sv")
+                              for nm in names):  # the fit's singular values at this very L
+            s = np.empty((G, k, len(self.rows)))
+            for g, cl in enumerate(cls):
+                if cl.task_sv is not None:
+                    s[g] = cl.task_sv
+            rest = np.repeat(~np.array(known), k)
+            s = s.reshape(G * k, -1)
+            if rest.any():
+                s[rest] = _task_sv(Jt[rest], self.rtol)
+        return self._kernel(names, Jt, Mh, s), cls
 
     def values_from(self, J, M=None, *, L: float | str | None = None) -> np.ndarray:
         """Index values from Jacobians and mass matrices supplied by the caller, batched.

@@ -80,8 +80,12 @@ class FitSpec:
 
     def objective(self, Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> np.ndarray:
         """Aggregated index of groups Js (g, k, 6, n), regular poses rg (g, k), at log L (g, j): (g, j)."""
-        vals = self.cn(_task_sv(self.scaled(Js[:, None], logL), self.rtol))
-        return self.aggregate_over(vals, rg[:, None, :])
+        return self.objective_sv(Js, rg, logL)[0]
+
+    def objective_sv(self, Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`objective` and the task singular values of J̄ it came from, (g, j, k, m)."""
+        sv = _task_sv(self.scaled(Js[:, None], logL), self.rtol)
+        return self.aggregate_over(self.cn(sv), rg[:, None, :]), sv
 
     def slope(self, Js: np.ndarray, rg: np.ndarray, x: np.ndarray, *, curvature: bool = False):
         """d aggregate / d log L (g,) at x (g,), from each singular value's exact derivative
@@ -345,6 +349,7 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
     reference's bracket slopes, then Newton; returns x, fx and which groups it decided."""
     G, ng = grid.shape
     r = np.arange(G)
+    sv = np.full(Jt.shape[:2] + (len(spec.rows),), np.nan)  # task singular values at x, where x is a root
     lb = _two_norm_bounds(spec, Jt, reg, grid) * (1.0 - margin)[:, None]
     vals = np.full((G, ng), np.inf)
     j0 = np.argmin(lb, axis=1)
@@ -364,35 +369,42 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
             return spec.slope(J[d[sel]], reg[d[sel]], y, curvature=True)
 
         xr, conv = _newton(fun, a[d], b[d], _slope_hermite_start(a[d], b[d], ga[d], gb[d], ca[d], cb[d]))
-        fr = spec.objective(J[d], reg[d], xr[:, None])[:, 0]
+        fr, s_r = spec.objective_sv(J[d], reg[d], xr[:, None])
+        fr = fr[:, 0]
         take_grid = ~(fr <= vals[d, i[d]])
         x[d] = np.where(take_grid, grid[d, i[d]], xr)
         fx[d] = np.where(take_grid, vals[d, i[d]], fr)
         decided[d] = conv
-    return x, fx, decided
+        root = d[conv & ~take_grid]
+        sv[root] = s_r[conv & ~take_grid, 0]
+    return x, fx, decided, sv
 
 
-def fast_fit(spec: FitSpec, J: np.ndarray, reg: np.ndarray, s_raw: np.ndarray, grid: np.ndarray):
+def fast_fit(spec: FitSpec, J: np.ndarray, reg: np.ndarray, s_raw: np.ndarray, grid: np.ndarray, *,
+             keep_sv: bool = False):
     """The fast paths on groups J (G, k, 6, n) with regular poses reg (G, k), raw task singular
     values s_raw (G, k, m) and log-L grids (G, ng). Returns x, fx (G,) and which groups were
-    decided (the others take the reference path; x, fx are meaningless there)."""
+    decided (the others take the reference path; x, fx are meaningless there); with ``keep_sv``
+    also the task singular values of J̄ at x (G, k, m) of the 2-norm groups whose x is the
+    slope's root (NaN elsewhere), which are the singular values of J̄ at L = exp(x)."""
     G = len(J)
-    no = (np.zeros(G), np.zeros(G), np.zeros(G, bool))
     m, n = len(spec.rows), J.shape[-1]
+    no = (np.zeros(G), np.zeros(G), np.zeros(G, bool), np.full(J.shape[:2] + (m,), np.nan))
+    out = no if keep_sv else no[:3]
     if G == 0 or m != n or spec.aggregate != "mean" or spec.index not in ("cn", "cn_fro"):
-        return no
+        return out
     with np.errstate(divide="ignore", invalid="ignore"):
         kappa = s_raw[..., 0] / s_raw[..., -1]
     eligible = np.all(~reg | (kappa <= KAPPA_MAX), axis=1) & reg.any(axis=1)
     e = np.flatnonzero(eligible)
     if e.size == 0:
-        return no
+        return out
     Jt = J[e][:, :, spec.rows, :]
     margin = MARGIN + 1e4 * _EPS * np.where(reg[e], kappa[e], 0.0).max(axis=1)
     if spec.index == "cn_fro":
-        xe, fe, de = _fit_frobenius(spec, Jt, reg[e], grid[e], margin)
+        res = _fit_frobenius(spec, Jt, reg[e], grid[e], margin)
     else:
-        xe, fe, de = _fit_two_norm(spec, J[e], Jt, reg[e], grid[e], margin)
-    x, fx, decided = no
-    x[e], fx[e], decided[e] = xe, fe, de
-    return x, fx, decided
+        res = _fit_two_norm(spec, J[e], Jt, reg[e], grid[e], margin)
+    for dst, src in zip(no, res):
+        dst[e] = src
+    return out
