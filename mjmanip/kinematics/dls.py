@@ -78,15 +78,15 @@ def ik_target(target, name: str = "target") -> IKTarget:
 # --------------------------------------------------------------------------------------------
 def rotation_vectors(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotation vectors (k, 3) and angles (k,) of rotation matrices (k, 3, 3)."""
-    v = 0.5 * (R - np.swapaxes(R, 1, 2))[:, (2, 0, 1), (1, 2, 0)]  # vee of the skew part: sin θ · axis
-    s = np.linalg.norm(v, axis=1)
+    Rf = R.reshape(len(R), 9)
+    v = 0.5 * (Rf[:, [7, 2, 3]] - Rf[:, [5, 6, 1]])  # vee of the skew part (R − Rᵀ)/2: sin θ · axis
+    s = np.sqrt(np.add.reduce(v * v, axis=1))
     c = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
     theta = np.arctan2(s, c)
-    scale = np.ones_like(s)
-    np.divide(theta, s, out=scale, where=s > 1e-12)  # θ / sin θ → 1 as θ → 0
+    scale = np.divide(theta, s, out=np.ones_like(s), where=s > 1e-12)  # θ / sin θ → 1 as θ → 0
     out = v * scale[:, None]
     near_pi = (s <= 1e-6) & (c < 0)
-    if np.any(near_pi):  # axis from the symmetric part: (R + 1)/2 = a aᵀ at θ = π
+    if near_pi.any():  # axis from the symmetric part: (R + 1)/2 = a aᵀ at θ = π
         for k in np.flatnonzero(near_pi):
             B = 0.5 * (R[k] + np.eye(3))
             col = B[:, int(np.argmax(np.diag(B)))]
@@ -100,12 +100,15 @@ def rotation_vectors(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def pose_error(position: np.ndarray, rotation: np.ndarray | None, P: np.ndarray, R: np.ndarray, w: float):
     """Weighted errors ``[p* − p; w log(R* Rᵀ)]`` (k, 3 or 6), position errors (k,) and rotation
     angles (k,) (None for position targets) of site poses P (k, 3), R (k, 3, 3)."""
-    ep = position - P
-    pe = np.linalg.norm(ep, axis=1)
     if rotation is None:
-        return ep, pe, None
+        ep = position - P
+        return ep, np.sqrt(np.add.reduce(ep * ep, axis=1)), None
+    e = np.empty((len(P), 6))
+    ep = np.subtract(position, P, out=e[:, :3])
+    pe = np.sqrt(np.add.reduce(ep * ep, axis=1))
     rv, ang = rotation_vectors(rotation @ np.swapaxes(R, 1, 2))
-    return np.concatenate([ep, w * rv], axis=1), pe, ang
+    np.multiply(w, rv, out=e[:, 3:])
+    return e, pe, ang
 
 
 def dls_step(J: np.ndarray, e: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -222,7 +225,7 @@ def dls_solve(
     def residual(Qc: np.ndarray, rows: np.ndarray, pos: np.ndarray, rot: np.ndarray | None):
         P, R, J = kinematics(Qc, rows)
         e, pe, oe = pose_error(pos, rot, P, R, w)
-        return (J * row_weight if pose else J[:, :3]), e, pe, oe
+        return (J * row_weight if pose else np.ascontiguousarray(J[:, :3])), e, pe, oe
 
     def converged(pe, oe):
         return (pe <= tol_position) & (oe <= tol_orientation) if pose else pe <= tol_position
@@ -254,19 +257,27 @@ def dls_solve(
         cc = np.einsum("ki,ki->k", ec, ec)
         better = cc < ca
         ita += 1
-        tiny = ca - cc <= 1e-8 * ca
-        slowa = np.where(better, np.where(tiny, slowa + 1, 0), slowa)
-        np.copyto(Qa, Qc, where=better[:, None])
-        np.copyto(Ja, Jc, where=better[:, None, None])
-        np.copyto(ea, ec, where=better[:, None])
-        np.copyto(pea, pec, where=better)
-        np.copyto(ca, cc, where=better)
-        if pose:
-            np.copyto(oea, oec, where=better)
-        lama = np.where(better, np.maximum(lama / 3.0, 1e-12), lama * 4.0)
-        # an accepted step too small to matter: a stationary point of ‖e‖² (not a solution)
-        st_new = (np.max(np.abs(dq), axis=1) <= 1e-13 * (1.0 + np.max(np.abs(Qa), axis=1))) | (slowa >= 3)
-        sta = np.where(better, st_new, sta)
+        if not better.any():
+            lama = lama * 4.0
+        else:
+            tiny = ca - cc <= 1e-8 * ca
+            if better.all():  # every step accepted (common once few rows are left): no masks
+                slowa = np.where(tiny, slowa + 1, 0)
+                Qa, Ja, ea, pea, ca, oea = Qc, Jc, ec, pec, cc, oec
+                lama = np.maximum(lama / 3.0, 1e-12)
+            else:
+                slowa = np.where(better, np.where(tiny, slowa + 1, 0), slowa)
+                np.copyto(Qa, Qc, where=better[:, None])
+                np.copyto(Ja, Jc, where=better[:, None, None])
+                np.copyto(ea, ec, where=better[:, None])
+                np.copyto(pea, pec, where=better)
+                np.copyto(ca, cc, where=better)
+                if pose:
+                    np.copyto(oea, oec, where=better)
+                lama = np.where(better, np.maximum(lama / 3.0, 1e-12), lama * 4.0)
+            # an accepted step too small to matter: a stationary point of ‖e‖² (not a solution)
+            st_new = (np.max(np.abs(dq), axis=1) <= 1e-13 * (1.0 + np.max(np.abs(Qa), axis=1))) | (slowa >= 3)
+            sta = np.where(better, st_new, sta)
         oka = converged(pea, oea)
         keep = ~oka & ~sta & (lama < 1e10) & (ita < max_iter)
         if done is not None:
