@@ -45,9 +45,10 @@ from .space import DesignSpace
 
 __all__ = ["SLOTS", "DesignProblem", "Evaluation", "DesignEvaluator", "evaluate_population", "evaluate_robot"]
 
-#: Slot-model sizes of :class:`DesignEvaluator`: configurations per MuJoCo pass (small batches
-#: use the small model, so that one design per call does not pay for 64 robots).
-SLOTS = (8, 64)
+#: Slot-model sizes of :class:`DesignEvaluator`: configurations per MuJoCo pass (a pass uses the
+#: smallest that holds it, so that one design per call, and the last LM iterations of a batch
+#: with few rows left, do not pay for 64 robots).
+SLOTS = (8, 16, 32, 64)
 
 
 @dataclass(frozen=True, eq=False)
