@@ -80,8 +80,12 @@ class FitSpec:
 
     def objective(self, Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> np.ndarray:
         """Aggregated index of groups Js (g, k, 6, n), regular poses rg (g, k), at log L (g, j): (g, j)."""
-        vals = self.cn(_task_sv(self.scaled(Js[:, None], logL), self.rtol))
-        return self.aggregate_over(vals, rg[:, None, :])
+        return self.objective_sv(Js, rg, logL)[0]
+
+    def objective_sv(self, Js: np.ndarray, rg: np.ndarray, logL: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`objective` and the task singular values of J̄ it came from, (g, j, k, m)."""
+        sv = _task_sv(self.scaled(Js[:, None], logL), self.rtol)
+        return self.aggregate_over(self.cn(sv), rg[:, None, :]), sv
 
     def slope(self, Js: np.ndarray, rg: np.ndarray, x: np.ndarray, *, curvature: bool = False):
         """d aggregate / d log L (g,) at x (g,), from each singular value's exact derivative
@@ -168,7 +172,9 @@ def _inverse(Jt: np.ndarray, reg: np.ndarray) -> np.ndarray:
 
 def _sums(X2: np.ndarray, classes: np.ndarray) -> np.ndarray:
     """(..., m, n) squared entries → (..., 3) sums per class c = −1, 0, 1."""
-    return np.stack([np.where(classes == c, X2, 0.0).sum(axis=(-2, -1)) for c in (-1, 0, 1)], axis=-1)
+    zero = np.zeros(X2.shape[:-2])  # a class without entries sums to +0 exactly
+    return np.stack([np.where(classes == c, X2, 0.0).sum(axis=(-2, -1)) if (classes == c).any() else zero
+                     for c in (-1, 0, 1)], axis=-1)
 
 
 def _hermite_start(a, b, va, vb, ga, gb) -> np.ndarray:
@@ -303,11 +309,25 @@ def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.nd
     e = np.exp(2.0 * grid)[:, None, :]  # (G, 1, ng); every term below is (…, G, k, ng)
     ei = 1.0 / e
 
-    def lines(c0, c1, scale_up: np.ndarray, up: bool):  # (G, k, q) → (q, G, k, ng)
-        # per row (col): factor e^{±2x} where scale_up, times (c0 + e^{±2x} c1)
-        c0, c1 = np.moveaxis(c0, -1, 0)[..., None], np.moveaxis(c1, -1, 0)[..., None]
-        f = np.where(scale_up[:, None, None, None], e if up else ei, 1.0)
-        return f * (c0 + (ei if up else e) * c1)
+    def lines(c0, c1, scale_up: np.ndarray, up: bool):  # (G, k, q) → (G, k, ng or 1): max over q
+        # per row (col): factor e^{±2x} where scale_up, times (c0 + e^{±2x} c1). The factor is
+        # applied after the max (rounding is monotone, so the max of the products is the product
+        # of the max, bit for bit), and lines without c1 are constant in x: c0 + e·0 is c0 exactly.
+        g, h = (ei, e) if up else (e, ei)
+        out = None
+        for scaled in (False, True):
+            sel = scale_up == scaled
+            if not sel.any():
+                continue
+            a0, a1 = c0[..., sel], c1[..., sel]
+            if a1.any():
+                v = (a0[..., None] + g[:, :, None, :] * a1[..., None]).max(axis=-2)
+            else:
+                v = a0.max(axis=-1)[..., None]
+            if scaled:
+                v = h * v
+            out = v if out is None else np.maximum(out, v)
+        return out
 
     # row i of J̄: e^{-2 t_i x} (Σ_rev J² + e^{2x} Σ_pri J²); column j: e^{2 p_j x} (Σ_rot + e^{-2x} Σ_trans)
     rows = lines(J2[..., ~p].sum(axis=-1), J2[..., p].sum(axis=-1), t, False)
@@ -317,8 +337,8 @@ def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.nd
     icols = lines(Ji2[..., ~p].sum(axis=-1), Ji2[..., p].sum(axis=-1), t, True)
     F = alpha[..., 0:1] * ei + alpha[..., 1:2] + alpha[..., 2:3] * e
     Fi = beta[..., 0:1] * e + beta[..., 1:2] + beta[..., 2:3] * ei
-    smax2 = np.maximum(np.maximum(F / n, rows.max(axis=0)), cols.max(axis=0))
-    sinv2 = np.maximum(np.maximum(Fi / n, irows.max(axis=0)), icols.max(axis=0))
+    smax2 = np.maximum(np.maximum(F / n, rows), cols)
+    sinv2 = np.maximum(np.maximum(Fi / n, irows), icols)
     lb = np.where(reg[..., None], np.sqrt(smax2 * sinv2), 0.0)  # (G, k, ng)
     return lb.sum(axis=1) / np.maximum(reg.sum(axis=1), 1)[:, None]
 
@@ -329,6 +349,7 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
     reference's bracket slopes, then Newton; returns x, fx and which groups it decided."""
     G, ng = grid.shape
     r = np.arange(G)
+    sv = np.full(Jt.shape[:2] + (len(spec.rows),), np.nan)  # task singular values at x, where x is a root
     lb = _two_norm_bounds(spec, Jt, reg, grid) * (1.0 - margin)[:, None]
     vals = np.full((G, ng), np.inf)
     j0 = np.argmin(lb, axis=1)
@@ -348,35 +369,42 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
             return spec.slope(J[d[sel]], reg[d[sel]], y, curvature=True)
 
         xr, conv = _newton(fun, a[d], b[d], _slope_hermite_start(a[d], b[d], ga[d], gb[d], ca[d], cb[d]))
-        fr = spec.objective(J[d], reg[d], xr[:, None])[:, 0]
+        fr, s_r = spec.objective_sv(J[d], reg[d], xr[:, None])
+        fr = fr[:, 0]
         take_grid = ~(fr <= vals[d, i[d]])
         x[d] = np.where(take_grid, grid[d, i[d]], xr)
         fx[d] = np.where(take_grid, vals[d, i[d]], fr)
         decided[d] = conv
-    return x, fx, decided
+        root = d[conv & ~take_grid]
+        sv[root] = s_r[conv & ~take_grid, 0]
+    return x, fx, decided, sv
 
 
-def fast_fit(spec: FitSpec, J: np.ndarray, reg: np.ndarray, s_raw: np.ndarray, grid: np.ndarray):
+def fast_fit(spec: FitSpec, J: np.ndarray, reg: np.ndarray, s_raw: np.ndarray, grid: np.ndarray, *,
+             keep_sv: bool = False):
     """The fast paths on groups J (G, k, 6, n) with regular poses reg (G, k), raw task singular
     values s_raw (G, k, m) and log-L grids (G, ng). Returns x, fx (G,) and which groups were
-    decided (the others take the reference path; x, fx are meaningless there)."""
+    decided (the others take the reference path; x, fx are meaningless there); with ``keep_sv``
+    also the task singular values of J̄ at x (G, k, m) of the 2-norm groups whose x is the
+    slope's root (NaN elsewhere), which are the singular values of J̄ at L = exp(x)."""
     G = len(J)
-    no = (np.zeros(G), np.zeros(G), np.zeros(G, bool))
     m, n = len(spec.rows), J.shape[-1]
+    no = (np.zeros(G), np.zeros(G), np.zeros(G, bool), np.full(J.shape[:2] + (m,), np.nan))
+    out = no if keep_sv else no[:3]
     if G == 0 or m != n or spec.aggregate != "mean" or spec.index not in ("cn", "cn_fro"):
-        return no
+        return out
     with np.errstate(divide="ignore", invalid="ignore"):
         kappa = s_raw[..., 0] / s_raw[..., -1]
     eligible = np.all(~reg | (kappa <= KAPPA_MAX), axis=1) & reg.any(axis=1)
     e = np.flatnonzero(eligible)
     if e.size == 0:
-        return no
+        return out
     Jt = J[e][:, :, spec.rows, :]
     margin = MARGIN + 1e4 * _EPS * np.where(reg[e], kappa[e], 0.0).max(axis=1)
     if spec.index == "cn_fro":
-        xe, fe, de = _fit_frobenius(spec, Jt, reg[e], grid[e], margin)
+        res = _fit_frobenius(spec, Jt, reg[e], grid[e], margin)
     else:
-        xe, fe, de = _fit_two_norm(spec, J[e], Jt, reg[e], grid[e], margin)
-    x, fx, decided = no
-    x[e], fx[e], decided[e] = xe, fe, de
-    return x, fx, decided
+        res = _fit_two_norm(spec, J[e], Jt, reg[e], grid[e], margin)
+    for dst, src in zip(no, res):
+        dst[e] = src
+    return out
