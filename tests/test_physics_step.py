@@ -43,6 +43,21 @@ def test_a_mujoco_reset_within_the_steps_raises(sim, value, what, nstep):
     assert np.all(np.isfinite(data.qpos))
 
 
+def test_a_second_reset_after_a_caught_one_raises_too(sim):
+    # MuJoCo's reset clears the counters and then counts itself: a second bad velocity leaves the
+    # counter at 1, as the first did; the clock going back tells
+    model, data = sim
+    stepper = PhysicsStepper(model, data)
+    data.qvel[1] = np.nan
+    with pytest.raises(SimulationDiverged):
+        stepper(5)
+    stepper(200)  # carries on from the reset state (time 0.2 s), the counter still 1
+    assert data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number == 1 and data.time > 0.1
+    data.qvel[1] = np.nan
+    with pytest.raises(SimulationDiverged, match="velocity"):
+        stepper(5)
+
+
 def test_bad_position_is_named(sim):
     model, data = sim
     data.qpos[0] = np.inf

@@ -51,7 +51,6 @@ class SimulationDiverged(RuntimeError):
 #: on from there silently).
 _BAD_STATE = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "position", int(mujoco.mjtWarning.mjWARN_BADQVEL): "velocity",
               int(mujoco.mjtWarning.mjWARN_BADQACC): "acceleration"}
-_WQPOS, _WQVEL, _WQACC = _BAD_STATE
 
 
 class PhysicsStepper:
@@ -68,28 +67,33 @@ class PhysicsStepper:
 
     __slots__ = ("model", "data", "_warn", "_qvel")
 
-    def _reset_happened(self, counts: bytes) -> bool:
-        """Whether a bad-state counter changed since the snapshot ``counts`` (other warnings, e.g.
-        a full contact buffer, are MuJoCo's to report)."""
-        was = np.frombuffer(counts, dtype=self._warn.dtype)
-        return any(int(self._warn[k]) != int(was[k]) for k in _BAD_STATE)
-
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self.model, self.data = model, data
         self._warn = data.warning.number  # a live view of MuJoCo's counters
         self._qvel = data.qvel
 
     def __call__(self, nstep: int = 1) -> None:
-        w = self._warn
-        counts = w.tobytes()  # every counter in one cheap snapshot
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
-        if w.tobytes() != counts and self._reset_happened(counts):
+        w, d = self._warn, self.data
+        counts, t0 = w.tobytes(), d.time  # every counter in one cheap snapshot
+        mujoco.mj_step(self.model, d, nstep=nstep)
+        # a reset clears the counters before counting itself, and restarts the clock: either tells
+        if (w.tobytes() != counts or d.time < t0 + (nstep - 0.5) * self.model.opt.timestep) \
+                and self._reset_happened(counts, t0, nstep):
             bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
-            raise SimulationDiverged(f"MuJoCo reset the simulation at t = {self.data.time:.4f} s (unstable: "
+            raise SimulationDiverged(f"MuJoCo reset the simulation at t = {d.time:.4f} s (unstable: "
                                      f"non-finite or huge {' and '.join(bad) or 'state'})")
         if not all(map(math.isfinite, self._qvel.tolist())):
-            raise SimulationDiverged(f"non-finite state at t = {self.data.time:.4f} s (qpos={self.data.qpos}, "
-                                     f"qvel={self._qvel})")
+            raise SimulationDiverged(f"non-finite state at t = {d.time:.4f} s (qpos={d.qpos}, qvel={self._qvel})")
+
+    def _reset_happened(self, counts: bytes, t0: float, nstep: int) -> bool:
+        """Whether MuJoCo reset the simulation in the call that started from the counters
+        ``counts`` at time ``t0``: a bad-state counter changed, or one is set and the clock went
+        back (other warnings, e.g. a full contact buffer, are MuJoCo's to report)."""
+        was = np.frombuffer(counts, dtype=self._warn.dtype)
+        now = [int(self._warn[k]) for k in _BAD_STATE]
+        if any(n != int(was[k]) for n, k in zip(now, _BAD_STATE)):
+            return True
+        return any(now) and self.data.time < t0 + (nstep - 0.5) * self.model.opt.timestep
 
 
 def step_physics(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
