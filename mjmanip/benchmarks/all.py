@@ -54,7 +54,7 @@ def _section_rows(section: str, quick: bool) -> list[dict]:
         return vision.rows(quick)
     if section == "throughput":
         from . import servo_suite
-        return servo_suite.throughput_row(2.0 if quick else 5.0)
+        return servo_suite.throughput_rows(2.0 if quick else 5.0)
     if section == "design":
         from . import design
         return design.rows(quick)

@@ -27,7 +27,7 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.progress import advance, progress_bar
 
-__all__ = ["main", "throughput", "one_core_throughput", "throughput_row", "default_controllers"]
+__all__ = ["main", "throughput", "one_core_throughput", "throughput_rows", "default_controllers"]
 
 
 def throughput(seconds: float = 3.0) -> dict:
@@ -94,7 +94,7 @@ def one_core_throughput(seconds: float = 3.0) -> dict:
     return out
 
 
-def throughput_row(seconds: float = 3.0) -> list[dict]:
+def throughput_rows(seconds: float = 3.0) -> list[dict]:
     """``thesis_policy_rendered_realtime`` (one core, :func:`one_core_throughput`) and
     ``thesis_policy_rendered_realtime_default_gl`` (this process, Mesa's default rasteriser
     threads): :func:`throughput` as rows of ``mjmanip bench all`` (simulated s per wall s; anchor:

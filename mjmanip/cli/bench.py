@@ -70,7 +70,7 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     if any(r["exit_code"] for r in results.values()):
         failed = [n for n, r in results.items() if r["exit_code"]]
         raise CliError(f"bench: {', '.join(failed)} failed (see above)")
-    if json_file is not None and names != ["all"]:
+    if json_file is not None and "all" not in names:  # with `all`, FILE holds its rows
         from ..util.jsonio import write_json
 
         write_json(json_file, {"benchmarks": results})
