@@ -18,7 +18,7 @@ Sections (each row: ``name``, ``what``, ``value``, ``unit``, ``anchor``, ``ancho
   recompiling an MJCF per design and against Robotics Toolbox (``design_evals_6dof``, …).
 
 ``--json FILE`` writes ``{"rows": [...], "machine": {...}, ...}``; ``--markdown FILE`` the table
-(docs/benchmarks.md is this output). Benchmarks never run in the default test suite.
+(docs/benchmarks.md is this output). The default test suite times none of it.
 """
 from __future__ import annotations
 
@@ -122,8 +122,8 @@ comparable between runs. Anchors: the raw `mj_step(nstep)` an environment step r
 same actions from the same states (env rows, Gymnasium's Reacher-v5 for reference); a full-frame
 render + segmentation (ROI rows); the rendering and segmentation of the same camera frames alone
 (the thesis policy's real-time factor); recompiling an MJCF per design and Robotics Toolbox (design
-evaluation rows). Targets are the project's (`mjmanip.benchmarks.all.TARGETS`); none of this runs
-in the test suite."""
+evaluation rows). Targets are the project's (`mjmanip.benchmarks.all.TARGETS`); the test suite times
+none of this (it runs one cheap section to check the output)."""
 
 
 def markdown(doc: dict) -> str:
