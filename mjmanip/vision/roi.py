@@ -172,23 +172,21 @@ def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequ
         x = 0
         for cid, cam, x0, y0, w, h in windows:
             write_intrinsics(model, cam, (x0, y0, w, h), cam_id=cid)
-            sky = False
+            sky = skybox
             if hidden.size:
-                out = outside_window(model, data, cam, (x0, y0, w, h), radius=radius)
-                model.geom_group[:] = np.where(out, hidden[0], groups)
-                sky = skybox and plane_fills_window(model, data, cam, (x0, y0, w, h))
+                culled = outside_window(model, data, cam, (x0, y0, w, h), radius=radius)
+                model.geom_group[:] = np.where(culled, hidden[0], groups)
+                sky = skybox and not plane_fills_window(model, data, cam, (x0, y0, w, h))
             mujoco.mjv_updateScene(model, data, option, None, cameras[cid], mujoco.mjtCatBit.mjCAT_ALL, scene)
-            if sky:
-                scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+            scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = sky
             mujoco.mjr_render(mujoco.MjrRect(x, 0, w, h), scene, ctx)
-            if sky:
-                scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
             x += w
         H = max(w[5] for w in windows)
         buf = np.empty((H, x, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, x, H), ctx)
     finally:
         model.geom_group[:] = groups
+        scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
         for cid, res, size, intr in saved:
             model.cam_resolution[cid], model.cam_sensorsize[cid], model.cam_intrinsic[cid] = res, size, intr
     out, x = [], 0
