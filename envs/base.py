@@ -7,7 +7,7 @@ observe) and ``step`` runs ``frame_skip`` physics steps in one ``mj_step(..., ns
 state, or MuJoCo resetting an unstable simulation, raises :class:`SimulationDiverged`.
 
 ``step`` is the hot path (about 10 µs of Python around the physics for ``Reach-v0``): views and
-buffers are made once, in ``__init__``, and the action check is one dot product.
+buffers are made once, in ``__init__``, and the action check is one pass over the values.
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from mjmanip.servo.loop import PhysicsStepper, SimulationDiverged
 from mjmanip.util.checks import number
 
 __all__ = ["MjManipEnv", "SimulationDiverged", "action_box", "joint_bounds", "observed_qpos", "wrapped_joints",
-           "workspace_bounds", "QVEL_BOUND"]
+           "wrap_hinges", "workspace_bounds", "QVEL_BOUND"]
 
 #: Observed joint speeds are clipped to ± this (rad/s, m/s for slides), so that the observation
 #: space is finite: random bang-bang torques drive the CRS A465 to 31 rad/s in Reach-v0.
@@ -62,16 +62,19 @@ def joint_bounds(robot) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def wrap_hinges(q: np.ndarray, idx: np.ndarray) -> None:
+    """Wrap the joints ``idx`` (indices of :func:`wrapped_joints`) of ``q`` into [−π, π), in place."""
+    if idx.size:
+        q[idx] = np.mod(q[idx] + np.pi, 2 * np.pi) - np.pi
+
+
 def observed_qpos(robot, qpos: np.ndarray, lo: np.ndarray, hi: np.ndarray, wrap: np.ndarray | None = None) -> np.ndarray:
     """qpos as observed: unlimited hinges wrapped into [−π, π) (the physics is 2π-periodic in
     them), then held within [lo, hi] (:func:`joint_bounds`; only a joint pushed far past a soft
-    limit is clipped). ``wrap``: :func:`wrapped_joints` of the robot, if the caller keeps it."""
+    limit is clipped). ``wrap``: indices of :func:`wrapped_joints`, if the caller keeps them."""
     q = np.array(qpos, dtype=np.float64)
-    if wrap is None:
-        wrap = wrapped_joints(robot)
-    if wrap.any():
-        q[wrap] = np.mod(q[wrap] + np.pi, 2 * np.pi) - np.pi
-    return np.minimum(np.maximum(q, lo), hi)
+    wrap_hinges(q, np.flatnonzero(wrapped_joints(robot)) if wrap is None else wrap)
+    return np.minimum(np.maximum(q, lo, out=q), hi, out=q)
 
 
 def workspace_bounds(robot) -> tuple[np.ndarray, np.ndarray]:

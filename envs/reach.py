@@ -29,7 +29,7 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
-from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, workspace_bounds, wrapped_joints
+from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, workspace_bounds, wrap_hinges, wrapped_joints
 
 __all__ = ["ReachEnv"]
 
@@ -91,7 +91,6 @@ class ReachEnv(MjManipEnv):
         self.normalize_action = bool(normalize_action)
         self.action_space = action_box(lo, hi, self.normalize_action)
         qlo, qhi = joint_bounds(self.robot)
-        self._wrap = wrapped_joints(self.robot)
         wlo, whi = workspace_bounds(self.robot)
         self.observation_space = gym.spaces.Box(
             np.concatenate([qlo, np.full(n, -QVEL_BOUND), wlo, wlo, wlo - whi]),
@@ -102,7 +101,7 @@ class ReachEnv(MjManipEnv):
         o = self._obs
         self._o_q, self._o_v, self._o_tip = o[:n], o[n:2 * n], o[2 * n:2 * n + 3]
         self._o_goal, self._o_delta = o[2 * n + 3:2 * n + 6], o[2 * n + 6:]
-        self._wrap_idx = np.flatnonzero(self._wrap)
+        self._wrap_idx = np.flatnonzero(wrapped_joints(self.robot))
         self._obs_lo, self._obs_hi = self.observation_space.low, self.observation_space.high
         self._tip = self.data.site_xpos[self._site]  # a view: always the current tool point
 
@@ -174,10 +173,9 @@ class ReachEnv(MjManipEnv):
         self.data.ctrl[:] = action  # MuJoCo clamps to ctrlrange
 
     def _observe(self) -> np.ndarray:
-        d, w = self.data, self._wrap_idx
+        d = self.data
         self._o_q[:] = d.qpos
-        if w.size:  # unlimited hinges wrapped into [−π, π) (observed_qpos)
-            self._o_q[w] = np.mod(self._o_q[w] + np.pi, 2 * np.pi) - np.pi
+        wrap_hinges(self._o_q, self._wrap_idx)
         self._o_v[:] = d.qvel
         self._o_tip[:] = self._tip
         self._o_goal[:] = self.goal
@@ -186,7 +184,7 @@ class ReachEnv(MjManipEnv):
         return np.minimum(np.maximum(self._obs, self._obs_lo), self._obs_hi)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
-        delta = self._obs[-3:]
+        delta = self._o_delta
         dist = math.sqrt(delta @ delta)
         success = dist < self.goal_tolerance
         return -dist, bool(success and self.terminate_on_success), {"distance": dist, "is_success": success}

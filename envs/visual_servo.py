@@ -62,7 +62,7 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
-from .base import MjManipEnv, action_box, joint_bounds, wrapped_joints
+from .base import MjManipEnv, action_box, joint_bounds, observed_qpos, wrapped_joints
 from .channel import ImageChannel
 
 __all__ = ["VisualServoEnv", "PRESETS"]
@@ -174,7 +174,7 @@ class VisualServoEnv(MjManipEnv):
         self._image_size = np.array([c.resolution for c in rig], float)  # (W, H) per camera; a roll keeps it
         self.goal_point: np.ndarray | None = None
         self._marker = model.geom("ee_marker").id
-        self._wrap = wrapped_joints(self.robot)
+        self._wrap_idx = np.flatnonzero(wrapped_joints(self.robot))
         self._cam_ids = [model.camera(c.name).id for c in rig]
         self._theta1_default = rig[0].roll
         self._scratch = mujoco.MjData(model)
@@ -206,7 +206,6 @@ class VisualServoEnv(MjManipEnv):
             spaces[f"pixels_{cam.name}"] = gym.spaces.Box(0, 255, shape=(r.height, r.width, 3), dtype=np.uint8)
         self.observation_space = gym.spaces.Dict(spaces)
         self._q_lo, self._q_hi = spaces["qpos"].low, spaces["qpos"].high
-        self._wrap_idx = np.flatnonzero(self._wrap)
         self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
         self._step_s = self.dt
         self.goal = np.zeros(3)
@@ -369,14 +368,11 @@ class VisualServoEnv(MjManipEnv):
         return obs, reward, terminated, bool(truncated and not terminated), info
 
     def _observe(self) -> dict:
-        d, w = self.data, self._wrap_idx
-        q = d.qpos.copy()
-        if w.size:  # unlimited hinges wrapped into [−π, π) (observed_qpos)
-            q[w] = np.mod(q[w] + np.pi, 2 * np.pi) - np.pi
+        d = self.data
         obs = {
             "image_coords": self._coords.copy(),
             "visible": self._visible.copy(),
-            "qpos": np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q),
+            "qpos": observed_qpos(self.robot, d.qpos, self._q_lo, self._q_hi, self._wrap_idx),
             "goal": self.goal.copy(),
             "frame_age": np.array([min(max(0.0, d.time - self.loop.frame_time), self.time_limit)]),
         }

@@ -89,12 +89,6 @@ class SampledServo:
         """Whether a camera frame is taken at time ``t`` (the loop measures only then)."""
         return self.frame_clock.due(t)
 
-    def steps_until_event(self, t: float) -> int:
-        """Physics steps from ``t`` to the next frame or controller update (0: one is due now)."""
-        if self.predictor is not None:  # the prediction reads the encoders every step
-            return 0 if (self.frame_clock.due(t) or self.control_clock.due(t)) else 1
-        return min(self.frame_clock.steps_until_due(t), self.control_clock.steps_until_due(t))
-
     @property
     def y_input(self) -> np.ndarray:
         """The image point the law would be given now (held or predicted)."""

@@ -77,23 +77,21 @@ class PhysicsStepper:
         counts, t0 = w.tobytes(), d.time  # every counter in one cheap snapshot
         mujoco.mj_step(self.model, d, nstep=nstep)
         # a reset clears the counters before counting itself, and restarts the clock: either tells
-        if (w.tobytes() != counts or d.time < t0 + (nstep - 0.5) * self.model.opt.timestep) \
-                and self._reset_happened(counts, t0, nstep):
+        clock_back = d.time < t0 + (nstep - 0.5) * self.model.opt.timestep
+        if (clock_back or w.tobytes() != counts) and self._reset_happened(counts, clock_back):
             bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
             raise SimulationDiverged(f"MuJoCo reset the simulation at t = {d.time:.4f} s (unstable: "
                                      f"non-finite or huge {' and '.join(bad) or 'state'})")
         if not all(map(math.isfinite, self._qvel.tolist())):
             raise SimulationDiverged(f"non-finite state at t = {d.time:.4f} s (qpos={d.qpos}, qvel={self._qvel})")
 
-    def _reset_happened(self, counts: bytes, t0: float, nstep: int) -> bool:
+    def _reset_happened(self, counts: bytes, clock_back: bool) -> bool:
         """Whether MuJoCo reset the simulation in the call that started from the counters
-        ``counts`` at time ``t0``: a bad-state counter changed, or one is set and the clock went
-        back (other warnings, e.g. a full contact buffer, are MuJoCo's to report)."""
+        ``counts``: a bad-state counter changed, or one is set and the clock went back (other
+        warnings, e.g. a full contact buffer, are MuJoCo's to report)."""
         was = np.frombuffer(counts, dtype=self._warn.dtype)
         now = [int(self._warn[k]) for k in _BAD_STATE]
-        if any(n != int(was[k]) for n, k in zip(now, _BAD_STATE)):
-            return True
-        return any(now) and self.data.time < t0 + (nstep - 0.5) * self.model.opt.timestep
+        return any(n != int(was[k]) for n, k in zip(now, _BAD_STATE)) or (clock_back and any(now))
 
 
 def step_physics(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
@@ -165,9 +163,6 @@ class ExternalControl:
 
     def frame_due(self, t: float) -> bool:
         return self.frame_clock.due(t)
-
-    def steps_until_event(self, t: float) -> int:
-        return self.frame_clock.steps_until_due(t)
 
     @property
     def y_input(self) -> np.ndarray:
@@ -275,7 +270,7 @@ class ServoLoop:
     def sense(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The frame due now (y, visible), or None; records the latest frame."""
         t = self.data.time
-        if not self.servo.frame_clock.due(t):
+        if not self.servo.frame_due(t):
             return None
         self._scene_now()
         y, vis = self.sensor.measure(self.data)

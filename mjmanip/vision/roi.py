@@ -65,6 +65,14 @@ def bounding_radius(model: mujoco.MjModel) -> np.ndarray:
     return r
 
 
+def _finite_planes(model: mujoco.MjModel, data: mujoco.MjData):
+    """(geom id, world rotation, centre, half sizes) of every plane geom with a finite size."""
+    for g in np.flatnonzero(model.geom_type == _G.mjGEOM_PLANE):
+        sx, sy = model.geom_size[g, :2]
+        if sx > 0 and sy > 0:  # size 0: an infinite plane
+            yield g, data.geom_xmat[g].reshape(3, 3), data.geom_xpos[g], sx, sy
+
+
 def _side_planes(camera: Camera, window: tuple[int, int, int, int], margin_px: float) -> np.ndarray:
     """(3, 5) world-frame normals: the window frustum's four side planes (unit, pointing inwards)
     and the viewing direction; ``(p − camera.position) @`` them gives signed distances and depth."""
@@ -90,12 +98,8 @@ def outside_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, w
     D = (data.geom_xpos - camera.position) @ W  # (ngeom, 5): side distances, then depth
     r = bounding_radius(model) if radius is None else radius
     out = (D < -r[:, None]).any(axis=1) & np.isfinite(r)
-    for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
-        sx, sy = model.geom_size[g, :2]
-        if sx <= 0 or sy <= 0:
-            continue  # an infinite plane
-        R = data.geom_xmat[g].reshape(3, 3)
-        corners = data.geom_xpos[g] + np.array([[i * sx, j * sy, 0.0] for i in (-1, 1) for j in (-1, 1)]) @ R.T
+    for g, R, c, sx, sy in _finite_planes(model, data):
+        corners = c + np.array([[i * sx, j * sy, 0.0] for i in (-1, 1) for j in (-1, 1)]) @ R.T
         out[g] = bool(((corners - camera.position) @ W < 0).all(axis=0).any())
     return out
 
@@ -105,8 +109,8 @@ def _opaque(model: mujoco.MjModel, g: int) -> bool:
     rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
     if rgba[3] < 1.0:
         return False
-    tex = model.mat_texid[mat].max() if mat >= 0 else -1
-    return tex < 0 or model.tex_nchannel[tex] == 3  # an RGB texture has no alpha to see through
+    textures = model.mat_texid[mat] if mat >= 0 else ()
+    return all(model.tex_nchannel[t] == 3 for t in textures if t >= 0)  # RGB textures have no alpha
 
 
 def plane_fills_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camera, window: tuple[int, int, int, int],
@@ -124,12 +128,10 @@ def plane_fills_window(model: mujoco.MjModel, data: mujoco.MjData, camera: Camer
         for v in (y0 - margin_px, y0 + h + margin_px):
             rays.append(camera.rotation @ np.array([(u - cx) / f, -(v - cy) / f, -1.0]))  # world, unit depth
     rays = np.array(rays)
-    for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
-        sx, sy = model.geom_size[g, :2]
-        if sx <= 0 or sy <= 0 or not _opaque(model, g):
+    for g, R, c, sx, sy in _finite_planes(model, data):
+        if not _opaque(model, g):
             continue
-        R = data.geom_xmat[g].reshape(3, 3)
-        n, c = R[:, 2], data.geom_xpos[g]
+        n = R[:, 2]
         height = float(n @ (camera.position - c))
         if height <= 0:  # the camera is behind the plane: its back face is not drawn
             continue

@@ -332,13 +332,13 @@ class RigSensor:
             raise ValueError(f"RigSensor.measure: predicted must have one entry per camera "
                              f"({len(self.sensors)}), got {len(predicted)}")
         plans = [s._plan(data, p, None) for s, p in zip(self.sensors, predicted)]
-        windows = [w for done, w, _ in plans if done is None and w is not None]
-        images: list = []
-        if len(windows) > 1 and roi.fits(self.sensors[0]._live(), windows):
-            images = roi.render_windows(self.sensors[0]._live(), data, windows, self._cameras)
-        else:
-            images = [s.render_window(data, *w[2:]) for s, (done, w, _) in zip(self.sensors, plans)
-                      if done is None and w is not None]
+        pending = [(s, w) for s, (done, w, _) in zip(self.sensors, plans) if done is None and w is not None]
+        windows = [w for _, w in pending]
+        host = self.sensors[0]._live()
+        if windows and roi.fits(host, windows):
+            images = roi.render_windows(host, data, windows, self._cameras)
+        else:  # too wide for one buffer side by side: one render per window
+            images = [s.render_window(data, *w[2:]) for s, w in pending]
         out, k = [], 0
         for s, (done, w, kw) in zip(self.sensors, plans):
             if done is not None:
