@@ -62,7 +62,7 @@ class PhysicsStepper:
     The final state needs no more than that: MuJoCo checks qpos and qvel before and qacc after each
     sub-step's forward pass, so the last integration starts from finite, bounded values; its qvel is
     checked here, and qpos = qpos + h·qvel is then finite too. This is the hot path of the
-    environments and the servo loop: one call costs about 1 µs of Python besides ``mj_step``.
+    environments and the servo loop: one call costs about 2 µs of Python besides ``mj_step``.
     """
 
     __slots__ = ("model", "data", "_warn", "_qvel")
