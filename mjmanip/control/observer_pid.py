@@ -160,7 +160,7 @@ class ObserverPID:
     def _setup(self, m: int) -> None:
         g = self.gains
         self.m = m
-        self._Kp = g.diagonal("k_p", m)  # resized to n at the first output (see _output)
+        self._Kp = np.zeros(0)  # Kp acts on joints: sized to n at the first output (see _output)
         self._kd = g.k_d
         self._lz = g.diagonal("lambda_z", m)
         self._ly = g.diagonal("lambda_y", m)

@@ -27,6 +27,7 @@ from .transforms import quat_from_matrix
 
 if TYPE_CHECKING:  # pragma: no cover
     from .dh import DHRobot
+    from .markers import ToolMarkers
 
 __all__ = [
     "MARKER_RGBA",
@@ -115,6 +116,7 @@ def to_mjcf(
     offscreen: tuple[int, int] = (640, 480),
     worldbody_extra: Iterable[ET.Element] = (),
     gravcomp: bool = False,
+    markers: "ToolMarkers | None" = None,
 ) -> str:
     """A complete MJCF document of ``robot``.
 
@@ -129,6 +131,10 @@ def to_mjcf(
     worldbody_extra : extra elements (cameras, lights…) appended to ``<worldbody>``.
     gravcomp : compensate gravity on every link (MuJoCo ``gravcomp="1"``, a passive force), as the
         gravity feed-forward of a position-controlled arm.
+    markers : a multi-marker tool (:class:`mjmanip.model.markers.ToolMarkers`) instead of the one
+        marker: geoms ``ee_marker``, ``ee_marker_1``, … at their offsets in the tool frame, each in
+        its own colour (its radius and first colour replace ``marker_radius``/``marker_rgba``),
+        the offset ones held by thin visual stalks from the first.
 
     Raises
     ------
@@ -139,6 +145,10 @@ def to_mjcf(
         raise ValueError(f"to_mjcf: timestep must be a positive finite number of seconds, got {timestep}")
     if integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
         raise ValueError(f"to_mjcf: integrator must be Euler, RK4, implicit or implicitfast, got {integrator!r}")
+    if markers is not None:
+        if not marker:
+            raise ValueError("to_mjcf: markers were given with marker=False")
+        marker_radius, marker_rgba = markers.radius, markers.colours[0]
     if not (np.isfinite(marker_radius) and marker_radius > 0):
         raise ValueError(f"to_mjcf: marker_radius must be > 0 m, got {marker_radius}")
     width, height = (int(v) for v in offscreen)
@@ -169,6 +179,9 @@ def to_mjcf(
     ET.SubElement(asset, "material", name="base", rgba="0.3 0.3 0.32 1", specular="0.1")
     ET.SubElement(asset, "material", name="marker", rgba=_fmt(marker_rgba), emission="1", specular="0",
                   shininess="0", reflectance="0")
+    for j in range(1, markers.k if markers is not None else 1):
+        ET.SubElement(asset, "material", name=f"marker_{j}", rgba=_fmt(markers.colours[j]), emission="1",
+                      specular="0", shininess="0", reflectance="0")
 
     default = ET.SubElement(root, "default")
     dcls = ET.SubElement(default, "default", {"class": cls})
@@ -227,6 +240,8 @@ def to_mjcf(
     _place(site, lay.site_pos[0], lay.site_quat[0])
     if marker:
         ET.SubElement(parent, "geom", {"name": "ee_marker", "class": "marker", "pos": _fmt(lay.site_pos[0])})
+    if markers is not None and markers.k > 1:
+        _tool_markers(parent, markers, lay.site_pos[0], lay.site_quat[0])
 
     act = ET.SubElement(root, "actuator")
     for i, link in enumerate(robot.links):
@@ -294,6 +309,27 @@ def scene_mjcf(robot: DHRobot, robot_file: str, *, cameras: Iterable[ET.Element]
         world.append(el)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _tool_markers(body: ET.Element, markers: "ToolMarkers", site_pos: np.ndarray, site_quat: np.ndarray) -> None:
+    """The markers after the first, at their offsets in the tool frame (site pose in ``body``), each
+    held by a visual stalk (radius 0.3 × the marker's) from the first marker to its own; the stalk's
+    ends sit 0.9 radii from the centres, so its rim stays inside both spheres (no grey ring at their
+    edges)."""
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(site_quat, dtype=float))
+    R = R.reshape(3, 3)
+    r, centre = markers.radius, markers.offsets[0]
+    for j in range(1, markers.k):
+        pos = site_pos + R @ markers.offsets[j]
+        ET.SubElement(body, "geom", {"name": f"ee_marker_{j}", "class": "marker", "material": f"marker_{j}",
+                                     "pos": _fmt(pos)})
+        d = markers.offsets[j] - centre
+        L = float(np.linalg.norm(d))
+        if L > 2 * r + 1e-9:
+            a, b = site_pos + R @ (centre + d * (0.9 * r / L)), site_pos + R @ (centre + d * ((L - 0.9 * r) / L))
+            ET.SubElement(body, "geom", {"name": f"ee_marker_stalk_{j}", "class": "visual", "type": "capsule",
+                                         "fromto": _fmt([*a, *b]), "size": _fmt([0.3 * r])})
 
 
 def _link_visuals(body: ET.Element, link, X: np.ndarray, radius: float, *, last: bool, marker_clear: float,

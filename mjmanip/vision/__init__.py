@@ -18,7 +18,8 @@ from .calibration import CameraCalibration
 from .cameras import Camera, CameraRig
 from .features import image_point
 from .segmentation import Measurement, find_marker
-from .sensors import CameraSensor, ClosedFormSensor, PerturbedSensor, RenderedSensor, RigSensor
+from .camera_sensor import CameraSensor, RigSensor
+from .sensors import ClosedFormSensor, PerturbedSensor, RenderedSensor
 from .thesis_model import thesis_placement
 
 __all__ = ["gl", "Camera", "CameraRig", "CameraCalibration", "image_point", "Measurement", "find_marker", "CameraSensor",

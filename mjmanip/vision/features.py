@@ -6,6 +6,12 @@ row; camera two's column ``y'1`` is the coordinate the thesis discards [V 2.38] 
 environment's observation carry it). All in continuous image coordinates
 (:mod:`mjmanip.vision.cameras`).
 
+Several markers (:class:`mjmanip.model.markers.ToolMarkers`): :class:`ImageFeatures` stacks each
+marker's (u, v) in each camera — 2 cameras × k markers × 2 coordinates — and says which camera and
+marker every coordinate comes from, how coordinates group into one feature (a marker's image point
+in one camera: the unit of the 5 px tolerance) and the image map G a law assumes for them
+(:meth:`ImageFeatures.image_map`). One marker keeps the thesis' y.
+
 Visibility: a camera sees the marker when its whole image disc lies inside the frame with one
 pixel to spare — the closed-form counterpart of the segmentation's rule that a blob touching the
 image border is not a measurement (:func:`mjmanip.vision.segmentation.assess`).
@@ -14,7 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["image_point", "feature_visibility", "y1_prime", "marker_in_frame"]
+__all__ = ["image_point", "feature_visibility", "y1_prime", "marker_in_frame", "ImageFeatures", "camera_axes"]
+
+_CAMERA_NAMES = ("camera one", "camera two", "camera three", "camera four")
 
 
 def image_point(uv) -> np.ndarray:
@@ -41,3 +49,100 @@ def marker_in_frame(u: float, v: float, radius_px: float, width: int, height: in
     image with at least one pixel to spare on every side."""
     r = radius_px + 1.0
     return bool(r <= u <= width - r and r <= v <= height - r)
+
+
+def camera_axes(rotation) -> np.ndarray:
+    """(2, 3): the world directions in which a camera's u and v grow — its x axis and minus its
+    up axis (``rotation`` world ← camera, :class:`mjmanip.vision.cameras.Camera`). An orthographic,
+    unit-scale view of the camera: its orientation, nothing of its focal length, position or depth."""
+    R = np.asarray(rotation, dtype=float)
+    return np.vstack([R[:, 0], -R[:, 1]])
+
+
+class ImageFeatures:
+    """The feature vector a law sees, from k markers imaged by c cameras.
+
+    ``style="thesis"`` (one marker, two cameras): the thesis' y = (y1, y2, y3) [V 2.49].
+    ``style="stacked"``: every marker's (u, v) in every camera, marker-major — coordinates
+    ``4j + 2i`` and ``4j + 2i + 1`` (two cameras) are marker j's u and v in camera i; m = 2ck.
+    The default is the thesis' y for one marker and two cameras, stacked otherwise.
+    """
+
+    def __init__(self, n_markers: int = 1, n_cameras: int = 2, style: str | None = None) -> None:
+        if not (isinstance(n_markers, int) and n_markers >= 1):
+            raise ValueError(f"ImageFeatures: n_markers must be an integer >= 1, got {n_markers!r}")
+        if not (isinstance(n_cameras, int) and 1 <= n_cameras <= len(_CAMERA_NAMES)):
+            raise ValueError(f"ImageFeatures: n_cameras must be an integer in [1, {len(_CAMERA_NAMES)}], "
+                             f"got {n_cameras!r}")
+        thesis_ok = n_markers == 1 and n_cameras == 2
+        style = ("thesis" if thesis_ok else "stacked") if style is None else style
+        if style not in ("thesis", "stacked"):
+            raise ValueError(f"ImageFeatures: style must be 'thesis' or 'stacked', got {style!r}")
+        if style == "thesis" and not thesis_ok:
+            raise ValueError(f"ImageFeatures: the thesis' y is one marker in two cameras, not {n_markers} marker(s) "
+                             f"in {n_cameras} camera(s); use style='stacked'")
+        self.k, self.c, self.style = n_markers, n_cameras, style
+        if style == "thesis":
+            src = [(0, 0, 0), (0, 0, 1), (1, 0, 1)]  # (camera, marker, axis)
+            self.groups = [np.arange(3)]
+        else:
+            src = [(i, j, a) for j in range(n_markers) for i in range(n_cameras) for a in range(2)]
+            self.groups = [np.arange(2 * g, 2 * g + 2) for g in range(n_markers * n_cameras)]
+        self.source = src
+        self.m = len(src)
+        self._cam = np.array([s[0] for s in src])
+        self._mark = np.array([s[1] for s in src])
+        self._axis = np.array([s[2] for s in src])
+
+    def __repr__(self) -> str:
+        return f"ImageFeatures(n_markers={self.k}, n_cameras={self.c}, style={self.style!r})"
+
+    def from_uv(self, uv) -> np.ndarray:
+        """The features (..., m) from image points ``uv`` (..., c, k, 2)."""
+        uv = np.asarray(uv, dtype=float)
+        if uv.shape[-3:] != (self.c, self.k, 2):
+            raise ValueError(f"ImageFeatures.from_uv: uv must have shape (..., {self.c}, {self.k}, 2) (cameras, "
+                             f"markers, (u, v)), got {uv.shape}")
+        return uv[..., self._cam, self._mark, self._axis]
+
+    def visibility(self, visible) -> np.ndarray:
+        """Per-coordinate visibility (..., m) from per-camera, per-marker flags (..., c, k)."""
+        v = np.asarray(visible, dtype=bool)
+        if v.shape[-2:] != (self.c, self.k):
+            raise ValueError(f"ImageFeatures.visibility: visible must have shape (..., {self.c}, {self.k}), "
+                             f"got {v.shape}")
+        return v[..., self._cam, self._mark]
+
+    def camera_of(self, i: int) -> int:
+        return int(self._cam[i])
+
+    def marker_of(self, i: int) -> int:
+        return int(self._mark[i])
+
+    def describe(self, indices, marker_names=None) -> str:
+        """Which markers in which cameras the coordinates ``indices`` are (for messages)."""
+        pairs = sorted({(int(self._mark[i]), int(self._cam[i])) for i in indices})
+        if self.k == 1:
+            return " and ".join(sorted({_CAMERA_NAMES[c] for _, c in pairs}))
+        names = marker_names or [f"marker {j + 1}" for j in range(self.k)]
+        return ", ".join(f"{names[j]} in {_CAMERA_NAMES[c]}" for j, c in pairs)
+
+    def feature_errors(self, y, goal) -> np.ndarray:
+        """‖y − goal‖ per feature group (px): per marker and camera (stacked), or of y (thesis)."""
+        e = np.asarray(y, dtype=float) - np.asarray(goal, dtype=float)
+        return np.array([float(np.sqrt(e[g] @ e[g])) for g in self.groups])
+
+    def image_map(self, rotations) -> np.ndarray:
+        """G (m, 3k): the map from the markers' stacked velocities to the features' a law assumes,
+        built from the cameras' orientations alone (``rotations``: one world ← camera matrix per
+        camera; :func:`camera_axes`) — no focal length, position or depth. For the thesis' y it is
+        the thesis' R_θ [V 2.45] when the rotations are the thesis cameras' (camera one rolled by
+        θ1)."""
+        rots = list(rotations)
+        if len(rots) != self.c:
+            raise ValueError(f"ImageFeatures.image_map: need one rotation per camera ({self.c}), got {len(rots)}")
+        axes = [camera_axes(R) for R in rots]
+        G = np.zeros((self.m, 3 * self.k))
+        for i, (c, j, a) in enumerate(self.source):
+            G[i, 3 * j:3 * j + 3] = axes[c][a]
+        return G

@@ -19,7 +19,7 @@ import numpy as np
 from ..model.dh import DHRobot
 from ..util.progress import advance, progress_bar
 from .cameras import THESIS_RESOLUTION, CameraRig
-from .sensors import RigSensor
+from .camera_sensor import RigSensor
 from .thesis_model import thesis_placement
 from .video import SideBySideVideo, snapshot
 
