@@ -4,16 +4,17 @@ cameras see the tool's orientation as well as its position.
 A :class:`ToolMarkers` is a set of k emissive spheres fixed in the tool frame (the ``ee`` site):
 their offsets in that frame, one radius and one pure colour each (segmented apart,
 :mod:`mjmanip.vision.segmentation`). The MJCF emitter (:func:`mjmanip.model.mjcf.to_mjcf`) writes
-them as geoms ``ee_marker``, ``ee_marker_1``, … on the last link, the offset ones held by thin
-visual stalks from the centre marker.
+them as geoms ``ee_marker``, ``ee_marker_1``, … of the last link's body (rigid with the tool; no
+supports are drawn, which would cover part of a marker's image).
 
 * :meth:`ToolMarkers.single` — the thesis' marker at the tool point (the default, every 3-joint
   position task).
 * :meth:`ToolMarkers.triad` — three markers: at the tool point and at ``spread`` along the tool's
-  x and y axes (a right-angled triangle across the approach axis). Three non-collinear points fix
+  x and y axes (a right-angled triangle across the approach axis), optionally turned and moved on
+  the tool. Three non-collinear points fix
   a rigid pose, so their image points in two cameras determine the tool's position and
-  orientation; the default spread is :data:`TRIAD_SPREAD` marker radii (a 2-radius gap between
-  the spheres, so none hides another in a view along the tool's plane except edge-on).
+  orientation; the default spread is :data:`TRIAD_SPREAD` marker radii (a 4-radius gap between
+  the spheres).
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ __all__ = ["MARKER_COLOURS", "TRIAD_SPREAD", "ToolMarkers", "marker_geom_names"]
 #: joint material (0.22, 0.3, 0.45), lit, comes close to cyan's weight threshold.
 MARKER_COLOURS = ((1.0, 0.0, 1.0, 1.0), (1.0, 1.0, 0.0, 1.0), (0.0, 1.0, 0.0, 1.0), (1.0, 0.0, 0.0, 1.0))
 #: Distance of the triad's offset markers from the centre one, in marker radii.
-TRIAD_SPREAD = 4.0
+TRIAD_SPREAD = 6.0
 _COLOUR_NAMES = {(1.0, 0.0, 1.0): "magenta", (1.0, 1.0, 0.0): "yellow", (0.0, 1.0, 0.0): "green",
                  (1.0, 0.0, 0.0): "red"}
 
@@ -95,11 +96,25 @@ class ToolMarkers:
         return cls(np.zeros((1, 3)), radius, MARKER_COLOURS[:1])
 
     @classmethod
-    def triad(cls, radius: float = 0.01, spread: float | None = None) -> "ToolMarkers":
+    def triad(cls, radius: float = 0.01, spread: float | None = None, rotation=None, offset=None) -> "ToolMarkers":
         """Three markers: at the tool point (magenta), at ``spread`` along the tool's x axis (yellow)
-        and along its y axis (green); ``spread`` defaults to :data:`TRIAD_SPREAD` radii."""
+        and along its y axis (green); ``spread`` defaults to :data:`TRIAD_SPREAD` radii.
+        ``rotation`` (3 × 3, tool ← triad) and ``offset`` (3,, m, tool frame) mount the triad turned
+        and moved on the tool — e.g. so that no two markers line up along a camera's line of sight
+        and the wrist hides none during a task (:func:`mjmanip.pipeline.pose.pose_markers`)."""
         a = TRIAD_SPREAD * float(radius) if spread is None else float(spread)
-        return cls(np.array([[0.0, 0.0, 0.0], [a, 0.0, 0.0], [0.0, a, 0.0]]), radius, MARKER_COLOURS[:3])
+        off = np.array([[0.0, 0.0, 0.0], [a, 0.0, 0.0], [0.0, a, 0.0]])
+        if rotation is not None:
+            R = np.asarray(rotation, dtype=float)
+            if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+                raise ValueError(f"ToolMarkers.triad: rotation must be a proper 3 × 3 rotation matrix, got {R.tolist()}")
+            off = off @ R.T
+        if offset is not None:
+            t = np.asarray(offset, dtype=float)
+            if t.shape != (3,) or not np.all(np.isfinite(t)):
+                raise ValueError(f"ToolMarkers.triad: offset must be 3 finite coordinates (m), got {offset!r}")
+            off = off + t
+        return cls(off, radius, MARKER_COLOURS[:3])
 
     # -- what the rest of the package asks ---------------------------------------------------------
     @property

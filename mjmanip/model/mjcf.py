@@ -133,8 +133,7 @@ def to_mjcf(
         gravity feed-forward of a position-controlled arm.
     markers : a multi-marker tool (:class:`mjmanip.model.markers.ToolMarkers`) instead of the one
         marker: geoms ``ee_marker``, ``ee_marker_1``, … at their offsets in the tool frame, each in
-        its own colour (its radius and first colour replace ``marker_radius``/``marker_rgba``),
-        the offset ones held by thin visual stalks from the first.
+        its own colour (its radius and first colour replace ``marker_radius``/``marker_rgba``).
 
     Raises
     ------
@@ -238,10 +237,10 @@ def to_mjcf(
     site = ET.SubElement(parent, "site", name="ee", size=_fmt([0.5 * marker_radius]), group="3",
                          rgba="0 1 0 0.5")
     _place(site, lay.site_pos[0], lay.site_quat[0])
-    if marker:
-        ET.SubElement(parent, "geom", {"name": "ee_marker", "class": "marker", "pos": _fmt(lay.site_pos[0])})
-    if markers is not None and markers.k > 1:
+    if markers is not None:
         _tool_markers(parent, markers, lay.site_pos[0], lay.site_quat[0])
+    elif marker:
+        ET.SubElement(parent, "geom", {"name": "ee_marker", "class": "marker", "pos": _fmt(lay.site_pos[0])})
 
     act = ET.SubElement(root, "actuator")
     for i, link in enumerate(robot.links):
@@ -312,24 +311,18 @@ def scene_mjcf(robot: DHRobot, robot_file: str, *, cameras: Iterable[ET.Element]
 
 
 def _tool_markers(body: ET.Element, markers: "ToolMarkers", site_pos: np.ndarray, site_quat: np.ndarray) -> None:
-    """The markers after the first, at their offsets in the tool frame (site pose in ``body``), each
-    held by a visual stalk (radius 0.3 × the marker's) from the first marker to its own; the stalk's
-    ends sit 0.9 radii from the centres, so its rim stays inside both spheres (no grey ring at their
-    edges)."""
+    """The markers at their offsets in the tool frame (site pose in ``body``): ``ee_marker`` (the
+    ``marker`` material), ``ee_marker_1``, … (``marker_1``, …).
+    They are geoms of the tool's body, so rigid with it; no supports are drawn — a stalk leaving a
+    sphere covers part of its image and would read as an occlusion (docs/vision.md §3)."""
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, np.asarray(site_quat, dtype=float))
     R = R.reshape(3, 3)
-    r, centre = markers.radius, markers.offsets[0]
-    for j in range(1, markers.k):
-        pos = site_pos + R @ markers.offsets[j]
-        ET.SubElement(body, "geom", {"name": f"ee_marker_{j}", "class": "marker", "material": f"marker_{j}",
-                                     "pos": _fmt(pos)})
-        d = markers.offsets[j] - centre
-        L = float(np.linalg.norm(d))
-        if L > 2 * r + 1e-9:
-            a, b = site_pos + R @ (centre + d * (0.9 * r / L)), site_pos + R @ (centre + d * ((L - 0.9 * r) / L))
-            ET.SubElement(body, "geom", {"name": f"ee_marker_stalk_{j}", "class": "visual", "type": "capsule",
-                                         "fromto": _fmt([*a, *b]), "size": _fmt([0.3 * r])})
+    for j, name in enumerate(markers.names):
+        attrs = {"name": name, "class": "marker", "pos": _fmt(site_pos + R @ markers.offsets[j])}
+        if j:
+            attrs["material"] = f"marker_{j}"
+        ET.SubElement(body, "geom", attrs)
 
 
 def _link_visuals(body: ET.Element, link, X: np.ndarray, radius: float, *, last: bool, marker_clear: float,

@@ -132,6 +132,30 @@ class ImageFeatures:
         e = np.asarray(y, dtype=float) - np.asarray(goal, dtype=float)
         return np.array([float(np.sqrt(e[g] @ e[g])) for g in self.groups])
 
+    def relative_weighting(self, beta: float, keep=None) -> np.ndarray:
+        """T (m, m), symmetric positive definite: per camera and image axis, the mean of the markers'
+        coordinates kept and their deviations from it weighted by ``beta``. Where the markers'
+        image points move together the tool translates; where they move apart it turns — and a
+        turn moves them by the markers' spread times the angle, far less than a translation of the
+        tool's size, so a law weighting both alike converges on the orientation tens of times more
+        slowly. ``T G`` as a law's image map rebalances them (:func:`mjmanip.control.laws.marker_law`).
+        ``keep`` (bool, m): the weighting of those coordinates alone (means over the kept markers;
+        the others' rows and columns zero) — the law with some markers lost."""
+        if not (isinstance(beta, (int, float)) and np.isfinite(beta) and beta > 0):
+            raise ValueError(f"ImageFeatures.relative_weighting: beta must be a positive number, got {beta!r}")
+        keep = np.ones(self.m, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+        if keep.shape != (self.m,):
+            raise ValueError(f"ImageFeatures.relative_weighting: keep must have shape ({self.m},), got {keep.shape}")
+        T = np.zeros((self.m, self.m))
+        for c in range(self.c):
+            for a in range(2):
+                idx = [i for i, (cc, _, aa) in enumerate(self.source) if cc == c and aa == a and keep[i]]
+                if not idx:
+                    continue
+                mean = np.full((len(idx), len(idx)), 1.0 / len(idx))
+                T[np.ix_(idx, idx)] = mean + beta * (np.eye(len(idx)) - mean)
+        return T
+
     def image_map(self, rotations) -> np.ndarray:
         """G (m, 3k): the map from the markers' stacked velocities to the features' a law assumes,
         built from the cameras' orientations alone (``rotations``: one world ← camera matrix per

@@ -1,8 +1,8 @@
 """Side-by-side camera views with OpenCV overlays: PNG snapshots and MP4 video (imageio-ffmpeg).
 
 Overlays (drawn after scaling, so they stay crisp): the current centroid of each camera (green
-cross; red text with the reason when the marker is not visible), the desired image point (yellow
-circle) and the trail of past visible centroids (cyan). Points are continuous image coordinates
+cross, one per marker; red text with the reason when a marker is not visible), the desired image
+points (yellow circles) and the trail of past visible centroids (cyan). Points are continuous image coordinates
 (:mod:`mjmanip.cameras`); OpenCV draws at pixel-centre indices, hence the ``− 0.5``.
 """
 from __future__ import annotations
@@ -45,8 +45,7 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int], font: float, colour,
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, font, colour, thick, cv2.LINE_AA)
 
 
-def _overlay(img: np.ndarray, scale: float, *, measurement: Measurement | None, desired, trail,
-             label: str | None) -> None:
+def _overlay(img: np.ndarray, scale: float, *, measurement, desired, trail, label: str | None) -> None:
     one = 1 << _SHIFT
     thick = max(1, int(round(1.5 * scale + 0.5)))
     ring = max(6, int(round(36 * scale)))  # desired-point circle radius: clear of the marker
@@ -55,23 +54,33 @@ def _overlay(img: np.ndarray, scale: float, *, measurement: Measurement | None, 
     if trail is not None and len(trail) > 1:
         pts = np.array([_pt(p, scale) for p in trail], np.int32).reshape(-1, 1, 2)
         cv2.polylines(img, [pts], False, _CYAN, thick, cv2.LINE_AA, _SHIFT)
-    if desired is not None and np.all(np.isfinite(desired)):
-        cv2.circle(img, _pt(desired, scale), ring * one, _YELLOW, thick, cv2.LINE_AA, _SHIFT)
+    if desired is not None:
+        for d in np.atleast_2d(np.asarray(desired, dtype=float)):  # one (u, v) per marker
+            if np.all(np.isfinite(d)):
+                cv2.circle(img, _pt(d, scale), ring * one, _YELLOW, thick, cv2.LINE_AA, _SHIFT)
     line_h = int(28 * font) + 6
     if label:
         _text(img, label, (8, line_h), font, _WHITE, 1)
-    if measurement is not None:
-        if measurement.visible:
-            u, v = _pt(measurement.centroid, scale)
+    if measurement is None:
+        return
+    ms = list(measurement) if isinstance(measurement, (list, tuple)) else [measurement]
+    for m in ms:
+        if m is not None and m.visible:
+            u, v = _pt(m.centroid, scale)
             for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1)):
                 cv2.line(img, (u + du * arm_in * one, v + dv * arm_in * one),
                          (u + du * arm_out * one, v + dv * arm_out * one), _GREEN, thick, cv2.LINE_AA, _SHIFT)
-            text = f"centroid ({measurement.centroid[0]:.2f}, {measurement.centroid[1]:.2f}) px"
-            colour = _GREEN
-        else:
-            text = f"not visible: {measurement.reason}"
-            colour = _RED
-        _text(img, text, (8, 2 * line_h), font, colour, 1)
+    hidden = [(j, m) for j, m in enumerate(ms) if m is not None and not m.visible]
+    if len(ms) == 1:
+        m = ms[0]
+        text = (f"centroid ({m.centroid[0]:.2f}, {m.centroid[1]:.2f}) px" if m.visible
+                else f"not visible: {m.reason}")
+    elif not hidden:
+        text = f"{len(ms)} markers visible"
+    else:
+        j, m = hidden[0]
+        text = f"{len(ms) - len(hidden)}/{len(ms)} visible; marker {j + 1}: {m.reason}"
+    _text(img, text, (8, 2 * line_h), font, _RED if hidden else _GREEN, 1)
 
 
 def compose(
@@ -86,8 +95,9 @@ def compose(
 ) -> np.ndarray:
     """The frames side by side (RGB uint8), each scaled by ``scale``, with overlays.
 
-    ``measurements``, ``desired`` (u, v per camera), ``trails`` ((k, 2) points per camera) and
-    ``labels`` are optional and, when given, one entry (or None) per frame.
+    ``measurements`` (a Measurement, or one per marker), ``desired`` ((u, v), or (k, 2) for k
+    markers), ``trails`` ((k, 2) points) and ``labels`` are optional and, when given, one entry (or
+    None) per frame.
     """
     _check_frames(frames)
     if not (np.isfinite(scale) and 0 < scale <= 4):
@@ -190,8 +200,8 @@ class SideBySideVideo:
             self.frames_written += 1
         self._hold = buf
 
-    def add(self, frames: Sequence[np.ndarray], time: float, *,
-            measurements: Sequence[Measurement | None] | None = None, desired: Sequence | None = None) -> None:
+    def add(self, frames: Sequence[np.ndarray], time: float, *, measurements: Sequence | None = None,
+            desired: Sequence | None = None) -> None:
         """Add the camera frames rendered at simulation ``time`` (s, non-decreasing)."""
         if self._closed:
             raise RuntimeError(f"SideBySideVideo({self.path}) is closed")
@@ -208,6 +218,7 @@ class SideBySideVideo:
             self._trails = [[] for _ in frames]
         if measurements is not None:
             for tr, m in zip(self._trails, measurements):
+                m = m[0] if isinstance(m, (list, tuple)) else m  # the trail follows the first marker
                 if m is not None and m.visible:
                     tr.append(np.array(m.centroid))
                     del tr[:-self.trail_length]

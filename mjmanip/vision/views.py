@@ -37,11 +37,12 @@ def default_rig(robot: DHRobot, theta1: float = 0.0, resolution: tuple[int, int]
 
 def render_snapshot(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjData, rig: CameraRig, q, path,
                     *, scale: float = 0.5, desired: Sequence | None = None):
-    """Render both views at ``q`` into the PNG ``path``; returns (path, measurements)."""
+    """Render both views at ``q`` into the PNG ``path``; returns (path, measurements — per camera,
+    one, or one per marker for a multi-marker sensor)."""
     data.qpos[:] = q
     mujoco.mj_forward(model, data)
     frames = sensor.render(data)
-    meas = sensor.measure(data)
+    meas = sensor.measure(data) if sensor.n_markers == 1 else sensor.measure_markers(data)
     if desired is None:
         desired = [c.project(data.site_xpos[model.site("ee").id]) for c in rig]
     png = snapshot(path, frames, scale=scale, measurements=meas, desired=desired, labels=LABELS)
