@@ -5,8 +5,12 @@ model of it (:class:`~mjmanip.kinematics.site.SiteKinematics`) — never from th
   position Jacobian (3 × n; n = 3 is the thesis' case), with the robot's own motor constants
   (actuator gear = volt-to-torque constant, control range = voltage limits; the CRS A465's are
   16.95 N·m/V and ±70 V [V A.1, p. 73]).
-* :class:`NullSpaceLaw` — for n > 3 joints: the same image-space term plus a joint-space hold in
-  the null space of the position Jacobian (the pipeline's choice for redundant arms).
+* :func:`marker_law` — the same law on several markers' image points (2 cameras × k markers ×
+  (u, v)): τ = −Kp J(q)ᵀ Gᵀ s0 with J the stacked markers' Jacobian (3k × n) and G the image map
+  of the cameras' orientations alone; with three markers it servoes the tool's pose (n = 6).
+* :class:`NullSpaceLaw` — for n > 3 joints on one marker: the image-space term plus a joint-space
+  hold in the null space of the position Jacobian (the pipeline's choice for redundant arms on
+  position tasks).
 * :func:`motor_constants` — the volt-to-torque constants and voltage limits of a robot.
 """
 from __future__ import annotations
@@ -15,13 +19,15 @@ import math
 
 import numpy as np
 
+from ..kinematics.markers import MarkerKinematics
 from ..kinematics.site import SiteKinematics
 from ..model.dh import DHRobot
 from ..util.checks import number, vector
 from .gains import THESIS_GAINS, Gains
+from ..vision.features import ImageFeatures
 from .observer_pid import ObserverPID, rotation_assumed
 
-__all__ = ["motor_constants", "thesis_law", "NullSpaceLaw"]
+__all__ = ["motor_constants", "thesis_law", "marker_law", "NullSpaceLaw"]
 
 
 def motor_constants(robot: DHRobot) -> tuple[np.ndarray, np.ndarray]:
@@ -72,6 +78,61 @@ def thesis_law(robot: "DHRobot | SiteKinematics", gains: Gains = THESIS_GAINS, *
     return ObserverPID(kin.position_jacobian, gains, image_map=rotation_assumed(theta1), output=output,
                        boundary_layer=boundary_layer, sgn_gain=sgn_gain, v_max=vmax, volt_to_torque=gear,
                        point=kin.position)
+
+
+def marker_law(kinematics: MarkerKinematics, camera_rotations, gains: Gains = THESIS_GAINS, *,
+               features: ImageFeatures | None = None, relative_weight: float = 1.0, output: str = "torque",
+               boundary_layer: float = 0.0, sgn_gain: float = 1.0) -> ObserverPID:
+    """The thesis' law on the image points of the tool's k markers, for any n ≤ m joints::
+
+        τ = −Kp J(q)ᵀ Gᵀ s0,   J = ∂(p_1 … p_k)/∂q (3k × n),   G (m × 3k)
+
+    s0 is the observer / sliding-PID signal of [V 3.17] on the m = 4k stacked features
+    (:class:`~mjmanip.vision.features.ImageFeatures`; every coordinate its own observer, velocity
+    field and integrators, as the thesis' three), J the markers' Jacobian from the law's own
+    kinematic model (:class:`~mjmanip.kinematics.markers.MarkerKinematics`), and G the image map the
+    law assumes: per marker and camera the camera's image axes in the world
+    (:func:`~mjmanip.vision.features.camera_axes`) — the cameras' *orientations* (``camera_rotations``,
+    world ← camera), nothing of their focal lengths, positions or distances, exactly what the
+    thesis' R_θ' assumes of its two cameras (for one marker and the thesis' y, G = R_θ').
+    ``relative_weight`` β > 1 weights the markers' motion relative to each other (the tool turning)
+    β times their common motion (the tool translating): G ← T(β) G
+    (:meth:`~mjmanip.vision.features.ImageFeatures.relative_weighting`), T symmetric positive
+    definite, so the law's equilibrium and sign structure are unchanged.
+
+    Jᵀ Gᵀ is a transpose-Jacobian map: it needs only the sign structure of the true image Jacobian
+    L (each block of L is G's scaled by focal/depth plus perspective terms), since Jᵀ Gᵀ L J is then
+    positive definite where the markers' image points determine the pose (three non-collinear
+    markers; m ≥ n). The equilibrium of the law is y = y_f with the integral terms holding gravity,
+    as in the thesis. Kp may be one gain per joint (the pipeline sets them so every joint's share
+    of the loop gain equals the thesis' test one, :func:`mjmanip.pipeline.setup.transfer_joint_gains`).
+    The output stage uses the robot's motor constants (:func:`motor_constants`).
+    """
+    if not isinstance(kinematics, MarkerKinematics):
+        raise ValueError(f"marker_law: kinematics must be a MarkerKinematics, got {type(kinematics).__name__}")
+    rots = [np.asarray(R, dtype=float) for R in camera_rotations]
+    if not rots or any(R.shape != (3, 3) or not np.all(np.isfinite(R)) for R in rots):
+        raise ValueError("marker_law: camera_rotations must be one finite 3 × 3 rotation (world ← camera) per camera")
+    features = features or ImageFeatures(kinematics.k, len(rots))
+    if features.k != kinematics.k or features.c != len(rots):
+        raise ValueError(f"marker_law: features {features!r} do not match {kinematics.k} marker(s) and {len(rots)} "
+                         "camera(s)")
+    if features.m < kinematics.n:
+        raise ValueError(f"marker_law: {features.m} image coordinates cannot servo {kinematics.n} joints (need m >= n: "
+                         "more markers)")
+    if kinematics.robot is None:
+        raise ValueError("marker_law: the kinematics must be built from a DHRobot (its motors are read off it)")
+    beta = number(relative_weight, "relative_weight", where="marker_law", positive=True)
+    G0 = features.image_map(rots)
+    G = features.relative_weighting(beta) @ G0 if beta != 1.0 else G0
+    gear, vmax = motor_constants(kinematics.robot)
+
+    def masked_map(keep):  # the weighting over the markers still seen
+        return features.relative_weighting(beta, keep) @ G0
+
+    return ObserverPID(kinematics.jacobian, gains, image_map=G, output=output, masked_map=masked_map,
+                       boundary_layer=boundary_layer, sgn_gain=sgn_gain, v_max=vmax, volt_to_torque=gear,
+                       point=kinematics.points)
 
 
 class NullSpaceLaw:

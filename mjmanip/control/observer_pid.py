@@ -98,6 +98,9 @@ class ObserverPID:
     volt_to_torque : motor constant, N·m/V (a number or one per joint; 1: the output is the torque).
     point : optional ``p(q) -> (d,)``, the tool point(s) of ``jacobian`` from the same kinematic
         model (what the multirate predictor integrates, :class:`~mjmanip.control.sampled.SampledServo`).
+    masked_map : optional ``keep -> G_keep`` (m, d): the image map to use when only the coordinates
+        ``keep`` (bool, m) are in the output (:meth:`set_visible`); default G with the other rows
+        zeroed. A law whose G mixes coordinates (a relative weighting) gives its own.
 
     Usage: :meth:`reset` then ``v = ctrl(t, y, q)`` at non-decreasing ``t``. After a call the
     internal signals of that instant are attributes (copies are in :meth:`signals`): ``y_hat``,
@@ -123,6 +126,7 @@ class ObserverPID:
         v_max=math.inf,
         volt_to_torque=1.0,
         point: Callable[[np.ndarray], np.ndarray] | None = None,
+        masked_map: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         where = "ObserverPID"
         if not callable(jacobian):
@@ -151,6 +155,10 @@ class ObserverPID:
                                                    positive=True, what="a positive finite number or one per joint"))
         self._out_scale = 1.0 / self.volt_to_torque if output == "torque" else np.ones(1)
         self.m: int | None = None if image_map is None else image_map.shape[0]
+        #: ``keep -> G``: the image map for the coordinates ``keep`` alone (None: G with the other
+        #: rows zeroed); :meth:`set_visible` uses it
+        self.masked_map = masked_map
+        self.visible: np.ndarray | None = None  # None: every coordinate in the output
         self._t: float | None = None
         self._disc: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         if self.m is not None:
@@ -367,6 +375,49 @@ class ObserverPID:
     def image_map(self, G) -> None:
         self._G = G
         self._GT = None if G is None else G.T  # a view, as the expression G.T @ s0 forms it
+        self.visible = None
+
+    def map_for(self, keep) -> np.ndarray:
+        """The image map (m, d) of the output on the coordinates ``keep`` (bool, m) alone."""
+        keep = np.asarray(keep, dtype=bool)
+        G = np.eye(len(keep)) if self._G is None else self._G
+        if self.masked_map is not None:
+            return np.asarray(self.masked_map(keep), dtype=float)
+        return G * keep[:, None]
+
+    def integral_states(self, idx) -> np.ndarray:
+        """(2, len(idx)) copies of ∫z and σ of the coordinates ``idx`` (what holds gravity)."""
+        m, idx = self.m, np.asarray(idx, dtype=int)
+        return np.vstack([self.x[m + idx], self.x[2 * m + idx]])
+
+    def reacquire(self, idx, y, integrals=None) -> None:
+        """Coordinates ``idx`` seen again at ``y`` after being left out: their observer restarts
+        there (ŷ = y_d = y, so z = 0 and the velocity field resumes from the measured point, as at
+        a reset) and their ∫z, σ take ``integrals`` (:meth:`integral_states` at the loss) — not
+        what integrating a stale input meanwhile made of them. Without this the first frame after a
+        loss jumps z by the whole motion since, and k_d z kicks the joints."""
+        m, idx = self.m, np.asarray(idx, dtype=int)
+        y = np.asarray(y, dtype=float)
+        x = self.x.copy()  # x is replaced, never written in place (see _output)
+        x[idx] = y
+        x[3 * m + idx] = y
+        if integrals is not None:
+            x[m + idx], x[2 * m + idx] = integrals[0], integrals[1]
+        self.x = x
+        self._y_in = self._y_in.copy()
+        self._y_in[idx] = y
+
+    def set_visible(self, keep) -> None:
+        """Leave the coordinates not in ``keep`` (bool, m; None: none left out) out of the output —
+        the law on the features the cameras see (the left-out ones' states still run on their
+        input). Used by :class:`~mjmanip.control.sampled.SampledServo` for lost markers."""
+        if keep is None:
+            self.visible = None
+            self._GT = None if self._G is None else self._G.T
+            return
+        keep = np.asarray(keep, dtype=bool)
+        self.visible = keep.copy()
+        self._GT = np.ascontiguousarray(self.map_for(keep).T)
 
     @property
     def v_max(self) -> np.ndarray:

@@ -7,7 +7,10 @@ unknown (uncalibrated): it starts from ``M0`` (default 0, i.e. a plain hold) and
 each complete frame by Broyden's rank-one update
 ``M̂ += g (Δy − M̂ Δp) Δpᵀ / (Δpᵀ Δp)`` over the displacement since the last complete frame, when
 ``‖Δp‖ ≥ min_step``. It is exact along the direction of motion, which is the direction the
-prediction needs. Coordinates not visible in a frame keep their prediction.
+prediction needs. Coordinates not visible in a frame keep their prediction. In a partial frame
+(some coordinates hidden — a marker behind the robot) each visible row of M̂ is updated on its own,
+over the displacement since the last frame that showed that coordinate, so the estimate keeps
+learning while a marker is hidden.
 """
 from __future__ import annotations
 
@@ -69,6 +72,8 @@ class FramePredictor:
         self.pending = np.zeros(m)     # frame correction not yet applied (blend_time > 0)
         self.M = np.zeros((m, d)) if self.M0 is None else self.M0.copy()
         self.updates = 0
+        self.P_valid = np.tile(self.p_prev, (m, 1))  # p at each coordinate's last sighting
+        self._partial = False  # a partial frame since the last complete one
 
     def propagate(self, q: np.ndarray) -> None:
         """One encoder sample."""
@@ -89,7 +94,7 @@ class FramePredictor:
     def correct(self, y: np.ndarray, visible: np.ndarray) -> None:
         """A frame: ``y`` (px, NaN allowed where not ``visible``) and a per-coordinate mask."""
         pred = self.predict()
-        if visible.all():
+        if visible.all() and not self._partial:
             dp = self.disp_valid
             n2 = float(dp @ dp)
             if n2 > 0 and math.sqrt(n2) >= self.min_step:
@@ -98,6 +103,12 @@ class FramePredictor:
                 self.updates += 1
             self.y_valid = y.copy()
             self.disp_valid = np.zeros_like(dp)
+            self.P_valid[:] = self.p_prev
+        elif visible.any():
+            self._rows(y, visible)
+            if visible.all():
+                self._partial = False
+                self.disp_valid = np.zeros_like(self.disp_valid)
         if self.blend_time > 0:  # no jump: the correction enters over ~blend_time
             self.pending = np.where(visible, y - pred + self.pending, self.pending)
             self.y_anchor = pred
@@ -105,6 +116,23 @@ class FramePredictor:
             self.y_anchor = np.where(visible, y, pred)
             self.pending = np.zeros_like(self.pending)
         self.disp = np.zeros_like(self.disp)
+
+    def _rows(self, y: np.ndarray, visible: np.ndarray) -> None:
+        """Broyden row by row for the visible coordinates, each over the displacement since its
+        own last sighting."""
+        self._partial = True
+        rows = np.flatnonzero(visible)
+        dp = self.p_prev - self.P_valid[rows]  # (r, d)
+        n2 = np.einsum("ij,ij->i", dp, dp)
+        ok = (n2 > 0) & (np.sqrt(n2) >= self.min_step)
+        if ok.any():
+            r, dp, n2 = rows[ok], dp[ok], n2[ok]
+            resid = (y[r] - self.y_valid[r]) - np.einsum("ij,ij->i", self.M[r], dp)
+            self.M[r] += self.gain * resid[:, None] * dp / n2[:, None]
+            self.updates += 1
+        self.y_valid = self.y_valid.copy()
+        self.y_valid[rows] = y[rows]
+        self.P_valid[rows] = self.p_prev
 
     def get_state(self) -> np.ndarray:
         """[y_anchor (m), p − p_k (d), p_prev (d), pending (m)]: the states of the linearised

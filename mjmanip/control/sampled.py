@@ -33,10 +33,20 @@ class SampledServo:
         (default the law's own ``point``; required when the sampling predicts).
     M0 : the predictor's initial image Jacobian (default: ``broyden_prior`` × the law's
         ``image_map``, or zeros).
+    mask_lost_after : None (default: the thesis' behaviour) or s ≥ 0: a coordinate not seen for longer
+        than this (0: not seen in the latest frame) is left out of the law's output (its ``set_visible``; its states still run on
+        the held or predicted input), so the law degrades to the visible features — for a law on
+        more coordinates than joints (several markers, one hidden by the robot's own links). The
+        law can then go on while the visible coordinates' image map ``(G J(q))`` keeps rank n;
+        :attr:`lost_time` counts from the last frame at which it did, :attr:`events` records every
+        change of the mask (time, coordinates left out, whether the rest still has rank n) and
+        :attr:`determined` says whether the latest frame's visible coordinates alone have rank n
+        (the goal schedule may then judge the frame on them).
     """
 
     def __init__(self, law, sampling: "str | Sampling", dt: float, *,
-                 point: Callable[[np.ndarray], np.ndarray] | None = None, M0=None) -> None:
+                 point: Callable[[np.ndarray], np.ndarray] | None = None, M0=None,
+                 mask_lost_after: float | None = None) -> None:
         if not (callable(law) and hasattr(law, "reset") and hasattr(law, "get_state")):
             raise ValueError(f"SampledServo: law must be a control law (ObserverPID or a law of mjmanip.control.laws), "
                              f"got {type(law).__name__}")
@@ -58,6 +68,12 @@ class SampledServo:
             self.predictor = FramePredictor(point, gain=self.sampling.broyden_gain,
                                             min_step=self.sampling.broyden_min_step, M0=M0,
                                             blend_time=self.sampling.blend_time, dt=self.dt)
+        self.mask_lost_after = None
+        if mask_lost_after is not None:
+            self.mask_lost_after = number(mask_lost_after, "mask_lost_after", where="SampledServo", nonneg=True)
+            if not all(hasattr(law, a) for a in ("set_visible", "map_for", "jacobian")):
+                raise ValueError(f"SampledServo: mask_lost_after needs a law with set_visible, map_for and jacobian "
+                                 f"image_map (an ObserverPID), got {type(law).__name__}")
         self._t: float | None = None
 
     @property
@@ -83,6 +99,14 @@ class SampledServo:
         self.last_seen = np.full(len(y0), float(t0))
         self._seen_min = float(t0)
         self._q_last = q0
+        self._rank_ok_t = float(t0)
+        self._mask: tuple | None = None
+        self.determined = True  # the latest frame's visible coordinates determine the pose
+        self._held = np.zeros((2, len(y0)))  # ∫z, σ of coordinates left out, at their loss
+        self.events: list[tuple[float, list[int], bool]] = []
+        self.masked_time = 0.0
+        if self.mask_lost_after is not None:
+            self.law.set_visible(None)
         self.v = np.array(self.law(t0, y0, q0), dtype=float)
 
     def frame_due(self, t: float) -> bool:
@@ -120,12 +144,57 @@ class SampledServo:
             if self.predictor is not None:
                 self.predictor.correct(y, vis)
             self.frame_clock.advance(t)
-        self.lost_time = float(t) - self._seen_min
+            if self.mask_lost_after is not None:
+                self._update_mask(float(t), q, vis, y)
+        if self.mask_lost_after is None:
+            self.lost_time = float(t) - self._seen_min
+        else:
+            self.lost_time = float(t) - self._rank_ok_t
+            if self._mask is not None:
+                self.masked_time += self.dt
         if self.control_clock.due(t):
             self.v = np.array(self.law(t, self.y_input, q), dtype=float)
             self.updates += 1
             self.control_clock.advance(t)
         return self.v
+
+    def _full_rank(self, keep: np.ndarray, q: np.ndarray) -> bool:
+        """Whether the coordinates ``keep`` alone determine the joints' motion: (G J(q)) on those
+        rows well-conditioned with rank n."""
+        A = (self.law.map_for(keep) @ np.asarray(self.law.jacobian(q)))[keep]
+        if A.shape[0] < A.shape[1]:
+            return False
+        sv = np.linalg.svd(A, compute_uv=False)
+        return bool(sv[0] > 0 and sv[-1] > 1e-3 * sv[0])  # well-conditioned, not merely rank n
+
+    def _update_mask(self, t: float, q: np.ndarray, vis: np.ndarray, y: np.ndarray) -> None:
+        """At a frame: whether its visible coordinates determine the pose (:attr:`determined`);
+        leave out of the law the coordinates lost for longer than ``mask_lost_after`` (their ∫z, σ
+        kept aside), take back those seen again (:meth:`ObserverPID.reacquire`), and check the rank
+        of what is left."""
+        self.determined = bool(vis.all()) or self._full_rank(vis, q)
+        lost = (t - self.last_seen) > self.mask_lost_after + 1e-9
+        was = np.zeros(len(lost), dtype=bool) if self._mask is None else self._mask_bool
+        back = np.flatnonzero(was & ~lost)
+        if back.size:
+            self.law.reacquire(back, y[back], self._held[:, back])
+        gone = np.flatnonzero(lost & ~was)
+        if gone.size:
+            self._held[:, gone] = self.law.integral_states(gone)
+        if not lost.any():
+            if self._mask is not None:
+                self.events.append((t, [], True))
+            self._mask, self._rank_ok_t = None, t
+            self.law.set_visible(None)
+            return
+        mask = tuple(np.flatnonzero(lost).tolist())
+        full = self._full_rank(~lost, q)
+        if full:
+            self._rank_ok_t = t
+        if mask != self._mask:
+            self.events.append((t, list(mask), full))
+            self._mask, self._mask_bool = mask, lost.copy()
+            self.law.set_visible(~lost)
 
     def retarget(self, y_goal, **law_kwargs) -> np.ndarray:
         """Switch to a new goal without a bump (every state of the law and the predictor's image
@@ -161,7 +230,8 @@ class SampledServo:
                     frames=self.frames, updates=self.updates, q_last=self._q_last.copy())
         if self.predictor is not None:
             p = self.predictor
-            snap.update(M=p.M.copy(), y_valid=p.y_valid.copy(), disp_valid=p.disp_valid.copy(), pupd=p.updates)
+            snap.update(M=p.M.copy(), y_valid=p.y_valid.copy(), disp_valid=p.disp_valid.copy(), pupd=p.updates,
+                        P_valid=p.P_valid.copy(), partial=p._partial)
         return snap
 
     def restore(self, snap: dict) -> None:
@@ -174,3 +244,4 @@ class SampledServo:
         if self.predictor is not None:
             p = self.predictor
             p.M, p.y_valid, p.disp_valid, p.updates = snap["M"].copy(), snap["y_valid"].copy(), snap["disp_valid"].copy(), snap["pupd"]
+            p.P_valid, p._partial = snap["P_valid"].copy(), snap["partial"]

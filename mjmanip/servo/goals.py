@@ -44,6 +44,8 @@ class GoalResult:
         with a rotation.
     peak_control : largest |ctrl| per actuator (V for voltage motors); peak_torque_nm : |τ|.
     step_px : ‖goal − previous goal‖ (or from the start point).
+    feature_error_px : for features in groups (several markers: each marker's image point in each
+        camera), the largest group's ‖y − goal‖ at the end (true point); else ``final_error_px``.
     """
 
     index: int
@@ -57,6 +59,7 @@ class GoalResult:
     peak_control: list
     peak_torque_nm: list
     step_px: float
+    feature_error_px: float | None = None
 
 
 def rotation_angle(R_now: np.ndarray, R_goal: np.ndarray) -> float:
@@ -68,8 +71,8 @@ def rotation_angle(R_now: np.ndarray, R_goal: np.ndarray) -> float:
 class GoalSchedule:
     """Goals pursued in order, and the rule that moves to the next.
 
-    A goal is reached when the latest frame is complete (every coordinate visible) and within
-    ``tolerance_px`` of the goal — and, for a goal with a rotation, the tool within
+    A goal is reached when the latest frame is complete (every coordinate visible — or, as the caller
+    judges, its visible coordinates determine the pose) and within ``tolerance_px`` of the goal — and, for a goal with a rotation, the tool within
     ``tolerance_rad`` of it — continuously for ``hold_s`` since the first such frame. After
     ``time_limit_s`` on one goal the schedule moves on (not reached). With ``advance=False`` the
     goal is kept whatever happens (a single-goal experiment that runs for a set time: its result
@@ -79,11 +82,15 @@ class GoalSchedule:
     ----------
     goals : the goals; ``start`` optionally the image point the robot starts at (for ``step_px``
         and the index of the first goal: 2 when a start is given, as the pipeline's waypoints).
+    groups : None (the tolerance bounds ‖y − goal‖), or index arrays of y's coordinates that make
+        one feature each (:attr:`mjmanip.vision.features.ImageFeatures.groups`): the tolerance then
+        bounds every feature's error — each marker's image point in each camera within
+        ``tolerance_px``.
     """
 
     def __init__(self, goals: Sequence[Goal], *, start: np.ndarray | None = None, tolerance_px: float = 5.0,
                  hold_s: float = 0.2, time_limit_s: float = math.inf, tolerance_rad: float = math.radians(2.0),
-                 advance: bool = True) -> None:
+                 advance: bool = True, groups=None) -> None:
         goals = [g if isinstance(g, Goal) else Goal(np.asarray(g, dtype=float)) for g in goals]
         if not goals:
             raise ValueError("GoalSchedule: goals must hold at least one goal")
@@ -96,6 +103,7 @@ class GoalSchedule:
         self.tolerance_px, self.hold_s = float(tolerance_px), float(hold_s)
         self.time_limit_s, self.tolerance_rad = float(time_limit_s), float(tolerance_rad)
         self.advance_goals = bool(advance)
+        self.groups = None if groups is None else [np.asarray(g, dtype=int) for g in groups]
         self.index = 0
         self.t_start = 0.0
         self.inside_since: float | None = None
@@ -127,8 +135,7 @@ class GoalSchedule:
             return None
         g = self.current
         if complete and y_frame is not None:
-            e = y_frame - g.y
-            ok = math.sqrt(float(e @ e)) <= self.tolerance_px  # np.linalg.norm's arithmetic, without its cost
+            ok = self.error(y_frame, g.y) <= self.tolerance_px
         else:
             ok = False
         if ok and g.rotation is not None:
@@ -143,6 +150,16 @@ class GoalSchedule:
         if t - self.t_start >= self.time_limit_s:
             return "timeout"
         return None
+
+    def error(self, y, goal) -> float:
+        """What the tolerance bounds: ‖y − goal‖, or the largest feature's (``groups``; features not
+        measured — NaN — are not counted, inf when none is), px."""
+        e = y - goal
+        if self.groups is None:
+            return math.sqrt(float(e @ e))  # np.linalg.norm's arithmetic, without its cost
+        errs = [math.sqrt(float(e[g] @ e[g])) for g in self.groups]
+        errs = [v for v in errs if v == v]
+        return max(errs) if errs else math.inf
 
     def reached(self, t: float) -> bool:
         """Whether the current goal has been held long enough at ``t`` (no state change)."""

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from ..control.sampling import Clock
+from ..vision.features import ImageFeatures
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
 
 __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
@@ -372,7 +373,8 @@ class ServoLoop:
         res = GoalResult(self.goals.index + self.goals.offset, g.y.tolist(), t - self.goals.t_start, bool(reached),
                          over.tolist(), float(np.linalg.norm(y_true - g.y)),
                          None if g.point is None else float(np.linalg.norm(x - g.point[:3])), ori,
-                         self._seg_peak_u.tolist(), self._seg_peak_tau.tolist(), float(steps[self.goals.index]))
+                         self._seg_peak_u.tolist(), self._seg_peak_tau.tolist(), float(steps[self.goals.index]),
+                         self.goals.error(y_true, g.y))
         self.goal_results.append(res)
         self._seg_row = len(self._rows["t"])
         self._seg_peak_u[:] = 0.0
@@ -398,9 +400,13 @@ class ServoLoop:
             return None
         if self.stops.lost(self.servo.lost_time):
             lost = [i for i in range(len(self.servo.last_seen)) if t - self.servo.last_seen[i] > self.stops.max_lost_s]
-            cams = sorted({"camera one" if i < 2 else "camera two" for i in lost})
-            self.stop_reason = (f"marker not seen by {' and '.join(cams)} for {self.servo.lost_time:.2f} s "
-                                f"(t = {t:.3f} s)")
+            feats = getattr(self.sensor, "features", None) or ImageFeatures()
+            if feats.k == 1:
+                self.stop_reason = (f"marker not seen by {feats.describe(lost)} for {self.servo.lost_time:.2f} s "
+                                    f"(t = {t:.3f} s)")
+            else:
+                self.stop_reason = (f"the visible features lost rank for {self.servo.lost_time:.2f} s (t = {t:.3f} s; "
+                                    f"not seen: {feats.describe(lost, getattr(self.sensor, 'marker_names', None))})")
             return None
         sat = np.abs(u) >= self._sat_level
         if self.first_saturation is None and sat.any():
@@ -432,7 +438,10 @@ class ServoLoop:
             self._next_video += 1.0 / self.video_fps
         if self.goals is not None:
             rot = d.site_xmat[self._site].reshape(3, 3) if self.goals.current.rotation is not None else None
-            event = self.goals.update(t, self.frame_time, self.frame_y, bool(np.all(self.frame_vis)), rot)
+            # a frame is judged when complete — or, for a law that degrades to the visible features, when
+            # those determine the pose (the schedule then bounds the visible features' errors)
+            usable = bool(np.all(self.frame_vis)) or getattr(self.servo, "determined", False)
+            event = self.goals.update(t, self.frame_time, self.frame_y, usable, rot)
             if event is not None and self.goals.advance_goals:
                 self._close_goal(t, event == "reached")
                 nxt = self.goals.next(t)
@@ -451,6 +460,16 @@ class ServoLoop:
         frames = self.sensor.render(self.data)
         law = getattr(self.servo, "law", None)
         yd = getattr(law, "y_d", None)
+        feats = getattr(self.sensor, "features", None)
+        if feats is not None and feats.style == "stacked":
+            ms = getattr(self.sensor, "last_markers", None)
+            desired = None
+            if yd is not None and len(yd) == feats.m:  # y_d per camera and marker, (u, v)
+                desired = [np.full((feats.k, 2), np.nan) for _ in range(feats.c)]
+                for i, (c, j, a) in enumerate(feats.source):
+                    desired[c][j, a] = yd[i]
+            self.video.add(frames, t, measurements=ms, desired=desired)
+            return
         ms = getattr(self.sensor, "last", None)
         u2 = math.nan
         if ms is not None and np.isfinite(ms[1].centroid[0]):
