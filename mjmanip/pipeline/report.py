@@ -15,6 +15,7 @@ from ..model.dh import DHRobot
 from ..model.robot_file import robot_to_toml
 from ..vision.sensors import RigSensor
 from ..vision.views import render_snapshot
+from .pose import marker_points
 from .setup import TOLERANCE_PX, RobotSetup
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -59,7 +60,7 @@ def comparison_table(report: dict) -> str:
         reached = f"{sm['waypoints_reached']}/{sm['goals']}" + ("" if sm["stop_reason"] is None else " (stopped)")
         t_mean = sm.get("time_per_waypoint_s")
         over = max((max(w["overshoot_px"]) for w in ws), default=None)
-        fin = max((w["final_error_px"] for w in ws), default=None)
+        fin = max((w["feature_error_px"] if "features" in sm else w["final_error_px"] for w in ws), default=None)
         cart = max((w["cartesian_error_m"] for w in ws), default=None)
         pv = max((max(w["peak_control"]) for w in ws), default=None)
         pt = max((max(w["peak_torque_nm"]) for w in ws), default=None)
@@ -88,16 +89,29 @@ def _co_design_section(c: dict) -> list[str]:
 
 
 def _waypoint_table(r: dict) -> str:
-    head = ["waypoint", "step (px)", "time (s)", "reached", "overshoot y1/y2/y3 (px)", "final error (px)",
+    stacked = "features" in r["servo"]["summary"]
+    head = ["waypoint", "step (px)", "time (s)", "reached",
+            "max overshoot (px)" if stacked else "overshoot y1/y2/y3 (px)",
+            "worst marker error (px)" if stacked else "final error (px)",
             "Cartesian error (mm)", "orientation error (°)", "peak \\|v\\| per joint (V)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for w in r["servo"]["waypoints"]:
         ori = "—" if w["orientation_error_rad"] is None else _fmt(math.degrees(w["orientation_error_rad"]))
+        over = _fmt(max(w["overshoot_px"])) if stacked else "/".join(_fmt(v, ".2g") for v in w["overshoot_px"])
+        err = w.get("feature_error_px") if stacked else w["final_error_px"]
         lines.append("| " + " | ".join([str(w["index"]), _fmt(w["step_px"]), _fmt(w["time_s"]),
-                                        "yes" if w["reached"] else "no", "/".join(_fmt(v, ".2g") for v in w["overshoot_px"]),
-                                        _fmt(w["final_error_px"]), _fmt(1e3 * w["cartesian_error_m"]), ori,
+                                        "yes" if w["reached"] else "no", over, _fmt(err),
+                                        _fmt(1e3 * w["cartesian_error_m"]), ori,
                                         "/".join(_fmt(v, ".2g") for v in w["peak_control"])]) + " |")
     return "\n".join(lines)
+
+
+def _kp_text(r: dict) -> str:
+    g = r["gains"]
+    if g.get("k_p_factors"):
+        return (f"Kp per joint = {', '.join(f'{v:.3g}' for v in g['k_p'])} N·s/px "
+                f"({', '.join(f'{v:.3g}' for v in g['k_p_factors'])} × thesis).")
+    return f"Kp = {g['k_p'][0]:.4g} N·s/px ({g['k_p_factor']:.3g} × thesis)."
 
 
 def report_markdown(report: dict) -> str:
@@ -122,9 +136,12 @@ def report_markdown(report: dict) -> str:
     lines += ["## Comparison", "",
               f"Indices: means over the task poses at the IK configurations the servo drives to (position rows of J "
               f"for position tasks and for robots that cannot orient the tool, all six rows otherwise), {units}. "
-              "Control: *visual servoing* is the thesis law on the image point alone (3 joints); *joint-assisted* "
-              "adds a joint-space PD to the IK solution of each waypoint in the null space of the position rows "
-              "(more than 3 joints: orientation and redundancy), so it is not pure visual servoing. "
+              "Control: *visual servoing* is the thesis law on the image point alone (3 joints); *visual servoing "
+              "(pose)* the same law on the image points of the tool's three markers (pose tasks, 6 joints: the "
+              "orientation from the images too; worst final error = the worst marker's image point, Kp = the "
+              "geometric mean of its per-joint gains); *joint-assisted* adds a joint-space PD to the IK solution "
+              "of each waypoint in the null space of the position rows (more than 3 joints on a position task), "
+              "so it is not pure visual servoing. "
               "Servo: the run starts at waypoint 1; time, overshoot, final and Cartesian "
               "errors per goal (waypoints 2…), peaks over the run.", "", comparison_table(report), ""]
     for r in report["robots"]:
@@ -143,8 +160,13 @@ def report_markdown(report: dict) -> str:
                   f"{np.round(r['cameras']['positions_m'][0], 3).tolist()} m, camera two at "
                   f"{np.round(r['cameras']['positions_m'][1], 3).tolist()} m, marker radius "
                   f"{1e3 * r['cameras']['marker_radius_m']:.1f} mm.",
-                  f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}; Kp = "
-                  f"{r['gains']['k_p'][0]:.4g} N·s/px ({r['gains']['k_p_factor']:.3g} × thesis).", ""]
+                  f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}; " + _kp_text(r), ""]
+        if r.get("markers"):
+            mk = r["markers"]
+            lines += [f"Markers: {mk['k']} ({', '.join(mk['colours'])}), radius {1e3 * mk['radius_m']:.1f} mm, "
+                      f"mounted turned and moved by {np.round(mk['mounting']['offset_m'], 3).tolist()} m on the tool "
+                      f"(smallest image separation along the task {_fmt(mk['mounting'].get('separation'))} summed "
+                      f"radii); law: {mk['law']}.", ""]
         if "servo" in r:
             sm = r["servo"]["summary"]
             lines += [_waypoint_table(r), "",
@@ -170,12 +192,15 @@ def _plot_errors(setups: Sequence[RobotSetup], runs: dict, path: Path) -> Path:
     for ax, s in zip(axes[:, 0], done):
         L = runs[s.name].log
         wp = L["wp"].astype(int)
-        e = np.linalg.norm(L["y"] - s.goals_px[wp], axis=1)
+        d = L["y"] - s.goals_px[wp]
+        stacked = s.features.style == "stacked"
+        # stacked features: the worst marker's image point (what the 5 px tolerance bounds)
+        e = np.linalg.norm(d.reshape(len(d), -1, 2), axis=2).max(axis=1) if stacked else np.linalg.norm(d, axis=1)
         ax.semilogy(L["t"], np.maximum(e, 1e-2), lw=1)
         for t_sw in L["t"][1:][np.diff(wp) != 0]:
             ax.axvline(t_sw, color="0.7", lw=0.8)
         ax.axhline(TOLERANCE_PX, color="r", lw=0.6, ls="--")
-        ax.set_ylabel("‖y − y_goal‖ (px)", fontsize=8)
+        ax.set_ylabel("worst marker (px)" if stacked else "‖y − y_goal‖ (px)", fontsize=8)
         ax.set_title(s.label, fontsize=9)
     axes[-1, 0].set_xlabel("simulated time (s); grey lines: waypoint switches; red: tolerance")
     fig.tight_layout()
@@ -193,15 +218,25 @@ def _plot_screens(s: RobotSetup, run: "ServoRun", path: Path) -> Path:
     L = run.log
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), dpi=80)
     W, H = s.rig[0].resolution
-    cols2 = s.rig[1].project(L["x"])[:, 0]
-    goals2 = s.rig[1].project(s.waypoints[:, :3])[:, 0]
-    axes[0].plot(L["y"][:, 0], L["y"][:, 1], "r", lw=1, label="y")
-    axes[0].plot(L["y_d"][:, 0], L["y_d"][:, 1], "k--", lw=0.8, label="y_d")
-    axes[0].plot(s.goals_px[:, 0], s.goals_px[:, 1], "bo", ms=4, label="waypoints")
-    axes[0].set(xlim=(0, W), ylim=(H, 0), xlabel="y1 (px)", ylabel="y2 (px)", title="screen one")
-    axes[1].plot(cols2, L["y"][:, 2], "r", lw=1)
-    axes[1].plot(goals2, s.goals_px[:, 2], "bo", ms=4)
-    axes[1].set(xlim=(0, W), ylim=(H, 0), xlabel="y'1 (px)", ylabel="y3 (px)", title="screen two")
+    if s.features.style == "stacked":  # every marker's image path in each camera
+        names = s.markers.colour_names
+        for c, ax in enumerate(axes):
+            for j in range(s.markers.k):
+                i = s.features.source.index((c, j, 0))
+                ax.plot(L["y"][:, i], L["y"][:, i + 1], lw=1, label=f"marker {j + 1} ({names[j]})")
+                ax.plot(s.goals_px[:, i], s.goals_px[:, i + 1], "ko", ms=3)
+            ax.set(xlim=(0, W), ylim=(H, 0), xlabel="u (px)", ylabel="v (px)",
+                   title=f"screen {'one' if c == 0 else 'two'} (dots: waypoint goals)")
+    else:
+        cols2 = s.rig[1].project(L["x"])[:, 0]
+        goals2 = s.rig[1].project(s.waypoints[:, :3])[:, 0]
+        axes[0].plot(L["y"][:, 0], L["y"][:, 1], "r", lw=1, label="y")
+        axes[0].plot(L["y_d"][:, 0], L["y_d"][:, 1], "k--", lw=0.8, label="y_d")
+        axes[0].plot(s.goals_px[:, 0], s.goals_px[:, 1], "bo", ms=4, label="waypoints")
+        axes[0].set(xlim=(0, W), ylim=(H, 0), xlabel="y1 (px)", ylabel="y2 (px)", title="screen one")
+        axes[1].plot(cols2, L["y"][:, 2], "r", lw=1)
+        axes[1].plot(goals2, s.goals_px[:, 2], "bo", ms=4)
+        axes[1].set(xlim=(0, W), ylim=(H, 0), xlabel="y'1 (px)", ylabel="y3 (px)", title="screen two")
     axes[0].legend(fontsize=7)
     fig.suptitle(s.label, fontsize=9)
     fig.tight_layout()
@@ -213,10 +248,15 @@ def _plot_screens(s: RobotSetup, run: "ServoRun", path: Path) -> Path:
 def _snapshot(s: RobotSetup, path: Path) -> Path:
     model = mujoco.MjModel.from_xml_string(s.xml)
     data = mujoco.MjData(model)
-    with RigSensor(model, s.rig) as rs:
-        # overlay: the next goal (waypoint 2) in both cameras
-        png, _ = render_snapshot(rs, model, data, s.rig, s.Q[0], path, scale=0.3,
-                                 desired=[c.project(s.waypoints[1, :3]) for c in s.rig])
+    names = list(s.markers.names) if s.markers is not None else ["ee_marker"]
+    with RigSensor(model, s.rig, marker_geom=names) as rs:
+        # overlay: the next goal (waypoint 2) in both cameras — every marker's for a pose task
+        if s.markers is not None:
+            pts = marker_points(s.markers, s.waypoints[1:2])[0]
+            desired = [c.project(pts) for c in s.rig]
+        else:
+            desired = [c.project(s.waypoints[1, :3]) for c in s.rig]
+        png, _ = render_snapshot(rs, model, data, s.rig, s.Q[0], path, scale=0.3, desired=desired)
     return png
 
 

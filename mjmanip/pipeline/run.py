@@ -19,9 +19,11 @@ Steps (docs/pipeline.md explains every decision):
    from one image-space goal (the waypoint projected with the rig) to the next
    (:class:`mjmanip.servo.loop.GoalSchedule`: switching when the measured point stays within
    ``tolerance_px`` for ``hold_s`` — and, for pose tasks, the tool orientation within
-   ``tolerance_rad`` — or after ``time_limit_s``). For n > 3 joints the law uses the position rows
-   of the Jacobian, τ = −Kp J_pᵀ R_θ'ᵀ s0, plus a joint-space hold in the null space of J_p
-   (:class:`mjmanip.control.laws.NullSpaceLaw`).
+   ``tolerance_rad`` — or after ``time_limit_s``). For a pose task and n ≥ 6 joints the tool
+   carries three markers and the law servoes their 12 image coordinates, orientation included
+   (:func:`mjmanip.control.laws.marker_law`, :mod:`mjmanip.pipeline.pose`); for n > 3 joints on a
+   position task it uses the position rows of the Jacobian, τ = −Kp J_pᵀ R_θ'ᵀ s0, plus a
+   joint-space hold in the null space of J_p (:class:`mjmanip.control.laws.NullSpaceLaw`).
 5. **Report** (:mod:`mjmanip.pipeline.report`): DIR/report.json, DIR/report.md, figures, the designed
    robot's MJCF (bare, as a scene with cameras and motors, and as a robot file) and an MP4 of both
    camera views.
@@ -124,8 +126,8 @@ class PipelineConfig:
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.co_design and self.task.kind != "position":
-            raise ValueError(f"co-design servoes position tasks; {self.task.name!r} is a {self.task.kind} task (its "
-                             "orientation would have to be seen by the cameras, which one marker cannot show)")
+            raise ValueError(f"co-design servoes position tasks only (its surrogate runs the one-marker law); "
+                             f"{self.task.name!r} is a {self.task.kind} task")
         if self.robots is not None:
             allowed = ("designed", "crs_a465", *PREDEFINED[self.task.kind])
             bad = [r for r in self.robots if r not in allowed]
@@ -277,9 +279,18 @@ DECISIONS = {
     "gain_transfer": "Kp × κ_ref/κ: the image-space velocity gain Kp·tr(M_y J_p D⁻¹ J_pᵀ R_θ'ᵀ)/3 at the start "
                      "equals test one's (CRS at home, Table 4.3 cameras); every other gain (px, 1/s) as in Tables "
                      "4.6/4.8.",
-    "more_than_3_joints": "τ = −Kp J_pᵀ R_θ'ᵀ s0 with the 3 position rows J_p, plus (I − J_p⁺J_p) K_n (q_ref − q), "
-                          "q_ref the IK solution of the current waypoint (orientation for pose tasks); n = 3 is the "
-                          "thesis law exactly; n < 3 refused; a pose task with n < 6 is servoed on positions only.",
+    "more_than_3_joints": "position tasks: τ = −Kp J_pᵀ R_θ'ᵀ s0 with the 3 position rows J_p, plus a joint-space "
+                          "hold to the waypoint's IK solution in the null space of J_p; n = 3 is the thesis law "
+                          "exactly; n < 3 refused; a pose task with n < 6 is servoed on positions only.",
+    "pose_tasks": "n ≥ 6: the tool carries three markers (magenta, yellow, green; radius ½ of the one-marker rule, "
+                  "6 one-marker radii apart), mounted turned and moved on the tool so that no marker hides another "
+                  "or is hidden by the robot along the task (ray casts, then rendered); the law is the thesis' on "
+                  "the 12 stacked image coordinates, τ = −Kp J(q)ᵀ Gᵀ s0, J the markers' Jacobian, G from the "
+                  "cameras' orientations with the markers' relative motion weighted β (least spread of the loop's "
+                  "modes), Kp per joint so the slowest mode is 4 × test one's loop gain; features a camera loses "
+                  "are left out (the law on the rest while they determine the pose); goals are the markers' image "
+                  "points at each waypoint pose; a waypoint is reached when every marker's image point is within "
+                  "5 px and the orientation within 2° for 0.2 s (docs/pipeline.md).",
     "cameras": "thesis_placement [V §3.2] at the first waypoint; lens = the longest ≤ 12 mm keeping every "
                "waypoint inside both 2452×1026 images with 10 % margin; marker radius 10 mm × reach/0.711 m.",
     "sampling": "multirate (22 frames/s cameras, 1 kHz law with encoder prediction): the thesis' printed sampling "
@@ -299,8 +310,10 @@ def _robot_record(s: RobotSetup, run: ServoRun | None) -> dict:
            "refused": s.refused, "task": {"waypoints": s.waypoints.tolist(), **s.task_note},
            "reached": s.reached, "miss_m": None if s.miss_m is None else s.miss_m.tolist(),
            "orientation_controlled": s.orientation, "dh": dh_table(s.robot),
-           # n > 3: the extra joints are held by a joint PD to IK solutions of the waypoints (null space)
-           "control": "visual servoing" if s.robot.n == 3 else "joint-assisted"}
+           # n > 3 on a position task: the extra joints are held by a joint PD to IK solutions of the
+           # waypoints (null space); a pose task with n >= 6: the law on the tool's three markers
+           "control": ("visual servoing" if s.robot.n == 3 else "visual servoing (pose)" if s.markers is not None
+                       else "joint-assisted")}
     if s.Q is not None:
         rec.update(ik={"branch": s.branch, "q_rad": s.Q.tolist(), "position_error_m": s.ik_error.tolist()},
                    indices={"rows": s.rows_label, "per_pose": {k: v.tolist() for k, v in s.indices.items()},
@@ -311,9 +324,17 @@ def _robot_record(s: RobotSetup, run: ServoRun | None) -> dict:
         rec.update(motors=s.motors.as_dict(),
                    gains={"k_p": list(s.gains.k_p), "k_p_factor": s.gain_factor, "loop_gain_kappa": s.kappa,
                           "thesis_k_p": THESIS_GAINS.k_p[0], "k_null": s.k_null.tolist(),
-                          "d_null": s.d_null.tolist()},
+                          "d_null": s.d_null.tolist(),
+                          "k_p_factors": None if s.k_p_factors is None else s.k_p_factors.tolist(),
+                          "loop_modes": s.loop_modes, "relative_weight": s.relative_weight},
                    cameras={**s.camera, "marker_radius_m": s.marker_r},
                    goals_px=s.goals_px.tolist())
+        if s.markers is not None:
+            rec["markers"] = {**s.markers.describe(), "mounting": s.camera.get("marker_mounting"),
+                              "hidden_at_waypoints": s.hidden,
+                              "law": (f"τ = −Kp J(q)ᵀ Gᵀ s0 on {s.features.m} features (2 cameras × {s.markers.k} "
+                                      f"markers × (u, v)); G from the cameras' orientations only, relative weight "
+                                      f"β = {s.relative_weight:.3g}; no joint-space term, no M(q), no IK in the loop")}
     if run is not None:
         rec["servo"] = {"summary": run.summary, "waypoints": [w.__dict__ for w in run.waypoints]}
     return rec

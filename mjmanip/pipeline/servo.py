@@ -9,8 +9,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..control.laws import NullSpaceLaw, thesis_law
+from ..control.laws import NullSpaceLaw, marker_law, thesis_law
 from ..control.sampled import SampledServo
+from ..kinematics.markers import MarkerKinematics
 from ..kinematics.site import SiteKinematics
 from ..model.transforms import rpy_to_matrix
 from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
@@ -18,7 +19,13 @@ from ..util.progress import advance, tqdm
 from ..vision.sensors import ClosedFormSensor, RenderedSensor
 from .setup import TOLERANCE_PX, TOLERANCE_RAD, RobotSetup
 
-__all__ = ["ServoRun", "make_servo", "servo_waypoints"]
+__all__ = ["ServoRun", "make_servo", "servo_waypoints", "MASK_AFTER_S"]
+
+#: A feature of a pose task's law not seen for longer than this is left out of its output
+#: (:class:`~mjmanip.control.sampled.SampledServo` ``mask_lost_after``): 0, at the first frame that
+#: misses it — a held, stale coordinate fed to the law while the robot moves drove it off (the
+#: FANUC's first step diverged in 0.4 s with 0.1 s of grace).
+MASK_AFTER_S = 0.0
 
 
 @dataclass
@@ -32,16 +39,22 @@ class ServoRun:
 
 
 def make_servo(setup: RobotSetup, sampling: str) -> SampledServo:
-    """The law for ``setup``'s robot (with its motors) under ``sampling``: the thesis law for 3
-    joints, :class:`~mjmanip.control.laws.NullSpaceLaw` for more — each on its own kinematic model
-    of the robot."""
+    """The law for ``setup``'s robot (with its motors) under ``sampling``: for a pose task the law on
+    the three markers' stacked features (:func:`~mjmanip.control.laws.marker_law`, features lost for
+    :data:`MASK_AFTER_S` left out), else the thesis law for 3 joints and
+    :class:`~mjmanip.control.laws.NullSpaceLaw` for more — each on its own kinematic model of the
+    robot."""
     kin = SiteKinematics(setup.robot_m)
+    dt = float(mujoco.MjModel.from_xml_string(setup.xml).opt.timestep) if setup.xml else 1e-3
+    if setup.markers is not None and setup.markers.k > 1:
+        law = marker_law(MarkerKinematics(kin, setup.markers), [c.rotation for c in setup.rig], setup.gains,
+                         features=setup.features, relative_weight=setup.relative_weight)
+        return SampledServo(law, sampling, dt, mask_lost_after=MASK_AFTER_S)
     if setup.robot_m.n > 3:
         law = NullSpaceLaw(thesis_law(kin, setup.gains, torque_out=True), kin, k_null=setup.k_null,
                            d_null=setup.d_null)
     else:
         law = thesis_law(kin, setup.gains)
-    dt = float(mujoco.MjModel.from_xml_string(setup.xml).opt.timestep) if setup.xml else 1e-3
     return SampledServo(law, sampling, dt)
 
 
@@ -50,8 +63,8 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
                     hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
                     max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
                     log_every: int = 10, progress: tqdm | None = None) -> ServoRun:
-    """Drive ``setup``'s robot from waypoint 1 through the others with the thesis law on the servo
-    loop; never raises for a bad run: it stops (controls zeroed) and says why in
+    """Drive ``setup``'s robot from waypoint 1 through the others with its law (:func:`make_servo`)
+    on the servo loop; never raises for a bad run: it stops (controls zeroed) and says why in
     ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
     ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
     ``error_bound_px`` — default 1.5 × the largest step + 100 px: a pose task's image steps are
@@ -62,15 +75,19 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
     data = mujoco.MjData(model)
     data.qpos[:] = setup.Q[0]
     mujoco.mj_forward(model, data)
-    truth = ClosedFormSensor(model, setup.rig)
-    sensor = RenderedSensor(model, setup.rig) if mode == "rendered" else ClosedFormSensor(model, setup.rig)
+    names = list(setup.markers.names) if setup.markers is not None else ["ee_marker"]
+    truth = ClosedFormSensor(model, setup.rig, names, features=setup.features)
+    sensor = (RenderedSensor(model, setup.rig, marker_geom=names, features=setup.features) if mode == "rendered"
+              else ClosedFormSensor(model, setup.rig, names, features=setup.features))
     servo = make_servo(setup, sampling)
-    redundant = setup.robot_m.n > 3
+    redundant = setup.robot_m.n > 3 and setup.markers is None
     goals = [Goal(np.asarray(setup.goals_px[i], float), point=setup.waypoints[i, :3],
                   rotation=rpy_to_matrix(setup.waypoints[i, 3:]) if setup.orientation else None,
                   law_kwargs={"q_ref": setup.Q[i]} if redundant else {}) for i in range(1, len(setup.goals_px))]
+    stacked = setup.features.style == "stacked"
     schedule = GoalSchedule(goals, start=setup.goals_px[0], tolerance_px=tolerance_px, hold_s=hold_s,
-                            time_limit_s=time_limit_s, tolerance_rad=tolerance_rad)
+                            time_limit_s=time_limit_s, tolerance_rad=tolerance_rad,
+                            groups=setup.features.groups if stacked else None)
     writer = None
     if video is not None and mode == "rendered":
         from ..vision.video import SideBySideVideo
@@ -111,6 +128,15 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
         "video": str(video) if writer is not None else None,
         "video_frames": writer.frames_written if writer is not None else None,
     }
-    if servo.predictor is not None:
+    if servo.predictor is not None and servo.predictor.M is not None:
         summary["image_jacobian_estimate_px_per_m"] = servo.predictor.M.round(1).tolist()
+    if stacked:
+        summary["features"] = {"markers": setup.markers.describe(), "m": setup.features.m,
+                               "tolerance": f"each marker's image point in each camera within {tolerance_px:g} px"}
+        summary["masked_s"] = getattr(servo, "masked_time", 0.0)
+        summary["mask_events"] = [{"t": t, "left_out": sensor.features.describe(idx, list(setup.markers.colour_names))
+                                   if idx else "none", "pose_determined": ok} for t, idx, ok in getattr(servo, "events", [])]
+        ori = [r.orientation_error_rad for r in results if r.orientation_error_rad is not None]
+        summary["max_orientation_error_deg"] = float(np.degrees(max(ori))) if ori else None
+        summary["max_feature_error_px"] = max((r.feature_error_px for r in results), default=None)
     return ServoRun(results, log, summary)

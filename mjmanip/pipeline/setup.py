@@ -19,13 +19,15 @@ from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from ..kinematics.site import SiteKinematics
 from ..model import crs_a465 as crs
 from ..model.dh import DHRobot
+from ..model.markers import ToolMarkers
 from ..model.mjcf import MARKER_RADIUS
 from ..util.checks import number
 from ..servo.metrics import SETTLING_BAND_PX
 from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
-from ..vision.features import image_point
+from ..vision.features import ImageFeatures, image_point
 from ..vision.sensors import ClosedFormSensor, RigSensor
 from ..vision.thesis_model import reach, thesis_placement
+from .pose import loop_map, marker_goals, relative_weight, mounting_extent, pose_chain, pose_markers, transfer_joint_gains
 
 __all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
            "scaled_crs_motors", "crs_motors", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
@@ -201,8 +203,10 @@ def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: 
                  "clearance_m": placement.get("clearance", 1.089)}
 
 
-def scene_xml(robot: DHRobot, rig: CameraRig, marker_r: float, *, floor_z: float | None = None) -> str:
-    """The servo scene: ``robot`` (with its motors) and the rig's cameras, MJCF text.
+def scene_xml(robot: DHRobot, rig: CameraRig, marker_r: float, *, floor_z: float | None = None,
+              markers: ToolMarkers | None = None) -> str:
+    """The servo scene: ``robot`` (with its motors), the rig's cameras and the tool's marker(s)
+    (``markers``: a multi-marker tool, else one marker of radius ``marker_r``), MJCF text.
 
     Visual link capsules get half the marker's radius (they carry no mass: visual geoms have
     density 0), so the forearm does not hide the marker from camera two; the floor sits one reach
@@ -210,7 +214,8 @@ def scene_xml(robot: DHRobot, rig: CameraRig, marker_r: float, *, floor_z: float
     """
     base_z = float(robot.base[2, 3])
     fz = base_z - reach(robot) - 2 * marker_r if floor_z is None else floor_z
-    return rig.to_mjcf(robot, marker_radius=marker_r, link_radius=0.5 * marker_r, floor_z=fz)
+    return rig.to_mjcf(robot, marker_radius=marker_r, link_radius=0.5 * marker_r, floor_z=fz,
+                       markers=markers)
 
 
 # --------------------------------------------------------------------------------------------
@@ -323,6 +328,10 @@ class RobotSetup:
     ``refused`` is None, or why this robot is not servoed (fewer than 3 joints, a waypoint out of
     reach, the marker hidden at every IK branch). ``reached`` / ``miss_m``: whether the IK reaches
     every waypoint, and by how much it misses each (m; None for a robot with fewer than 3 joints).
+    ``markers`` / ``features``: the tool's markers and the law's features — one marker and the
+    thesis' y, or for a pose task the triad and its 12 stacked features (:mod:`mjmanip.pipeline.pose`);
+    ``hidden`` then says, per waypoint, which markers the cameras do not see (the law runs on the
+    rest) and whether the rest still determine the pose.
     """
 
     name: str
@@ -358,6 +367,12 @@ class RobotSetup:
     visibility: list = field(default_factory=list)
     occluded: bool = False
     servo_mode: str = ""
+    markers: ToolMarkers | None = None
+    features: ImageFeatures = field(default_factory=ImageFeatures)
+    hidden: list = field(default_factory=list)
+    k_p_factors: np.ndarray | None = None
+    loop_modes: dict | None = None
+    relative_weight: float = 1.0
 
 
 def _visible_chain(model: mujoco.MjModel, rig: CameraRig, Q: np.ndarray) -> list[str]:
@@ -373,6 +388,25 @@ def _visible_chain(model: mujoco.MjModel, rig: CameraRig, Q: np.ndarray) -> list
             ms = rs.measure(data, [uv[0].copy(), uv[1].copy()])
             out.append("".join("1" if m.visible else "0" for m in ms))
     return out
+
+
+def _point_chain(s: RobotSetup, geometry: mujoco.MjModel, chains: list, W_ik: np.ndarray):
+    """The first IK chain along which both cameras see the one marker at every waypoint, or None
+    (``s`` refused and marked occluded)."""
+    robot = s.robot
+    for c in chains:
+        Q, err = c[1] if c[1] is not None else ik_chain(robot, W_ik, c[2])
+        vis = _visible_chain(geometry, s.rig, Q)
+        s.visibility.append({"branch": c[0], "visible": vis})
+        if all(v == "11" for v in vis):
+            return c[0], Q, err
+    hidden = sorted({("camera one" if v[0] == "0" else "camera two") for c in s.visibility
+                     for v in c["visible"] if v != "11"})
+    s.refused = (f"the robot hides the marker from {' and '.join(hidden)} at some waypoint on every IK "
+                 f"branch tried ({len(s.visibility)}; per waypoint, 1 = seen by camera one/two: "
+                 f"{[''.join(v['visible']) for v in s.visibility]})")
+    s.occluded = True
+    return None
 
 
 def image_goals(rig: CameraRig, points: np.ndarray) -> np.ndarray:
@@ -412,29 +446,27 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
                ik_chain(robot, W_ik, ev.q[0, 0]))]
     s.marker_r = marker_radius(robot)
-    s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], s.marker_r, **dict(cameras or {}))
-    geometry = mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r))
+    seen = W[:, :3]
+    extent = 0.0
+    if s.orientation:  # the tool's pose from the images: three markers, all kept in view
+        s.markers = pose_markers(s.marker_r)[0][0]  # the untilted triad until pose_chain mounts it
+        s.features = ImageFeatures(s.markers.k, 2)
+        extent = mounting_extent(s.marker_r)  # the lens keeps every mounting's markers in view
+    s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], max(s.marker_r, extent), **dict(cameras or {}))
+    geometry = mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r, markers=s.markers))
     chosen = None
-    if mode == "rendered":  # the marker must be seen at every waypoint: try the other branches
+    if mode == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
         others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
                   if not np.allclose(sol.q, chains[0][1][0][0], atol=1e-4)]
         for k, sol in enumerate(others[:8]):
             chains.append((f"IK branch {k + 1} of the {len(others)} other branches at waypoint 1 (least residual "
                            "first; the best-index branch hides the marker), warm-started along the task", None, sol.q))
-        for c in chains:
-            Q, err = c[1] if c[1] is not None else ik_chain(robot, W_ik, c[2])
-            vis = _visible_chain(geometry, s.rig, Q)
-            s.visibility.append({"branch": c[0], "visible": vis})
-            if all(v == "11" for v in vis):
-                chosen = (c[0], Q, err)
-                break
+        if s.markers is not None:
+            chosen = pose_chain(s, robot, lambda m: mujoco.MjModel.from_xml_string(
+                scene_xml(robot, s.rig, s.marker_r, markers=m)), chains, W_ik, ik_chain)
+        else:
+            chosen = _point_chain(s, geometry, chains, W_ik)
         if chosen is None:
-            hidden = sorted({("camera one" if v[0] == "0" else "camera two") for c in s.visibility
-                             for v in c["visible"] if v != "11"})
-            s.refused = (f"the robot hides the marker from {' and '.join(hidden)} at some waypoint on every IK "
-                         f"branch tried ({len(s.visibility)}; per waypoint, 1 = seen by camera one/two: "
-                         f"{[''.join(v['visible']) for v in s.visibility]})")
-            s.occluded = True
             return s
     else:
         chosen = (chains[0][0], *chains[0][1])
@@ -444,13 +476,23 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
         s.robot_m, s.motors = robot, crs_motors(robot)
     else:
         s.robot_m, s.motors = scaled_crs_motors(robot, s.Q)
-    s.xml = scene_xml(s.robot_m, s.rig, s.marker_r)
-    s.kappa = loop_gain(s.robot_m, s.Q[0], s.rig)
-    s.gains, s.gain_factor = transfer_gains(s.kappa)
+    s.xml = scene_xml(s.robot_m, s.rig, s.marker_r, markers=s.markers)
     D = np.array([l.damping for l in s.robot_m.links])
-    s.k_null = np.maximum(s.motors.moment / NULL_SAG, 2.0 * D)
-    s.d_null = np.maximum(0.0, 2.0 * np.sqrt(s.k_null * np.diag(SiteKinematics(s.robot_m).mass_matrix(s.Q[0]))) - D)
-    s.goals_px = image_goals(s.rig, W)
+    if s.markers is not None:  # the law on the stacked features: no joint-space term, Kp per joint
+        s.relative_weight, _ = relative_weight(s.robot_m, s.Q[0], s.rig, s.markers, s.features)
+        A = loop_map(s.robot_m, s.Q[0], s.rig, s.markers, s.features, s.relative_weight)
+        s.gains, s.k_p_factors, s.loop_modes = transfer_joint_gains(A, reference_loop_gain())
+        s.kappa = float(np.mean(np.diag(A)))
+        s.gain_factor = float(np.exp(np.mean(np.log(s.k_p_factors))))  # geometric mean, for the tables
+        s.k_null = s.d_null = np.zeros(robot.n)
+        s.goals_px = marker_goals(s.rig, s.markers, W, s.features)
+    else:
+        s.kappa = loop_gain(s.robot_m, s.Q[0], s.rig)
+        s.gains, s.gain_factor = transfer_gains(s.kappa)
+        s.k_null = np.maximum(s.motors.moment / NULL_SAG, 2.0 * D)
+        s.d_null = np.maximum(0.0, 2.0 * np.sqrt(s.k_null * np.diag(SiteKinematics(s.robot_m).mass_matrix(s.Q[0])))
+                              - D)
+        s.goals_px = image_goals(s.rig, W)
     rows = "pose" if s.orientation else "position"
     rep = IndexEvaluator(robot, rows=rows, indices=THESIS_INDICES + HOMOGENIZED_INDICES).evaluate(s.Q)
     s.indices, s.rows_label, s.mixed_units = rep.as_dict(), rep.rows_label, rep.mixed_units

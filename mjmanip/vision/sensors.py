@@ -74,8 +74,18 @@ class ClosedFormSensor:
         self.last = None  # no rendered measurements
         self.frame_uv = np.full((len(rig), 2), np.nan)  # the latest frame, per camera
         self.frame_visible = np.zeros(len(rig), dtype=bool)
-        self.marker_uv = np.full((len(rig), self.k, 2), np.nan)
-        self.marker_visible = np.zeros((len(rig), self.k), dtype=bool)
+        self._marker_uv = np.full((len(rig), self.k, 2), np.nan)
+        self._marker_visible = np.zeros((len(rig), self.k), dtype=bool)
+
+    @property
+    def marker_uv(self) -> np.ndarray:
+        """The latest frame's centroids per camera and marker (cams, k, 2), NaN where not seen."""
+        return self.frame_uv[:, None] if self.k == 1 else self._marker_uv
+
+    @property
+    def marker_visible(self) -> np.ndarray:
+        """The latest frame's visibility per camera and marker (cams, k)."""
+        return self.frame_visible[:, None] if self.k == 1 else self._marker_visible
 
     def _project(self, p, r: float | None = None) -> tuple[list[tuple[float, float]], list[bool]]:
         px, py, pz = p.tolist() if isinstance(p, np.ndarray) else (float(v) for v in p)
@@ -120,9 +130,9 @@ class ClosedFormSensor:
     def measure(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         if self.k > 1:
             uv, vis = self.project_markers(data.geom_xpos[self.gids])
-            self.marker_uv = np.where(vis[..., None], uv, np.nan)
-            self.marker_visible = vis
-            self.frame_uv, self.frame_visible = self.marker_uv[:, 0], vis[:, 0]
+            self._marker_uv = np.where(vis[..., None], uv, np.nan)
+            self._marker_visible = vis
+            self.frame_uv, self.frame_visible = self._marker_uv[:, 0], vis[:, 0]
             y = self.features.from_uv(uv)
             v = self.features.visibility(vis)
             return np.where(v, y, np.nan), v
@@ -130,7 +140,6 @@ class ClosedFormSensor:
         nan = (math.nan, math.nan)
         self.frame_uv = np.array([uv if seen else nan for uv, seen in zip(out, vis)])
         self.frame_visible = np.array(vis)
-        self.marker_uv, self.marker_visible = self.frame_uv[:, None], self.frame_visible[:, None]
         (u1, v1), (_, v2) = out[0], out[1]  # y = (y1, y2, y3) [V 2.49]
         a, b = vis[0], vis[1]
         return (np.array([u1 if a else math.nan, v1 if a else math.nan, v2 if b else math.nan]),
