@@ -263,3 +263,22 @@ def test_tube_weld_through_the_pipeline(tmp_path):
         assert w["reached"] and w["feature_error_px"] < 5.0 and math.degrees(w["orientation_error_rad"]) < 2.0
     md = (tmp_path / "report.md").read_text()
     assert "worst marker error (px)" in md and "Markers: 3 (magenta, yellow, green)" in md
+
+
+def test_a_marker_the_robot_hides_is_reported_per_waypoint_and_the_cameras_stay_rendered(monkeypatch):
+    real = P.marker_visibility
+
+    def green_hidden_at_waypoint_2(model, rig, markers, Q):
+        vis = real(model, rig, markers, Q)
+        vis[1, 1, 2] = False  # waypoint 2: camera two loses the green marker, on every branch and mounting
+        return vis
+
+    monkeypatch.setattr(P, "marker_visibility", green_hidden_at_waypoint_2)
+    task = load_task("tube-weld")
+    s = prepare("fanuc_arc_mate_100", "FANUC", "predefined", robots.get("fanuc_arc_mate_100"), task.waypoints[:3],
+                mode="rendered")
+    assert s.refused is None and not s.occluded and s.servo_mode == "rendered"
+    assert s.hidden == [{"waypoint": 2, "hidden": ["marker 3 (green) from camera two"], "pose_determined": True}]
+    assert "at waypoint 2 the robot hides marker 3 (green) from camera two (the law runs on the other features)" \
+        in s.task_note["cameras"]
+    assert len(s.visibility) == 24  # every confirmed (mounting, branch) pair was rendered: none was all-visible

@@ -33,9 +33,10 @@ class SampledServo:
         (default the law's own ``point``; required when the sampling predicts).
     M0 : the predictor's initial image Jacobian (default: ``broyden_prior`` × the law's
         ``image_map``, or zeros).
-    mask_lost_after : None (default: the thesis' behaviour) or s ≥ 0: a coordinate not seen for longer
-        than this (0: not seen in the latest frame) is left out of the law's output (its ``set_visible``; its states still run on
-        the held or predicted input), so the law degrades to the visible features — for a law on
+    mask_lost_after : None (default: the thesis' behaviour) or s ≥ 0: a coordinate not seen for
+        longer than this (0: not seen in the latest frame) is left out of the law's output (its
+        ``set_visible``; its states still run on the held or predicted input, and restart at the
+        measured point when it is seen again), so the law degrades to the visible features — for a law on
         more coordinates than joints (several markers, one hidden by the robot's own links). The
         law can then go on while the visible coordinates' image map ``(G J(q))`` keeps rank n;
         :attr:`lost_time` counts from the last frame at which it did, :attr:`events` records every
@@ -73,7 +74,7 @@ class SampledServo:
             self.mask_lost_after = number(mask_lost_after, "mask_lost_after", where="SampledServo", nonneg=True)
             if not all(hasattr(law, a) for a in ("set_visible", "map_for", "jacobian")):
                 raise ValueError(f"SampledServo: mask_lost_after needs a law with set_visible, map_for and jacobian "
-                                 f"image_map (an ObserverPID), got {type(law).__name__}")
+                                 f"(an ObserverPID), got {type(law).__name__}")
         self._t: float | None = None
 
     @property
@@ -101,7 +102,8 @@ class SampledServo:
         self._q_last = q0
         self._rank_ok_t = float(t0)
         self._mask: tuple | None = None
-        self.determined = True  # the latest frame's visible coordinates determine the pose
+        # the latest frame's visible coordinates determine the pose (only a masking servo judges that)
+        self.determined = self.mask_lost_after is not None
         self._held = np.zeros((2, len(y0)))  # ∫z, σ of coordinates left out, at their loss
         self.events: list[tuple[float, list[int], bool]] = []
         self.masked_time = 0.0

@@ -180,9 +180,10 @@ def pose_chain(s, robot: DHRobot, scene: Callable[[ToolMarkers | None], mujoco.M
     border cuts, then the markers' smallest image separation over the waypoints and the poses
     halfway between them (:func:`_separation`). The ``confirm`` best pairs are rendered and
     segmented (:func:`marker_visibility`); the first along which both cameras see every marker at
-    every waypoint is kept, else the one hiding the fewest, preferring those whose visible
-    features determine the pose at every waypoint — ``s.hidden`` then says per waypoint what is
-    hidden. The rendered cameras are kept either way (the law degrades to the visible features).
+    every waypoint is kept, else the one hiding the fewest, preferring those that show every
+    marker at the start (the law's initial conditions need every coordinate, [V Table 4.7]) and
+    then those whose visible features determine the pose at every waypoint — ``s.hidden`` then
+    says per waypoint what is hidden. The rendered cameras are kept either way (the law degrades to the visible features).
     Returns (branch label, Q, IK errors).
 
     ``s`` is the robot's :class:`~mjmanip.pipeline.setup.RobotSetup` (its rig, marker radius and
@@ -223,7 +224,7 @@ def pose_chain(s, robot: DHRobot, scene: Callable[[ToolMarkers | None], mujoco.M
             A = (G @ kin.jacobian(q))[s.features.visibility(v)]
             sv = np.linalg.svd(A, compute_uv=False) if A.shape[0] >= robot.n else np.zeros(1)
             ranks.append(bool(sv[0] > 0 and sv[-1] > 1e-3 * sv[0]))
-        key = (all(ranks), -int((~vis).sum()))
+        key = (bool(vis[0].all()), all(ranks), -int((~vis).sum()))  # the law starts from a complete frame
         if best is None or key > best[0]:
             best = (key, (chains[ci][0], Q, err), vis, ranks, markers, {**mount, "separation": seps[mi]})
         if vis.all():

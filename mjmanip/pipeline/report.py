@@ -163,10 +163,13 @@ def report_markdown(report: dict) -> str:
                   f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}; " + _kp_text(r), ""]
         if r.get("markers"):
             mk = r["markers"]
+            mount = mk["mounting"] or {}
+            turned = not np.allclose(mount.get("rotation", np.eye(3)), np.eye(3))
             lines += [f"Markers: {mk['k']} ({', '.join(mk['colours'])}), radius {1e3 * mk['radius_m']:.1f} mm, "
-                      f"mounted turned and moved by {np.round(mk['mounting']['offset_m'], 3).tolist()} m on the tool "
-                      f"(smallest image separation along the task {_fmt(mk['mounting'].get('separation'))} summed "
-                      f"radii); law: {mk['law']}.", ""]
+                      f"mounted {'turned and ' if turned else ''}moved by "
+                      f"{np.round(mount.get('offset_m', [0, 0, 0]), 3).tolist()} m on the tool (smallest image "
+                      f"separation along the task {_fmt(mount.get('separation'))} summed radii; the mounting in "
+                      f"report.json); law: {mk['law']}.", ""]
         if "servo" in r:
             sm = r["servo"]["summary"]
             lines += [_waypoint_table(r), "",

@@ -27,7 +27,8 @@ from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
 from ..vision.features import ImageFeatures, image_point
 from ..vision.sensors import ClosedFormSensor, RigSensor
 from ..vision.thesis_model import reach, thesis_placement
-from .pose import loop_map, marker_goals, relative_weight, mounting_extent, pose_chain, pose_markers, transfer_joint_gains
+from .pose import (loop_map, marker_goals, mounting_extent, pose_chain, pose_markers, relative_weight,
+                   transfer_joint_gains)
 
 __all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
            "scaled_crs_motors", "crs_motors", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
@@ -446,14 +447,11 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
                ik_chain(robot, W_ik, ev.q[0, 0]))]
     s.marker_r = marker_radius(robot)
-    seen = W[:, :3]
-    extent = 0.0
-    if s.orientation:  # the tool's pose from the images: three markers, all kept in view
-        s.markers = pose_markers(s.marker_r)[0][0]  # the untilted triad until pose_chain mounts it
-        s.features = ImageFeatures(s.markers.k, 2)
-        extent = mounting_extent(s.marker_r)  # the lens keeps every mounting's markers in view
+    extent = mounting_extent(s.marker_r) if s.orientation else 0.0  # the lens keeps any mounting's markers in view
     s.rig, s.camera = fit_rig(robot, chains[0][1][0][0], W[:, :3], max(s.marker_r, extent), **dict(cameras or {}))
-    geometry = mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r, markers=s.markers))
+    if s.orientation:  # the tool's pose from the images: three markers (the untilted triad unless pose_chain mounts it)
+        s.markers, s.camera["marker_mounting"] = pose_markers(s.marker_r)[0]
+        s.features = ImageFeatures(s.markers.k, 2)
     chosen = None
     if mode == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
         others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
@@ -465,7 +463,7 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
             chosen = pose_chain(s, robot, lambda m: mujoco.MjModel.from_xml_string(
                 scene_xml(robot, s.rig, s.marker_r, markers=m)), chains, W_ik, ik_chain)
         else:
-            chosen = _point_chain(s, geometry, chains, W_ik)
+            chosen = _point_chain(s, mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r)), chains, W_ik)
         if chosen is None:
             return s
     else:
