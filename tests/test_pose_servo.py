@@ -282,3 +282,21 @@ def test_a_marker_the_robot_hides_is_reported_per_waypoint_and_the_cameras_stay_
     assert "at waypoint 2 the robot hides marker 3 (green) from camera two (the law runs on the other features)" \
         in s.task_note["cameras"]
     assert len(s.visibility) == 24  # every confirmed (mounting, branch) pair was rendered: none was all-visible
+
+
+def test_marker_law_refuses_what_it_cannot_servo():
+    rig = CameraRig.thesis()
+    robot = robots.get("fanuc_arc_mate_100")
+    rots = [c.rotation for c in rig]
+    with pytest.raises(ValueError, match="3 image coordinates cannot servo 6 joints"):
+        marker_law(MarkerKinematics(robot, ToolMarkers.single()), rots)
+    with pytest.raises(ValueError, match="must be a MarkerKinematics"):
+        marker_law(SiteKinematics(robot), rots)
+    with pytest.raises(ValueError, match="one finite 3 × 3 rotation"):
+        marker_law(MarkerKinematics(robot, ToolMarkers.triad(0.02)), [np.eye(2)])
+    with pytest.raises(ValueError, match="relative_weight"):
+        marker_law(MarkerKinematics(robot, ToolMarkers.triad(0.02)), rots, relative_weight=0.0)
+    law = marker_law(MarkerKinematics(robot, ToolMarkers.triad(0.02)), rots, relative_weight=10.0)
+    keep = np.ones(12, bool)
+    keep[[2, 3]] = False
+    assert np.all(law.map_for(keep)[[2, 3]] == 0) and law.image_map.shape == (12, 9)
