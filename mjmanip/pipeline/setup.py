@@ -456,9 +456,11 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     if mode == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
         others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
                   if not np.allclose(sol.q, chains[0][1][0][0], atol=1e-4)]
+        why = ("the (mounting, branch) pairs ranked by occlusion and marker separation" if s.markers is not None
+               else "the best-index branch hides the marker")
         for k, sol in enumerate(others[:8]):
             chains.append((f"IK branch {k + 1} of the {len(others)} other branches at waypoint 1 (least residual "
-                           "first; the best-index branch hides the marker), warm-started along the task", None, sol.q))
+                           f"first; {why}), warm-started along the task", None, sol.q))
         if s.markers is not None:
             chosen = pose_chain(s, robot, lambda m: mujoco.MjModel.from_xml_string(
                 scene_xml(robot, s.rig, s.marker_r, markers=m)), chains, W_ik, ik_chain)
