@@ -23,8 +23,8 @@ from ..kinematics.markers import MarkerKinematics
 from ..kinematics.site import SiteKinematics
 from ..model.dh import DHRobot
 from ..util.checks import number, vector
-from .gains import THESIS_GAINS, Gains
 from ..vision.features import ImageFeatures
+from .gains import THESIS_GAINS, Gains
 from .observer_pid import ObserverPID, rotation_assumed
 
 __all__ = ["motor_constants", "thesis_law", "marker_law", "NullSpaceLaw"]
@@ -104,8 +104,8 @@ def marker_law(kinematics: MarkerKinematics, camera_rotations, gains: Gains = TH
     L (each block of L is G's scaled by focal/depth plus perspective terms), since Jᵀ Gᵀ L J is then
     positive definite where the markers' image points determine the pose (three non-collinear
     markers; m ≥ n). The equilibrium of the law is y = y_f with the integral terms holding gravity,
-    as in the thesis. Kp may be one gain per joint (the pipeline sets them so every joint's share
-    of the loop gain equals the thesis' test one, :func:`mjmanip.pipeline.setup.transfer_joint_gains`).
+    as in the thesis. Kp may be one gain per joint (the pipeline scales them so that the loop's
+    slowest mode is 4 × the thesis' test one's loop gain, :func:`mjmanip.pipeline.pose.transfer_joint_gains`).
     The output stage uses the robot's motor constants (:func:`motor_constants`).
     """
     if not isinstance(kinematics, MarkerKinematics):
