@@ -380,10 +380,9 @@ class ObserverPID:
     def map_for(self, keep) -> np.ndarray:
         """The image map (m, d) of the output on the coordinates ``keep`` (bool, m) alone."""
         keep = np.asarray(keep, dtype=bool)
-        G = np.eye(len(keep)) if self._G is None else self._G
         if self.masked_map is not None:
             return np.asarray(self.masked_map(keep), dtype=float)
-        return G * keep[:, None]
+        return (np.eye(len(keep)) if self._G is None else self._G) * keep[:, None]
 
     def integral_states(self, idx) -> np.ndarray:
         """(2, len(idx)) copies of ∫z and σ of the coordinates ``idx`` (what holds gravity)."""
@@ -412,8 +411,7 @@ class ObserverPID:
         the law on the features the cameras see (the left-out ones' states still run on their
         input). Used by :class:`~mjmanip.control.sampled.SampledServo` for lost markers."""
         if keep is None:
-            self.visible = None
-            self._GT = None if self._G is None else self._G.T
+            self.image_map = self._G  # every coordinate back in (the setter clears ``visible``)
             return
         keep = np.asarray(keep, dtype=bool)
         self.visible = keep.copy()

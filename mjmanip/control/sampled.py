@@ -170,11 +170,10 @@ class SampledServo:
         return bool(sv[0] > 0 and sv[-1] > 1e-3 * sv[0])  # well-conditioned, not merely rank n
 
     def _update_mask(self, t: float, q: np.ndarray, vis: np.ndarray, y: np.ndarray) -> None:
-        """At a frame: whether its visible coordinates determine the pose (:attr:`determined`);
-        leave out of the law the coordinates lost for longer than ``mask_lost_after`` (their ∫z, σ
-        kept aside), take back those seen again (:meth:`ObserverPID.reacquire`), and check the rank
-        of what is left."""
-        self.determined = bool(vis.all()) or self._full_rank(vis, q)
+        """At a frame: leave out of the law the coordinates lost for longer than ``mask_lost_after``
+        (their ∫z, σ kept aside), take back those seen again (:meth:`ObserverPID.reacquire`), check
+        the rank of what is left, and whether the frame's visible coordinates determine the pose
+        (:attr:`determined`)."""
         lost = (t - self.last_seen) > self.mask_lost_after + 1e-9
         was = np.zeros(len(lost), dtype=bool) if self._mask is None else self._mask_bool
         back = np.flatnonzero(was & ~lost)
@@ -184,15 +183,18 @@ class SampledServo:
         if gone.size:
             self._held[:, gone] = self.law.integral_states(gone)
         if not lost.any():
+            self.determined = bool(vis.all()) or self._full_rank(vis, q)  # a miss within the grace
             if self._mask is not None:
                 self.events.append((t, [], True))
             self._mask, self._rank_ok_t = None, t
             self.law.set_visible(None)
             return
-        mask = tuple(np.flatnonzero(lost).tolist())
         full = self._full_rank(~lost, q)
+        # with mask_lost_after = 0 what is left in is this frame's visible set: one rank check
+        self.determined = bool(vis.all()) or (full if np.array_equal(~lost, vis) else self._full_rank(vis, q))
         if full:
             self._rank_ok_t = t
+        mask = tuple(np.flatnonzero(lost).tolist())
         if mask != self._mask:
             self.events.append((t, list(mask), full))
             self._mask, self._mask_bool = mask, lost.copy()

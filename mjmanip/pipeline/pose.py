@@ -155,13 +155,15 @@ def marker_goals(rig: CameraRig, markers: ToolMarkers, waypoints: np.ndarray,
     return features.from_uv(uv)
 
 
-def marker_visibility(model: mujoco.MjModel, rig: CameraRig, markers: ToolMarkers, Q: np.ndarray) -> np.ndarray:
-    """(len(Q), cams, k) whether each camera sees each marker (rendered and segmented: out of view,
-    cut by the border or occluded by the robot → False) at each configuration."""
+def marker_visibility(model: mujoco.MjModel, rig: CameraRig, names, Q: np.ndarray) -> np.ndarray:
+    """(len(Q), cams, k) whether each camera sees each marker geom of ``names`` (rendered and
+    segmented, the windows placed by the closed-form projection: out of view, cut by the border or
+    occluded by the robot → False) at each configuration."""
+    names = list(names)
     data = mujoco.MjData(model)
     out = []
-    truth = ClosedFormSensor(model, rig, markers.names)
-    with RigSensor(model, rig, marker_geom=list(markers.names)) as rs:
+    truth = ClosedFormSensor(model, rig, names)
+    with RigSensor(model, rig, marker_geom=names) as rs:
         for q in Q:
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
@@ -215,7 +217,7 @@ def pose_chain(s, robot: DHRobot, scene: Callable[[ToolMarkers | None], mujoco.M
     for _, _, ci, mi in scored[:confirm]:
         markers, mount = mountings[mi]
         Q, err = Qs[ci]
-        vis = marker_visibility(scene(markers), s.rig, markers, Q)  # (P, cams, k)
+        vis = marker_visibility(scene(markers), s.rig, markers.names, Q)  # (P, cams, k)
         s.visibility.append({"branch": chains[ci][0], "mounting": mount, "visible": [
             "|".join("".join("1" if v else "0" for v in cam) for cam in p) for p in vis]})
         kin = MarkerKinematics(robot, markers)

@@ -25,9 +25,8 @@ from ..util.checks import number
 from ..servo.metrics import SETTLING_BAND_PX
 from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
 from ..vision.features import ImageFeatures, image_point
-from ..vision.sensors import ClosedFormSensor, RigSensor
 from ..vision.thesis_model import reach, thesis_placement
-from .pose import (loop_map, marker_goals, mounting_extent, pose_chain, pose_markers, relative_weight,
+from .pose import (loop_map, marker_goals, marker_visibility, mounting_extent, pose_chain, pose_markers, relative_weight,
                    transfer_joint_gains)
 
 __all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
@@ -378,17 +377,8 @@ class RobotSetup:
 
 def _visible_chain(model: mujoco.MjModel, rig: CameraRig, Q: np.ndarray) -> list[str]:
     """Per configuration: "11" when both cameras see the marker (rendered, segmented), "10", …"""
-    data = mujoco.MjData(model)
-    sensor = ClosedFormSensor(model, rig)
-    out = []
-    with RigSensor(model, rig) as rs:
-        for q in Q:
-            data.qpos[:] = q
-            mujoco.mj_forward(model, data)
-            uv, _ = sensor.project(data.geom_xpos[sensor.gid])
-            ms = rs.measure(data, [uv[0].copy(), uv[1].copy()])
-            out.append("".join("1" if m.visible else "0" for m in ms))
-    return out
+    vis = marker_visibility(model, rig, ["ee_marker"], Q)[:, :, 0]
+    return ["".join("1" if v else "0" for v in p) for p in vis]
 
 
 def _point_chain(s: RobotSetup, geometry: mujoco.MjModel, chains: list, W_ik: np.ndarray):

@@ -72,8 +72,8 @@ class GoalSchedule:
     """Goals pursued in order, and the rule that moves to the next.
 
     A goal is reached when the latest frame is complete (every coordinate visible — or, as the caller
-    judges, its visible coordinates determine the pose) and within ``tolerance_px`` of the goal — and, for a goal with a rotation, the tool within
-    ``tolerance_rad`` of it — continuously for ``hold_s`` since the first such frame. After
+    judges, its visible coordinates determine the pose) and within ``tolerance_px`` of the goal —
+    and, for a goal with a rotation, the tool within ``tolerance_rad`` of it — continuously for ``hold_s`` since the first such frame. After
     ``time_limit_s`` on one goal the schedule moves on (not reached). With ``advance=False`` the
     goal is kept whatever happens (a single-goal experiment that runs for a set time: its result
     is taken when the run ends).

@@ -116,9 +116,6 @@ class ImageFeatures:
     def camera_of(self, i: int) -> int:
         return int(self._cam[i])
 
-    def marker_of(self, i: int) -> int:
-        return int(self._mark[i])
-
     def describe(self, indices, marker_names=None) -> str:
         """Which markers in which cameras the coordinates ``indices`` are (for messages)."""
         pairs = sorted({(int(self._mark[i]), int(self._cam[i])) for i in indices})
@@ -126,11 +123,6 @@ class ImageFeatures:
             return " and ".join(sorted({_CAMERA_NAMES[c] for _, c in pairs}))
         names = marker_names or [f"marker {j + 1}" for j in range(self.k)]
         return ", ".join(f"{names[j]} in {_CAMERA_NAMES[c]}" for j, c in pairs)
-
-    def feature_errors(self, y, goal) -> np.ndarray:
-        """‖y − goal‖ per feature group (px): per marker and camera (stacked), or of y (thesis)."""
-        e = np.asarray(y, dtype=float) - np.asarray(goal, dtype=float)
-        return np.array([float(np.sqrt(e[g] @ e[g])) for g in self.groups])
 
     def relative_weighting(self, beta: float, keep=None) -> np.ndarray:
         """T (m, m), symmetric positive definite: per camera and image axis, the mean of the markers'

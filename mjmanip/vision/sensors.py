@@ -65,6 +65,7 @@ class ClosedFormSensor:
         if (self.features.k, self.features.c) != (self.k, len(rig)):
             raise ValueError(f"ClosedFormSensor: features {self.features!r} do not match {self.k} marker(s) and "
                              f"{len(rig)} camera(s)")
+        self._thesis = self.features.style == "thesis"  # one marker, the thesis' y: the scalar path
         self.radius = float(model.geom_size[self.gid, 0])
         self.radii = [float(model.geom_size[g, 0]) for g in self.gids]
         # per camera, as Python floats (two cameras: scalar arithmetic beats numpy's per-call cost)
@@ -80,12 +81,12 @@ class ClosedFormSensor:
     @property
     def marker_uv(self) -> np.ndarray:
         """The latest frame's centroids per camera and marker (cams, k, 2), NaN where not seen."""
-        return self.frame_uv[:, None] if self.k == 1 else self._marker_uv
+        return self.frame_uv[:, None] if self._thesis else self._marker_uv
 
     @property
     def marker_visible(self) -> np.ndarray:
         """The latest frame's visibility per camera and marker (cams, k)."""
-        return self.frame_visible[:, None] if self.k == 1 else self._marker_visible
+        return self.frame_visible[:, None] if self._thesis else self._marker_visible
 
     def _project(self, p, r: float | None = None) -> tuple[list[tuple[float, float]], list[bool]]:
         px, py, pz = p.tolist() if isinstance(p, np.ndarray) else (float(v) for v in p)
@@ -123,12 +124,8 @@ class ClosedFormSensor:
     def marker_position(self, data: mujoco.MjData) -> np.ndarray:
         return data.geom_xpos[self.gid]
 
-    def marker_positions(self, data: mujoco.MjData) -> np.ndarray:
-        """(k, 3) the marker centres in ``data``."""
-        return data.geom_xpos[self.gids]
-
     def measure(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        if self.k > 1:
+        if not self._thesis:
             uv, vis = self.project_markers(data.geom_xpos[self.gids])
             self._marker_uv = np.where(vis[..., None], uv, np.nan)
             self._marker_visible = vis
@@ -148,16 +145,11 @@ class ClosedFormSensor:
     def true_y(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """The noise-free features and camera two's column y'1 of the first marker (whatever the
         visibility; y'1 is NaN for stacked features, which hold it)."""
-        if self.k > 1 or self.features.style != "thesis":
+        if not self._thesis:
             uv, _ = self.project_markers(data.geom_xpos[self.gids])
             return self.features.from_uv(uv), math.nan
         uv, _ = self.project(data.geom_xpos[self.gid])
         return image_point(uv), float(uv[1, 0])
-
-    def features_at(self, points) -> np.ndarray:
-        """The features of the marker centres ``points`` (k, 3) — e.g. a goal pose's."""
-        uv, _ = self.project_markers(points)
-        return self.features.from_uv(uv)
 
     def close(self) -> None:
         """Nothing to free (the interface of the rendered sensors)."""
@@ -232,10 +224,7 @@ class RenderedSensor:
             predicted = [list(uv[i]) for i in cams]
         else:
             predicted = None
-        if self.k == 1:
-            ms = [[m] for m in self.rig_sensor.measure(data, None if predicted is None else [p[0] for p in predicted])]
-        else:
-            ms = self.rig_sensor.measure_markers(data, predicted)
+        ms = self.rig_sensor.measure_markers(data, predicted)
         self.renders += len(ms) * self.k
         for i, row in enumerate(ms):
             for j, m in enumerate(row):
