@@ -62,7 +62,7 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
-from .base import MjManipEnv, action_box, joint_bounds, observed_qpos, wrapped_joints
+from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
 from .channel import ImageChannel
 
 __all__ = ["VisualServoEnv", "PRESETS"]
@@ -209,6 +209,7 @@ class VisualServoEnv(MjManipEnv):
         self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
         self._step_s = self.dt
         self.goal = np.zeros(3)
+        self._err = 0.0
         self._coords = np.zeros(4)
         self._visible = np.zeros(2, dtype=np.int8)
         self._both = False
@@ -239,22 +240,30 @@ class VisualServoEnv(MjManipEnv):
 
     def _on_frame(self, loop: ServoLoop, y: np.ndarray, visible: np.ndarray) -> None:
         sensor = loop.sensor
-        uv, seen = sensor.frame_uv, sensor.frame_visible
-        if self._channel.active:
-            uv, seen = self._channel(uv, seen)
-            uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
+        fp = getattr(sensor, "frame_points", None)  # the closed-form sensor's Python values: no arrays
+        if fp is not None and not self._channel.active:
+            (u1, v1), (u2, v2), a, b = fp
+        else:
+            uv, seen = sensor.frame_uv, sensor.frame_visible
+            if self._channel.active:
+                uv, seen = self._channel(uv, seen)
+                uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
+            (u1, v1), (u2, v2) = uv.tolist()
+            a, b = seen.tolist()
         c = self._coords
-        a, b = bool(seen[0]), bool(seen[1])
-        if a:
-            c[0], c[1] = uv[0]
-        if b:
-            c[3], c[2] = uv[1]
+        if a and b:
+            c[:] = (u1, v1, v2, u2)
+        elif a:
+            c[0], c[1] = u1, v1
+        elif b:
+            c[3], c[2] = u2, v2
         if self.render_mode is not None:  # the overlay's trails: only a rendering env draws them
-            for k in (0, 1):
-                if seen[k]:
-                    self._trail[k].append(uv[k].copy())
+            for k, (seen_k, uv_k) in enumerate(((a, (u1, v1)), (b, (u2, v2)))):
+                if seen_k:
+                    self._trail[k].append(np.array(uv_k))
         self._visible[0], self._visible[1] = a, b
         self._both = a and b
+        self._err = self._error()  # the image error changes only with a frame
         self._measurements = sensor.last if sensor.last is not None else [None, None]
 
     def marker_position(self) -> np.ndarray:
@@ -328,6 +337,7 @@ class VisualServoEnv(MjManipEnv):
         self.goals.begin(float(self.data.time))
         if not self._visible.all():
             self._coords[np.isnan(self._coords)] = 0.0
+        self._err = self._error()
 
     def _sample_goal(self) -> np.ndarray:
         """y_f of a random configuration whose marker is inside both images (with a margin)
@@ -364,17 +374,23 @@ class VisualServoEnv(MjManipEnv):
         return self.data.time >= self._t_end
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = super().step(action)
-        return obs, reward, terminated, bool(truncated and not terminated), info
+        self._apply_action(self._check_action(action))
+        self.loop.advance(self.data.time + self._step_s)  # one control period on the servo loop
+        obs = self._observe()
+        reward, terminated, info = self._evaluate()
+        return obs, reward, terminated, self.data.time >= self._t_end and not terminated, info
 
     def _observe(self) -> dict:
         d = self.data
+        q = d.qpos.copy()  # as observed_qpos: unlimited hinges wrapped, held within the bounds
+        if self._wrap_idx.size:
+            wrap_hinges(q, self._wrap_idx)
         obs = {
             "image_coords": self._coords.copy(),
             "visible": self._visible.copy(),
-            "qpos": observed_qpos(self.robot, d.qpos, self._q_lo, self._q_hi, self._wrap_idx),
+            "qpos": np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q),
             "goal": self.goal.copy(),
-            "frame_age": np.array([min(max(0.0, d.time - self.loop.frame_time), self.time_limit)]),
+            "frame_age": np.array((min(max(0.0, d.time - self.loop.frame_time), self.time_limit),)),
         }
         if self._pixel_renderers:
             mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only
@@ -394,10 +410,10 @@ class VisualServoEnv(MjManipEnv):
         return math.sqrt(float(e @ e))  # np.linalg.norm's arithmetic, without its cost
 
     def _evaluate(self) -> tuple[float, bool, dict]:
-        err = self._error()
+        err = self._err
         t = self.data.time
         both = self._both
-        event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both)
+        event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both, error=err)
         termination = None
         if event == "reached" and self.terminate_on_goal:
             termination = "goal_reached"

@@ -128,14 +128,15 @@ class GoalSchedule:
         self.index, self.t_start, self.inside_since, self.done = 0, float(t0), None, False
 
     def update(self, t: float, frame_time: float | None, y_frame: np.ndarray | None, complete: bool,
-               rotation: np.ndarray | None = None) -> str | None:
+               rotation: np.ndarray | None = None, *, error: float | None = None) -> str | None:
         """Evaluate the rule at time ``t`` with the latest frame (its time, y and whether complete)
-        and the tool rotation; returns ``"reached"``, ``"timeout"`` or None."""
+        and the tool rotation; returns ``"reached"``, ``"timeout"`` or None. ``error``: the
+        frame's :meth:`error` to the current goal, when the caller already has it."""
         if self.done:
             return None
         g = self.current
         if complete and y_frame is not None:
-            ok = self.error(y_frame, g.y) <= self.tolerance_px
+            ok = (self.error(y_frame, g.y) if error is None else error) <= self.tolerance_px
         else:
             ok = False
         if ok and g.rotation is not None:

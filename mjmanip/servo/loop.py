@@ -74,9 +74,21 @@ class PhysicsStepper:
         self._qvel = data.qvel
 
     def __call__(self, nstep: int = 1) -> None:
+        before = self.snapshot()
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        self.check(before, nstep)
+
+    def snapshot(self) -> tuple[bytes, float]:
+        """What :meth:`check` compares against: every warning counter (one cheap copy) and the clock."""
+        return self._warn.tobytes(), self.data.time
+
+    def check(self, before: tuple[bytes, float], nstep: int) -> None:
+        """Raise :class:`SimulationDiverged` if the ``nstep`` physics steps run since ``before``
+        (:meth:`snapshot`) — in one ``mj_step`` call or several — reset the simulation or ended in
+        a non-finite state. One check covers any number of calls: a reset's counter stays set and
+        its clock stays behind."""
+        counts, t0 = before
         w, d = self._warn, self.data
-        counts, t0 = w.tobytes(), d.time  # every counter in one cheap snapshot
-        mujoco.mj_step(self.model, d, nstep=nstep)
         # a reset clears the counters before counting itself, and restarts the clock: either tells
         clock_back = d.time < t0 + (nstep - 0.5) * self.model.opt.timestep
         if (clock_back or w.tobytes() != counts) and self._reset_happened(counts, clock_back):
@@ -147,15 +159,29 @@ class ExternalControl:
         self.law = None
         self.frames = self.updates = 0
         self._t: float | None = None
+        # the held point and last sightings as Python floats: a few coordinates per frame cost less
+        # than through numpy's per-call overhead (the environments' hot path)
+        self._held: list[float] = []
+        self._seen: list[float] = []
 
     def reset(self, y0, y_goal, q0, t0: float = 0.0) -> None:
         y0 = np.asarray(y0, dtype=float)
-        self.y_held = np.where(np.isfinite(y0), y0, 0.0)
-        self.last_seen = np.full(len(y0), float(t0))  # "lost" counts from the start
-        self._seen_min = float(t0)  # last_seen.min(), kept as frames arrive
+        self._held = np.where(np.isfinite(y0), y0, 0.0).tolist()
+        self._seen = [float(t0)] * len(y0)  # "lost" counts from the start
+        self._seen_min = float(t0)  # min(_seen), kept as frames arrive
         self.lost_time = 0.0
         self.frame_clock.reset(t0)
         self.frames, self.updates, self._t = 1, 0, float(t0)
+
+    @property
+    def y_held(self) -> np.ndarray:
+        """The image point held from each coordinate's last sighting."""
+        return np.array(self._held)
+
+    @property
+    def last_seen(self) -> np.ndarray:
+        """Time of each coordinate's last sighting, s."""
+        return np.array(self._seen)
 
     def set_action(self, action: np.ndarray) -> None:
         self.action = np.asarray(action, dtype=float)
@@ -177,16 +203,18 @@ class ExternalControl:
         return self.v
 
     def _frame(self, t: float, y, vis) -> None:
-        # a few coordinates: Python scalars cost less than numpy's per-call overhead (env hot path)
         yl = np.asarray(y, dtype=float).tolist()
-        vis = np.asarray(vis, dtype=bool)
-        vl = vis.tolist() if vis.ndim else [bool(vis)] * len(yl)
-        held, seen = self.y_held.tolist(), self.last_seen.tolist()
-        for i, (yi, vi) in enumerate(zip(yl, vl)):
-            if vi and math.isfinite(yi):
-                held[i], seen[i] = yi, t
-        self.y_held, self.last_seen = np.array(held), np.array(seen)
-        self._seen_min = min(seen)
+        vl = vis.tolist() if isinstance(vis, np.ndarray) and vis.ndim else [bool(vis)] * len(yl)
+        total = sum(yl)
+        if all(vl) and total - total == 0.0:  # every coordinate seen, and finite (else the difference is NaN)
+            self._held, self._seen, self._seen_min = yl, [t] * len(yl), t
+        else:
+            held, seen = self._held, self._seen
+            for i, (yi, vi) in enumerate(zip(yl, vl)):
+                if vi and math.isfinite(yi):
+                    held[i] = yi
+                    seen[i] = t
+            self._seen_min = min(seen)
         self.frames += 1
         self.frame_clock.advance(t)
 
@@ -273,8 +301,17 @@ class ServoLoop:
         t = self.data.time
         if not self.servo.frame_due(t):
             return None
-        self._scene_now()
-        y, vis = self.sensor.measure(self.data)
+        return self._take_frame(t)
+
+    def _take_frame(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Measure the frame at ``t`` (due now) and record it."""
+        d = self.data
+        if self.latency_steps == 0 and self._scene_time != t:  # _scene_now, inline (the environments' hot path)
+            mujoco.mj_kinematics(self.model, d)
+            if self._rendering:
+                mujoco.mj_camlight(self.model, d)
+            self._scene_time = t
+        y, vis = self.sensor.measure(d)
         self.frame_time, self.frame_y, self.frame_vis = t, y, vis
         if self.on_frame is not None:
             self.on_frame(self, y, vis)
@@ -521,18 +558,24 @@ class ServoLoop:
             raise TypeError(f"ServoLoop.advance runs the controls an ExternalControl holds; this loop's servo is a "
                             f"{type(servo).__name__} (use step() or run())")
         clock = servo.frame_clock
-        n_left = int(round((t_end - d.time) / self.dt))
+        n_left = n_total = int(round((t_end - d.time) / self.dt))
         d.ctrl[:] = servo.v
+        # one divergence check for the whole call (PhysicsStepper.check covers several mj_step calls),
+        # made before the frame at t_end is taken
+        stepper, before, mj_step, model = self._stepper, self._stepper.snapshot(), mujoco.mj_step, self.model
         while True:
             t = d.time
-            frame = self.sense() if clock.due(t) else None
             if n_left <= 0:
-                servo.step(t, d.qpos, frame)  # the frame and the lost time at t_end
+                stepper.check(before, n_total)
+                if clock.due(t):
+                    servo._frame(t, *self._take_frame(t))  # the frame at t_end
                 break
-            if frame is not None:
-                servo._frame(t, *frame)
+            if clock.due(t):
+                servo._frame(t, *self._take_frame(t))
             n = min(clock.steps_until_due(t), n_left)
-            self._stepper(n)
+            mj_step(model, d, nstep=n)
             n_left -= n
+        servo._t = t
+        servo.lost_time = t - servo._seen_min
         if self._scene_time != d.time:  # positions of the new state (cameras and lights: at the next frame)
-            mujoco.mj_kinematics(self.model, d)
+            mujoco.mj_kinematics(model, d)

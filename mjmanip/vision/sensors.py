@@ -73,10 +73,30 @@ class ClosedFormSensor:
                        *c.resolution) for c in rig]
         self.uv = np.zeros((len(rig), 2))
         self.last = None  # no rendered measurements
-        self.frame_uv = np.full((len(rig), 2), np.nan)  # the latest frame, per camera
-        self.frame_visible = np.zeros(len(rig), dtype=bool)
+        self._frame_uv = np.full((len(rig), 2), np.nan)  # the latest frame, per camera
+        self._frame_visible = np.zeros(len(rig), dtype=bool)
+        #: the latest frame of the thesis' features as Python values — ((u, v) of camera one, (u, v) of
+        #: camera two, seen by one, seen by two), NaN where not seen — or None (stacked features,
+        #: or no frame yet). ``frame_uv`` and ``frame_visible`` are built from it when read.
+        self.frame_points: tuple | None = None
         self._marker_uv = np.full((len(rig), self.k, 2), np.nan)
         self._marker_visible = np.zeros((len(rig), self.k), dtype=bool)
+        self._data: mujoco.MjData | None = None
+        self._xpos = np.zeros(3)
+
+    @property
+    def frame_uv(self) -> np.ndarray:
+        """The latest frame's first-marker centroid per camera (cams, 2), NaN where not seen."""
+        if self.frame_points is not None:
+            return np.array(self.frame_points[:2])
+        return self._frame_uv
+
+    @property
+    def frame_visible(self) -> np.ndarray:
+        """The latest frame's first-marker visibility per camera (cams,)."""
+        if self.frame_points is not None:
+            return np.array(self.frame_points[2:])
+        return self._frame_visible
 
     @property
     def marker_uv(self) -> np.ndarray:
@@ -129,18 +149,37 @@ class ClosedFormSensor:
             uv, vis = self.project_markers(data.geom_xpos[self.gids])
             self._marker_uv = np.where(vis[..., None], uv, np.nan)
             self._marker_visible = vis
-            self.frame_uv, self.frame_visible = self._marker_uv[:, 0], vis[:, 0]
+            self._frame_uv, self._frame_visible = self._marker_uv[:, 0], vis[:, 0]
             y = self.features.from_uv(uv)
             v = self.features.visibility(vis)
             return np.where(v, y, np.nan), v
-        out, vis = self._project(data.geom_xpos[self.gid])
-        nan = (math.nan, math.nan)
-        self.frame_uv = np.array([uv if seen else nan for uv, seen in zip(out, vis)])
-        self.frame_visible = np.array(vis)
-        (u1, v1), (_, v2) = out[0], out[1]  # y = (y1, y2, y3) [V 2.49]
-        a, b = vis[0], vis[1]
-        return (np.array([u1 if a else math.nan, v1 if a else math.nan, v2 if b else math.nan]),
-                np.array([a, a, b]))
+        if data is not self._data:  # a view of this data's marker position (MjData arrays never move)
+            self._data, self._xpos = data, data.geom_xpos[self.gid]
+        (u1, v1), (u2, v2), a, b = self._project_two(*self._xpos.tolist())
+        nan = math.nan
+        if not a:
+            u1 = v1 = nan
+        if not b:
+            u2 = v2 = nan
+        self.frame_points = ((u1, v1), (u2, v2), a, b)
+        return np.array((u1, v1, v2)), np.array((a, a, b))  # y = (y1, y2, y3) [V 2.49]
+
+    def _project_two(self, px: float, py: float, pz: float):
+        """:meth:`_project` of the first marker for two cameras, unrolled (the environments' hot path):
+        ((u, v) of camera one, (u, v) of camera two, seen by one, seen by two)."""
+        r = self.radius
+        res = []
+        for x0, y0, z0, a0, a1, a2, b0, b1, b2, c0, c1, c2, f, cx, cy, W, H in self._cams:
+            dx, dy, dz = px - x0, py - y0, pz - z0
+            d = -(c0 * dx + c1 * dy + c2 * dz)  # depth along the viewing direction
+            if d <= r:
+                res += ((math.nan, math.nan), False)
+                continue
+            u = cx + f * (a0 * dx + a1 * dy + a2 * dz) / d
+            v = cy - f * (b0 * dx + b1 * dy + b2 * dz) / d
+            e = f * r / d + 1.0  # marker_in_frame: the disc inside with a pixel to spare
+            res += ((u, v), e <= u <= W - e and e <= v <= H - e)
+        return res[0], res[2], res[1], res[3]
 
     def true_y(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """The noise-free features and camera two's column y'1 of the first marker (whatever the
