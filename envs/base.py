@@ -36,10 +36,6 @@ QPOS_MARGIN = 0.25
 _MJMAXVAL = 1e10
 
 
-def _within_mujoco_range(v: float) -> bool:
-    return -_MJMAXVAL <= v <= _MJMAXVAL  # False for NaN
-
-
 def action_box(lo: np.ndarray, hi: np.ndarray, normalize: bool) -> gym.spaces.Box:
     """float32 action space (Gymnasium's MuJoCo convention): [lo, hi], or [−1, 1] if ``normalize``."""
     if normalize:
@@ -151,7 +147,9 @@ class MjManipEnv(gym.Env):
         a value past ±1e10 (MuJoCo would zero such a control with a warning)."""
         a = np.asarray(action, dtype=np.float64)
         shape = self.action_space.shape
-        if a.shape != shape or not all(map(_within_mujoco_range, a.tolist())):  # cheaper than numpy for a few
+        v = (a.tolist() if a.ndim == 1 else None) or [0.0]  # a wrong shape is refused below anyway
+        total = sum(v)  # NaN if any value is NaN or infinite: then min and max are not looked at
+        if a.shape != shape or not (total - total == 0.0 and -_MJMAXVAL <= min(v) and max(v) <= _MJMAXVAL):
             raise ValueError(f"action must be {shape[0]} finite values within ±{_MJMAXVAL:g} (MuJoCo zeroes larger "
                              f"controls), got {action!r}")
         return a

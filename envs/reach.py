@@ -101,6 +101,8 @@ class ReachEnv(MjManipEnv):
         o = self._obs
         self._o_q, self._o_v, self._o_tip = o[:n], o[n:2 * n], o[2 * n:2 * n + 3]
         self._o_goal, self._o_delta = o[2 * n + 3:2 * n + 6], o[2 * n + 6:]
+        self._o_state = o[:2 * n + 6]  # qpos, qvel, tip, goal
+        self._o_clip = np.zeros_like(o)
         self._wrap_idx = np.flatnonzero(wrapped_joints(self.robot))
         self._obs_lo, self._obs_hi = self.observation_space.low, self.observation_space.high
         self._tip = self.data.site_xpos[self._site]  # a view: always the current tool point
@@ -174,14 +176,12 @@ class ReachEnv(MjManipEnv):
 
     def _observe(self) -> np.ndarray:
         d = self.data
-        self._o_q[:] = d.qpos
-        wrap_hinges(self._o_q, self._wrap_idx)
-        self._o_v[:] = d.qvel
-        self._o_tip[:] = self._tip
-        self._o_goal[:] = self.goal
+        np.concatenate((d.qpos, d.qvel, self._tip, self.goal), out=self._o_state)  # one copy, not four
+        if self._wrap_idx.size:
+            wrap_hinges(self._o_q, self._wrap_idx)
         np.subtract(self.goal, self._tip, out=self._o_delta)
         # one clip to the observation space: the joint bounds, ±QVEL_BOUND, the workspace box
-        return np.minimum(np.maximum(self._obs, self._obs_lo), self._obs_hi)
+        return np.minimum(np.maximum(self._obs, self._obs_lo, out=self._o_clip), self._obs_hi)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         delta = self._o_delta

@@ -210,8 +210,11 @@ class VisualServoEnv(MjManipEnv):
         self._step_s = self.dt
         self.goal = np.zeros(3)
         self._err = 0.0
-        self._coords = np.zeros(4)
-        self._visible = np.zeros(2, dtype=np.int8)
+        # the latest frame's coordinates (y1, y2, y3, y'1) and visibility per camera, as Python values
+        # (a frame updates a few numbers: no numpy calls on the environments' hot path)
+        self._c = [0.0, 0.0, 0.0, 0.0]
+        self._vis = [False, False]
+        self._g = [0.0, 0.0, 0.0]
         self._both = False
         self._measurements: list = [None, None]
         self._trail = [deque(maxlen=300), deque(maxlen=300)]  # the video overlay's last sightings
@@ -250,18 +253,16 @@ class VisualServoEnv(MjManipEnv):
                 uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
             (u1, v1), (u2, v2) = uv.tolist()
             a, b = seen.tolist()
-        c = self._coords
-        if a and b:
-            c[:] = (u1, v1, v2, u2)
-        elif a:
+        c = self._c
+        if a:
             c[0], c[1] = u1, v1
-        elif b:
+        if b:
             c[3], c[2] = u2, v2
         if self.render_mode is not None:  # the overlay's trails: only a rendering env draws them
             for k, (seen_k, uv_k) in enumerate(((a, (u1, v1)), (b, (u2, v2)))):
                 if seen_k:
                     self._trail[k].append(np.array(uv_k))
-        self._visible[0], self._visible[1] = a, b
+        self._vis = [a, b]
         self._both = a and b
         self._err = self._error()  # the image error changes only with a frame
         self._measurements = sensor.last if sensor.last is not None else [None, None]
@@ -327,7 +328,8 @@ class VisualServoEnv(MjManipEnv):
         else:
             self.goal = self._sample_goal()
         self.goals.goals[0] = Goal(self.goal.copy())
-        self._coords[:] = np.nan
+        self._g = self.goal.tolist()
+        self._c = [math.nan] * 4
         self._trail = [deque(maxlen=300), deque(maxlen=300)]
         self._measurements = [None, None]
         self._control.set_action(np.zeros(self.model.nu))
@@ -335,8 +337,8 @@ class VisualServoEnv(MjManipEnv):
             self._channel.reset(self.np_random)
         self.loop.start()  # the first frame, at the reset time
         self.goals.begin(float(self.data.time))
-        if not self._visible.all():
-            self._coords[np.isnan(self._coords)] = 0.0
+        if not all(self._vis):
+            self._c = [0.0 if v != v else v for v in self._c]  # never seen yet: 0, not NaN
         self._err = self._error()
 
     def _sample_goal(self) -> np.ndarray:
@@ -386,8 +388,8 @@ class VisualServoEnv(MjManipEnv):
         if self._wrap_idx.size:
             wrap_hinges(q, self._wrap_idx)
         obs = {
-            "image_coords": self._coords.copy(),
-            "visible": self._visible.copy(),
+            "image_coords": np.array(self._c),
+            "visible": np.array(self._vis, dtype=np.int8),
             "qpos": np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q),
             "goal": self.goal.copy(),
             "frame_age": np.array((min(max(0.0, d.time - self.loop.frame_time), self.time_limit),)),
@@ -406,14 +408,15 @@ class VisualServoEnv(MjManipEnv):
         return self.rig.calibration()
 
     def _error(self) -> float:
-        e = self._coords[:3] - self.goal
-        return math.sqrt(float(e @ e))  # np.linalg.norm's arithmetic, without its cost
+        """‖y − y_f‖ of the latest frame's coordinates, px."""
+        (y1, y2, y3, _), (g1, g2, g3) = self._c, self._g
+        return math.sqrt((y1 - g1) ** 2 + (y2 - g2) ** 2 + (y3 - g3) ** 2)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         err = self._err
         t = self.data.time
         both = self._both
-        event = self.goals.update(t, self.loop.frame_time, self._coords[:3], both, error=err)
+        event = self.goals.update(t, self.loop.frame_time, self._c[:3], both, error=err)
         termination = None
         if event == "reached" and self.terminate_on_goal:
             termination = "goal_reached"
@@ -435,7 +438,7 @@ class VisualServoEnv(MjManipEnv):
         return reward, termination is not None, info
 
     def _reset_info(self) -> dict:
-        return {"pixel_error": self._error(), "visible": bool(self._visible.all()), "termination": None}
+        return {"pixel_error": self._error(), "visible": bool(all(self._vis)), "termination": None}
 
     # -- rendering and lifetime ------------------------------------------------------------------------
     def render(self):
@@ -446,7 +449,7 @@ class VisualServoEnv(MjManipEnv):
 
         mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only
         frames = self._sensor.render(self.data)
-        desired = [self.goal[:2], (self._coords[3], self.goal[2])]
+        desired = [self.goal[:2], (self._c[3], self.goal[2])]
         img = compose(frames, scale=self.render_scale, measurements=self._measurements if self.measurement == "rendered"
                       else None, desired=desired, trails=[np.array(t) if t else None for t in self._trail],
                       labels=["camera one (y1, y2)", "camera two (y'1, y3)"])
