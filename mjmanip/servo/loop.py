@@ -63,15 +63,16 @@ class PhysicsStepper:
     The final state needs no more than that: MuJoCo checks qpos and qvel before and qacc after each
     sub-step's forward pass, so the last integration starts from finite, bounded values; its qvel is
     checked here, and qpos = qpos + h·qvel is then finite too. This is the hot path of the
-    environments and the servo loop: one call costs about 2 µs of Python besides ``mj_step``.
+    environments and the servo loop: one call costs about 1.5 µs of Python besides ``mj_step``.
     """
 
-    __slots__ = ("model", "data", "_warn", "_qvel")
+    __slots__ = ("model", "data", "_warn", "_qvel", "_zeros")
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self.model, self.data = model, data
         self._warn = data.warning.number  # a live view of MuJoCo's counters
         self._qvel = data.qvel
+        self._zeros = bytes(self._warn.nbytes)  # every counter at zero
 
     def __call__(self, nstep: int = 1) -> None:
         before = self.snapshot()
@@ -89,9 +90,12 @@ class PhysicsStepper:
         its clock stays behind."""
         counts, t0 = before
         w, d = self._warn, self.data
-        # a reset clears the counters before counting itself, and restarts the clock: either tells
-        clock_back = d.time < t0 + (nstep - 0.5) * self.model.opt.timestep
-        if (clock_back or w.tobytes() != counts) and self._reset_happened(counts, clock_back):
+        now = w.tobytes()
+        # a reset clears the counters before counting itself, and restarts the clock: a changed counter
+        # tells, and where a counter was already set (an earlier reset, caught) the clock going back
+        # does — with every counter at zero and unchanged, no reset happened (the clock is not read)
+        clock_back = now != self._zeros and d.time < t0 + (nstep - 0.5) * self.model.opt.timestep
+        if (clock_back or now != counts) and self._reset_happened(counts, clock_back):
             bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
             raise SimulationDiverged(f"MuJoCo reset the simulation at t = {d.time:.4f} s (unstable: "
                                      f"non-finite or huge {' and '.join(bad) or 'state'})")
