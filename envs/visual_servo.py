@@ -206,6 +206,9 @@ class VisualServoEnv(MjManipEnv):
             spaces[f"pixels_{cam.name}"] = gym.spaces.Box(0, 255, shape=(r.height, r.width, 3), dtype=np.uint8)
         self.observation_space = gym.spaces.Dict(spaces)
         self._q_lo, self._q_hi = spaces["qpos"].low, spaces["qpos"].high
+        self._q_lo_list, self._q_hi_list = self._q_lo.tolist(), self._q_hi.tolist()
+        # the "visible" observation per (camera one, camera two) flag, copied per step
+        self._vis_obs = [[np.array([a, b], dtype=np.int8) for b in (0, 1)] for a in (0, 1)]
         self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
         self._step_s = self.dt
         self.goal = np.zeros(3)
@@ -384,15 +387,20 @@ class VisualServoEnv(MjManipEnv):
 
     def _observe(self) -> dict:
         d = self.data
-        q = d.qpos.copy()  # as observed_qpos: unlimited hinges wrapped, held within the bounds
-        if self._wrap_idx.size:
+        if self._wrap_idx.size:  # as observed_qpos: unlimited hinges wrapped, held within the bounds
+            q = d.qpos.copy()
             wrap_hinges(q, self._wrap_idx)
+            q = np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q)
+        else:  # a few joints: Python comparisons cost less than two ufunc calls (NaN stays NaN either way)
+            q = np.array([lo if v < lo else hi if v > hi else v
+                          for v, lo, hi in zip(d.qpos.tolist(), self._q_lo_list, self._q_hi_list)])
+        age = d.time - self.loop.frame_time
         obs = {
             "image_coords": np.array(self._c),
-            "visible": np.array(self._vis, dtype=np.int8),
-            "qpos": np.minimum(np.maximum(q, self._q_lo, out=q), self._q_hi, out=q),
+            "visible": self._vis_obs[self._vis[0]][self._vis[1]].copy(),
+            "qpos": q,
             "goal": self.goal.copy(),
-            "frame_age": np.array((min(max(0.0, d.time - self.loop.frame_time), self.time_limit),)),
+            "frame_age": np.array((0.0 if age < 0.0 else self.time_limit if age > self.time_limit else age,)),
         }
         if self._pixel_renderers:
             mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only

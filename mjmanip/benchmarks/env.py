@@ -7,6 +7,7 @@
   full-frame rendering at the thesis' 2452 × 1026 px (CRS A465, thesis rig, 0.05 s per step,
   cameras at 22 frames/s) against the raw physics of its 50 steps, driven by a joint PD around
   home so that the marker stays in both views (:func:`servo_actions`; random volts throw it out);
+* the floor of the projection step (:func:`visual_servo_floor_row`): its MuJoCo work alone;
 * Gymnasium's own ``Reacher-v5`` against its own raw physics, for reference.
 
     python -m mjmanip.benchmarks.env [--steps 2000] [--markdown FILE]
@@ -29,7 +30,8 @@ import numpy as np
 
 import mjmanip  # noqa: F401  (headless GL, registers the environments)
 
-__all__ = ["paired", "servo_actions", "reach_row", "visual_servo_row", "reacher_row", "rows", "main"]
+__all__ = ["paired", "servo_actions", "reach_row", "visual_servo_row", "visual_servo_floor_row", "reacher_row", "rows",
+           "main"]
 
 
 def paired(env_step: Callable[[int], None], raw_step: Callable[[int], None], n: int) -> tuple[float, float]:
@@ -138,6 +140,47 @@ def visual_servo_row(measurement: str = "projection", n: int = 600, *, roi: bool
     return _row(name, f"VisualServo-v0 step, {label}", sec, raw, dt, "raw mj_step(nstep=50), same model and actions")
 
 
+def visual_servo_floor_row(n: int = 600) -> dict:
+    """What a VisualServo-v0 projection step cannot avoid, against the same raw physics: the
+    physics in the chunks the camera clock cuts (one ``mj_step`` per chunk), the positions at each
+    frame (``mj_kinematics``) with the closed-form projection of the marker, and the positions of
+    the new state — no observation, reward or bookkeeping. The environment's ratio minus this one
+    is its Python."""
+    from mjmanip.control.sampling import Clock
+
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    actions = servo_actions(env, n)
+    env.reset(seed=0, options={"preset": "test-one"})
+    model, data, sensor = env.model, env.data, env.loop.sensor
+    h = float(model.opt.timestep)
+    clock = Clock(env.frame_period, h)
+    clock.reset(float(data.time))
+    nstep = env.frame_skip
+    _, raw_reset, raw_step = _raw(model, nstep)
+    raw_reset()
+
+    def floor_step(k: int) -> None:
+        data.ctrl[:] = actions[k]
+        left = nstep
+        while left > 0:
+            t = data.time
+            if clock.due(t):
+                mujoco.mj_kinematics(model, data)
+                sensor.measure(data)
+                clock.advance(t)
+            m = min(clock.steps_until_due(t), left)
+            mujoco.mj_step(model, data, nstep=m)
+            left -= m
+        mujoco.mj_kinematics(model, data)
+
+    sec, raw = paired(floor_step, lambda k: raw_step(actions[k]), n)
+    dt = env.dt
+    env.close()
+    return _row("env_step_visual_servo_projection_floor",
+                "VisualServo-v0 projection: its unavoidable MuJoCo work alone (physics cut at the frames, kinematics "
+                "and projection per frame)", sec, raw, dt, "raw mj_step(nstep=50), same model and actions")
+
+
 def reacher_row(n: int = 3000) -> dict:
     """Gymnasium's Reacher-v5 against its own raw physics (the reference for a MuJoCo env's cost)."""
     env = gym.make("Reacher-v5").unwrapped
@@ -151,7 +194,8 @@ def reacher_row(n: int = 3000) -> dict:
 def rows(quick: bool = False) -> list[dict]:
     """Every row of this benchmark (``quick``: fewer steps)."""
     n = 1000 if quick else 3000
-    out = [reach_row(n), reach_row(n, wrapped=True), visual_servo_row("projection", n // 3)]
+    out = [reach_row(n), reach_row(n, wrapped=True), visual_servo_row("projection", n // 3),
+           visual_servo_floor_row(n // 3)]
     out.append(visual_servo_row("rendered", n // 30 if quick else n // 15))
     if not quick:
         out.append(visual_servo_row("rendered", 30, roi=False))

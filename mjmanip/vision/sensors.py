@@ -69,8 +69,8 @@ class ClosedFormSensor:
         self.radius = float(model.geom_size[self.gid, 0])
         self.radii = [float(model.geom_size[g, 0]) for g in self.gids]
         # per camera, as Python floats (two cameras: scalar arithmetic beats numpy's per-call cost)
-        self._cams = [(*c.position.tolist(), *c.rotation.T.ravel().tolist(), c.focal_pixels, *c.principal_point,
-                       *c.resolution) for c in rig]
+        self._cams = [tuple(float(v) for v in (*c.position.tolist(), *c.rotation.T.ravel().tolist(), c.focal_pixels,
+                                               *c.principal_point, *c.resolution)) for c in rig]
         self.uv = np.zeros((len(rig), 2))
         self.last = None  # no rendered measurements
         self._frame_uv = np.full((len(rig), 2), np.nan)  # the latest frame, per camera
