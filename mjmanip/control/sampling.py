@@ -128,6 +128,6 @@ class Clock:
 
     def steps_until_due(self, t: float) -> int:
         """Physics steps from ``t`` until the next event is due (0 if it is due now)."""
-        if self.due(t):
+        if t >= self.next - self._tol:  # due now (as due(), inline: the loop's hot path)
             return 0
         return max(1, math.ceil((self.next - t) / self.dt - 1e-6))
