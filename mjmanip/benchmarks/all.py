@@ -122,8 +122,11 @@ comparable between runs. Anchors: the raw `mj_step(nstep)` an environment step r
 same actions from the same states (env rows, Gymnasium's Reacher-v5 for reference); a full-frame
 render + segmentation (ROI rows); the rendering and segmentation of the same camera frames alone
 (the thesis policy's real-time factor); recompiling an MJCF per design and Robotics Toolbox (design
-evaluation rows). Targets are the project's (`mjmanip.benchmarks.all.TARGETS`); the test suite times
-none of this (it runs one cheap section to check the output)."""
+evaluation rows). `env_step_visual_servo_projection_floor` is what a projection step cannot avoid
+(the physics cut at the camera frames, the kinematics and projection of each frame) against the
+same raw physics: the projection environment's ratio above it is its Python. Targets are the
+project's (`mjmanip.benchmarks.all.TARGETS`); the test suite times none of this (it runs one cheap
+section to check the output)."""
 
 
 def markdown(doc: dict) -> str:
