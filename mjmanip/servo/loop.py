@@ -562,24 +562,27 @@ class ServoLoop:
             raise TypeError(f"ServoLoop.advance runs the controls an ExternalControl holds; this loop's servo is a "
                             f"{type(servo).__name__} (use step() or run())")
         clock = servo.frame_clock
-        n_left = n_total = int(round((t_end - d.time) / self.dt))
+        t = d.time
+        n_left = n_total = int(round((t_end - t) / self.dt))
         d.ctrl[:] = servo.v
         # one divergence check for the whole call (PhysicsStepper.check covers several mj_step calls),
         # made before the frame at t_end is taken
-        stepper, before, mj_step, model = self._stepper, self._stepper.snapshot(), mujoco.mj_step, self.model
-        while True:
-            t = d.time
-            if n_left <= 0:
-                stepper.check(before, n_total)
-                if clock.due(t):
-                    servo._frame(t, *self._take_frame(t))  # the frame at t_end
-                break
-            if clock.due(t):
+        stepper, mj_step, model = self._stepper, mujoco.mj_step, self.model
+        before = stepper.snapshot()
+        while n_left > 0:
+            n = clock.steps_until_due(t)
+            if n == 0:  # a frame is due: take it, then run to the next one
                 servo._frame(t, *self._take_frame(t))
-            n = min(clock.steps_until_due(t), n_left)
+                n = clock.steps_until_due(t)
+            if n > n_left:
+                n = n_left
             mj_step(model, d, nstep=n)
             n_left -= n
+            t = d.time
+        stepper.check(before, n_total)
+        if clock.due(t):
+            servo._frame(t, *self._take_frame(t))  # the frame at t_end
         servo._t = t
         servo.lost_time = t - servo._seen_min
-        if self._scene_time != d.time:  # positions of the new state (cameras and lights: at the next frame)
+        if self._scene_time != t:  # positions of the new state (cameras and lights: at the next frame)
             mujoco.mj_kinematics(model, d)
