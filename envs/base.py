@@ -145,8 +145,11 @@ class MjManipEnv(gym.Env):
     def _check_action(self, action) -> np.ndarray:
         """The action as float64, or a clear error for one of the wrong shape, with NaN/inf, or with
         a value past ±1e10 (MuJoCo would zero such a control with a warning)."""
-        a = np.asarray(action, dtype=np.float64)
         shape = self.action_space.shape
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be {shape[0]} finite numbers, got {action!r}") from None
         v = (a.tolist() if a.ndim == 1 else None) or [0.0]  # a wrong shape is refused below anyway
         total = sum(v)  # NaN if any value is NaN or infinite: then min and max are not looked at
         if a.shape != shape or not (total - total == 0.0 and -_MJMAXVAL <= min(v) and max(v) <= _MJMAXVAL):

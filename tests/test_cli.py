@@ -189,6 +189,15 @@ def test_bench_all_writes_rows_with_their_anchors(tmp_path, capfd):
     assert main(["bench", "all", "--only", "no_such_section"]) == 2
 
 
+def test_the_projection_floor_row_builds():
+    """The env section's floor row runs (a few steps; nothing timed is asserted)."""
+    from mjmanip.benchmarks.env import visual_servo_floor_row
+
+    row = visual_servo_floor_row(20)
+    assert row["name"] == "env_step_visual_servo_projection_floor" and row["unit"] == "µs per step"
+    assert row["value"] > 0 and row["anchor_value"] > 0 and row["ratio"] == pytest.approx(row["value"] / row["anchor_value"])
+
+
 def test_scripts_are_thin_wrappers_that_still_work(tmp_path):
     run = lambda *a: subprocess.run([sys.executable, *a], capture_output=True, text=True, cwd=ROOT)  # noqa: E731
     r = run("scripts/design.py", "--case", "predefined-weld-line", "--quick", "--no-render", "--out", str(tmp_path / "d"))

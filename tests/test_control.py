@@ -335,3 +335,22 @@ def test_linearised_stability_thesis_unstable_multirate_stable():
     assert th["rho"] > 10 and not th["stable"]
     assert mr["rho"] < 1 and mr["stable"]
     assert th["equilibrium_drift"] < 1e-8 and mr["equilibrium_drift"] < 1e-8
+
+
+def test_external_control_holds_each_coordinate_from_its_last_sighting():
+    from mjmanip.servo.loop import ExternalControl
+
+    ec = ExternalControl(3, 0.05, 0.001)
+    ec.reset([10.0, 20.0, np.nan], None, np.zeros(3), t0=1.0)
+    np.testing.assert_array_equal(ec.y_held, [10.0, 20.0, 0.0])  # never seen: 0, not NaN
+    ec.step(1.05, np.zeros(3), (np.array([11.0, 21.0, 31.0]), np.array([True, True, True])))
+    np.testing.assert_array_equal(ec.y_held, [11.0, 21.0, 31.0])
+    assert ec.lost_time == 0.0 and ec.last_seen.tolist() == [1.05] * 3
+    # camera two loses the marker, and a NaN where the flag says seen is not taken either
+    ec.step(1.10, np.zeros(3), (np.array([12.0, np.nan, 99.0]), np.array([True, True, False])))
+    np.testing.assert_array_equal(ec.y_held, [12.0, 21.0, 31.0])
+    assert ec.last_seen.tolist() == [1.10, 1.05, 1.05] and ec.lost_time == pytest.approx(0.05)
+    ec.step(1.20, np.zeros(3))  # no frame: the lost time grows
+    assert ec.lost_time == pytest.approx(0.15) and ec.frames == 3
+    ec.step(1.25, np.zeros(3), (np.array([13.0, 23.0, 33.0]), True))  # one flag for every coordinate
+    assert ec.y_held.tolist() == [13.0, 23.0, 33.0] and ec.lost_time == 0.0

@@ -97,3 +97,44 @@ def test_action_check(env_id):
     env.step(np.array([1e9, -1e9, 0.0]))  # huge but not "bad": MuJoCo clamps it to the control range
     assert env.data.time > t and env.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number == 0
     env.close()
+
+
+def test_one_check_covers_several_mj_step_calls(sim):
+    # what ServoLoop.advance does: chunks between camera frames, one check at the end
+    model, data = sim
+    stepper = PhysicsStepper(model, data)
+    before = stepper.snapshot()
+    data.qvel[1] = np.nan
+    mujoco.mj_step(model, data, nstep=7)  # MuJoCo resets here ...
+    mujoco.mj_step(model, data, nstep=13)  # ... and carries on from qpos0
+    with pytest.raises(SimulationDiverged, match="velocity"):
+        stepper.check(before, 20)
+    before = stepper.snapshot()  # the counter stays at 1: only the clock can tell a second reset
+    mujoco.mj_step(model, data, nstep=10)
+    stepper.check(before, 10)  # healthy
+    before = stepper.snapshot()
+    data.qvel[1] = np.nan
+    mujoco.mj_step(model, data, nstep=4)
+    mujoco.mj_step(model, data, nstep=6)
+    with pytest.raises(SimulationDiverged):
+        stepper.check(before, 10)
+
+
+def test_visual_servo_step_raises_on_a_reset_between_frames():
+    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    env.reset(seed=0, options={"preset": "test-one"})
+    env.data.qvel[:] = 1e12
+    with pytest.raises(SimulationDiverged, match="velocity"):
+        env.step(np.zeros(3, np.float32))
+    env.close()
+
+
+def test_action_check_takes_any_numeric_array_like():
+    env = gym.make("mjmanip/Reach-v0").unwrapped
+    env.reset(seed=0)
+    for ok in ([1, 2, 3], (0.5, -0.5, 0.0), np.array([1, 0, -1], dtype=np.int64), np.zeros(3, np.float16)):
+        env.step(ok)
+    for bad in (3.0, "abc", ["1", None, 2], [[1.0], [2.0], [3.0]], np.zeros(4)):
+        with pytest.raises(ValueError, match="action must be 3 finite"):
+            env.step(bad)
+    env.close()

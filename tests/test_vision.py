@@ -507,3 +507,29 @@ def test_closed_form_and_rendered_visibility_agree_across_the_image_border(small
             seen[bool(vis[k])] += 1
     assert disagree_far == 0 and agree > 300
     assert seen[True] > 50 and seen[False] > 50  # both sides of the border were visited
+
+
+def test_closed_form_thesis_path_is_the_general_projection(small):
+    """The closed-form sensor's one-marker, two-camera path (Python scalars, the environments' hot
+    path) gives what its general projection gives, bit for bit, across the image borders:
+    the frame's (u, v) and flags (``frame_points``, and ``frame_uv``/``frame_visible`` built from
+    them), and y = (y1, y2, y3) with NaN where a camera does not see the marker."""
+    from mjmanip.vision.sensors import ClosedFormSensor
+
+    s = small
+    closed = ClosedFormSensor(s.model, s.rig)
+    flags = set()
+    for q1 in np.linspace(-1.2, 1.2, 97):
+        s.pose(s.robot.qhome + [q1, 0.0, 0.0])
+        y, vis = closed.measure(s.data)
+        uv, seen = closed.project(s.data.geom_xpos[closed.gid])
+        (u1, v1), (u2, v2), a, b = closed.frame_points
+        assert type(a) is bool and type(b) is bool and [a, b] == seen.tolist()
+        expect = np.where(seen[:, None], uv, np.nan)
+        np.testing.assert_array_equal(closed.frame_uv, expect)
+        np.testing.assert_array_equal(np.array([[u1, v1], [u2, v2]]), expect)
+        np.testing.assert_array_equal(closed.frame_visible, seen)
+        np.testing.assert_array_equal(y, [expect[0, 0], expect[0, 1], expect[1, 1]])
+        np.testing.assert_array_equal(vis, [a, a, b])
+        flags.add((a, b))
+    assert len(flags) >= 2  # seen and not seen both visited
