@@ -99,9 +99,8 @@ class ReachEnv(MjManipEnv):
         # the observation is assembled in one buffer through views made once (the step's hot path)
         self._obs = np.zeros(2 * n + 9)
         o = self._obs
-        self._o_q, self._o_v, self._o_tip = o[:n], o[n:2 * n], o[2 * n:2 * n + 3]
-        self._o_goal, self._o_delta = o[2 * n + 3:2 * n + 6], o[2 * n + 6:]
-        self._o_state = o[:2 * n + 6]  # qpos, qvel, tip, goal
+        # views of the buffer: qpos (wrapped in place), [qpos, qvel, tip, goal] (one copy), goal − tip
+        self._o_q, self._o_state, self._o_delta = o[:n], o[:2 * n + 6], o[2 * n + 6:]
         self._o_clip = np.zeros_like(o)
         self._wrap_idx = np.flatnonzero(wrapped_joints(self.robot))
         self._obs_lo, self._obs_hi = self.observation_space.low, self.observation_space.high

@@ -354,3 +354,12 @@ def test_external_control_holds_each_coordinate_from_its_last_sighting():
     assert ec.lost_time == pytest.approx(0.15) and ec.frames == 3
     ec.step(1.25, np.zeros(3), (np.array([13.0, 23.0, 33.0]), True))  # one flag for every coordinate
     assert ec.y_held.tolist() == [13.0, 23.0, 33.0] and ec.lost_time == 0.0
+
+
+def test_external_control_takes_flags_as_a_list_too():
+    from mjmanip.servo.loop import ExternalControl
+
+    ec = ExternalControl(3, 0.05, 0.001)
+    ec.reset([1.0, 2.0, 3.0], None, np.zeros(3))
+    ec.step(0.05, np.zeros(3), ([4.0, 5.0, 6.0], [True, False, True]))
+    assert ec.y_held.tolist() == [4.0, 2.0, 6.0] and ec.last_seen.tolist() == [0.05, 0.0, 0.05]

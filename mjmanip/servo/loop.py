@@ -208,7 +208,12 @@ class ExternalControl:
 
     def _frame(self, t: float, y, vis) -> None:
         yl = np.asarray(y, dtype=float).tolist()
-        vl = vis.tolist() if isinstance(vis, np.ndarray) and vis.ndim else [bool(vis)] * len(yl)
+        if isinstance(vis, np.ndarray) and vis.ndim:  # one flag per coordinate (what the sensors give)
+            vl = vis.tolist()
+        elif isinstance(vis, (list, tuple)):
+            vl = [bool(v) for v in vis]
+        else:  # one flag for every coordinate
+            vl = [bool(vis)] * len(yl)
         total = sum(yl)
         if all(vl) and total - total == 0.0:  # every coordinate seen, and finite (else the difference is NaN)
             self._held, self._seen, self._seen_min = yl, [t] * len(yl), t

@@ -165,8 +165,8 @@ class ClosedFormSensor:
         return np.array((u1, v1, v2)), np.array((a, a, b))  # y = (y1, y2, y3) [V 2.49]
 
     def _project_two(self, px: float, py: float, pz: float):
-        """:meth:`_project` of the first marker for two cameras, unrolled (the environments' hot path):
-        ((u, v) of camera one, (u, v) of camera two, seen by one, seen by two)."""
+        """:meth:`_project` of the first marker in the two cameras (the environments' hot path, the
+        same arithmetic): ((u, v) of camera one, (u, v) of camera two, seen by one, seen by two)."""
         r = self.radius
         res = []
         for x0, y0, z0, a0, a1, a2, b0, b1, b2, c0, c1, c2, f, cx, cy, W, H in self._cams:
