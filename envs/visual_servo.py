@@ -378,12 +378,12 @@ class VisualServoEnv(MjManipEnv):
     def _truncated(self) -> bool:
         return self.data.time >= self._t_end
 
-    def step(self, action):
+    def step(self, action):  # the base template, with truncation only where the episode did not end
         self._apply_action(self._check_action(action))
-        self.loop.advance(self.data.time + self._step_s)  # one control period on the servo loop
+        self._simulate()
         obs = self._observe()
         reward, terminated, info = self._evaluate()
-        return obs, reward, terminated, self.data.time >= self._t_end and not terminated, info
+        return obs, reward, terminated, self._truncated() and not terminated, info
 
     def _observe(self) -> dict:
         d = self.data
