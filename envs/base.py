@@ -6,8 +6,9 @@ observe) and ``step`` runs ``frame_skip`` physics steps in one ``mj_step(..., ns
 (:class:`mjmanip.servo.loop.PhysicsStepper`). The simulation never returns NaN silently: a non-finite
 state, or MuJoCo resetting an unstable simulation, raises :class:`SimulationDiverged`.
 
-``step`` is the hot path (about 8 µs of Python around the physics for ``Reach-v0`` on a warm core): views and
-buffers are made once, in ``__init__``, and the action check is one pass over the values.
+``step`` is the hot path (about 8 µs of Python around the physics for ``Reach-v0`` on a warm
+core): views and buffers are made once, in ``__init__``, and the action check is three builtins
+(``sum``, ``min``, ``max``) over the values.
 """
 from __future__ import annotations
 
