@@ -297,13 +297,13 @@ class ServoLoop:
         self.started = False
 
     # -- the pieces of one step ------------------------------------------------------------------
-    def _scene_now(self) -> None:
-        """Positions of the current state (latency 0): what cameras and truth read."""
-        if self.latency_steps == 0 and self._scene_time != self.data.time:
+    def _scene_now(self, t: float) -> None:
+        """Positions of the current state at time ``t`` (latency 0): what cameras and truth read."""
+        if self.latency_steps == 0 and self._scene_time != t:
             mujoco.mj_kinematics(self.model, self.data)
             if self._rendering:
                 mujoco.mj_camlight(self.model, self.data)
-            self._scene_time = float(self.data.time)
+            self._scene_time = t
 
     def sense(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The frame due now (y, visible), or None; records the latest frame."""
@@ -314,13 +314,8 @@ class ServoLoop:
 
     def _take_frame(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Measure the frame at ``t`` (due now) and record it."""
-        d = self.data
-        if self.latency_steps == 0 and self._scene_time != t:  # _scene_now, inline (the environments' hot path)
-            mujoco.mj_kinematics(self.model, d)
-            if self._rendering:
-                mujoco.mj_camlight(self.model, d)
-            self._scene_time = t
-        y, vis = self.sensor.measure(d)
+        self._scene_now(t)
+        y, vis = self.sensor.measure(self.data)
         self.frame_time, self.frame_y, self.frame_vis = t, y, vis
         if self.on_frame is not None:
             self.on_frame(self, y, vis)
@@ -339,7 +334,7 @@ class ServoLoop:
         d = self.data
         self._scene_time = -math.inf
         self.stop_reason = None
-        self._scene_now()
+        self._scene_now(float(d.time))
         y_meas, vis0 = self.sensor.measure(d)
         y0 = y_meas if y0 is None else np.asarray(y0, dtype=float)
         t0 = float(d.time)

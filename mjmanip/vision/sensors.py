@@ -155,7 +155,7 @@ class ClosedFormSensor:
             return np.where(v, y, np.nan), v
         if data is not self._data:  # a view of this data's marker position (MjData arrays never move)
             self._data, self._xpos = data, data.geom_xpos[self.gid]
-        (u1, v1), (u2, v2), a, b = self._project_two(*self._xpos.tolist())
+        ((u1, v1), (u2, v2)), (a, b) = self._project(self._xpos)
         nan = math.nan
         if not a:
             u1 = v1 = nan
@@ -163,23 +163,6 @@ class ClosedFormSensor:
             u2 = v2 = nan
         self.frame_points = ((u1, v1), (u2, v2), a, b)
         return np.array((u1, v1, v2)), np.array((a, a, b))  # y = (y1, y2, y3) [V 2.49]
-
-    def _project_two(self, px: float, py: float, pz: float):
-        """:meth:`_project` of the first marker in the two cameras (the environments' hot path, the
-        same arithmetic): ((u, v) of camera one, (u, v) of camera two, seen by one, seen by two)."""
-        r = self.radius
-        res = []
-        for x0, y0, z0, a0, a1, a2, b0, b1, b2, c0, c1, c2, f, cx, cy, W, H in self._cams:
-            dx, dy, dz = px - x0, py - y0, pz - z0
-            d = -(c0 * dx + c1 * dy + c2 * dz)  # depth along the viewing direction
-            if d <= r:
-                res += ((math.nan, math.nan), False)
-                continue
-            u = cx + f * (a0 * dx + a1 * dy + a2 * dz) / d
-            v = cy - f * (b0 * dx + b1 * dy + b2 * dz) / d
-            e = f * r / d + 1.0  # marker_in_frame: the disc inside with a pixel to spare
-            res += ((u, v), e <= u <= W - e and e <= v <= H - e)
-        return res[0], res[2], res[1], res[3]
 
     def true_y(self, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """The noise-free features and camera two's column y'1 of the first marker (whatever the
