@@ -337,6 +337,57 @@ def test_occluded(small):
         s.place_occluder([0, -5, -5], [0.01, 0.01, 0.01])
 
 
+def test_the_area_floor_allows_a_small_markers_rasterisation():
+    """The occlusion floor is the ratio for markers of 9.6 px radius or more, lower below (a rim of
+    RIM_PX px): a 3 px marker at 0.93 of its area is whole, at 0.9 occluded; a 20 px one at 0.97
+    is occluded as before."""
+    from mjmanip.vision.segmentation import MIN_AREA_RATIO, RIM_PX, Blob, area_floor, assess
+
+    def blob_at(r_px, ratio):
+        A = math.pi * r_px ** 2
+        return Blob(np.array([50.0, 50.0]), ratio * A, (40, 40, 20, 20), False, False, 1), A
+
+    for r in (9.6, 12.0, 20.0, 80.0):
+        assert area_floor(math.pi * r * r) == pytest.approx(MIN_AREA_RATIO * math.pi * r * r, rel=1e-12)
+    assert area_floor(math.pi * 9.0) == pytest.approx(math.pi * 9.0 * (1 - 2 * RIM_PX / 3.0), rel=1e-12)
+    assert area_floor(0.0) == 0.0
+    for r, ratio, visible in ((3.0, 0.93, True), (3.0, 0.90, False), (20.0, 0.97, False), (20.0, 0.98, True)):
+        b, A = blob_at(r, ratio)
+        m = assess(b, camera="c", frame=1, time=0.0, expected_area=A)
+        assert m.visible == visible and (visible or m.reason.startswith("occluded")), (r, ratio, m.reason)
+
+
+def test_small_unoccluded_markers_are_visible(small):
+    """A marker 2–6 px in radius, anywhere in the image: its segmented area scatters by several
+    per cent under rasterisation, and none of it reads as an occlusion (the 0.975 ratio alone
+    flagged about 1 in 8 of these)."""
+    from mjmanip.vision.segmentation import MIN_AREA_RATIO
+
+    s = small
+    cam = s.rig[0]
+    rng = np.random.default_rng(3)
+    gid = mujoco.mj_name2id(s.model, mujoco.mjtObj.mjOBJ_GEOM, "ee_marker")
+    r0 = float(s.model.geom_size[gid, 0])
+    depth = cam.depth(s.pose(s.robot.qhome)[None])[0]
+    below, seen = 0, 0
+    try:
+        for r_px in (2.0, 3.0, 4.0, 6.0):
+            s.model.geom_size[gid, 0] = r_px * depth / cam.focal_pixels  # the sensor reads the radius once
+            with CameraSensor(s.model, cam) as sensor:
+                for _ in range(12):
+                    x = s.pose(s.robot.qhome + rng.uniform(-0.15, 0.15, 3))
+                    m = sensor.measure(s.data, cam.project(x))
+                    if m.reason == "cut by the image border":
+                        continue
+                    seen += 1
+                    assert m.visible, (r_px, m.reason)
+                    below += m.area < MIN_AREA_RATIO * m.expected_area
+    finally:
+        s.model.geom_size[gid, 0] = r0
+        mujoco.mj_forward(s.model, s.data)
+    assert seen >= 40 and below >= 1  # the case the rim allowance is for did occur
+
+
 def test_self_occlusion_by_the_forearm(thesis_scenes):
     """Seen from above, a forearm pointing down by ~50° or more hides part of the marker behind its
     capsule's rounded end: reported as occluded before the centroid shifts by 0.3 px."""

@@ -17,6 +17,7 @@ repeats an older value.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -24,7 +25,8 @@ import numpy as np
 
 from ..model.mjcf import MARKER_RGBA
 
-__all__ = ["WEIGHT_THRESHOLD", "MIN_AREA_RATIO", "Blob", "Measurement", "marker_weight", "find_marker", "assess"]
+__all__ = ["WEIGHT_THRESHOLD", "MIN_AREA_RATIO", "RIM_PX", "area_floor", "Blob", "Measurement", "marker_weight",
+           "find_marker", "assess"]
 
 #: Pixels with a marker weight above this (0–1) belong to the blob.
 WEIGHT_THRESHOLD = 0.1
@@ -32,6 +34,20 @@ WEIGHT_THRESHOLD = 0.1
 #: markers measure 0.985–0.994 of it; at 0.975 an undetected occlusion shifts the centroid ≤ 0.3 px
 #: (docs/vision.md §3).
 MIN_AREA_RATIO = 0.975
+#: A small marker's area scatters more under rasterisation than a large one's: unoccluded markers
+#: of 1.5–8 px radius measured down to 0.914–0.978 of the expected area, as if a rim up to 0.09 px
+#: wide were lost (0.1 px up to 16 px radius; docs/vision.md §3). A rim this wide is allowed on
+#: top of the ratio, so the floor is ``min(ratio, 1 − 2 RIM_PX / r)``: lower only for markers under
+#: 2 RIM_PX / (1 − ratio) = 9.6 px radius, where an occlusion it misses moves the centroid by about
+#: 2 RIM_PX = 0.24 px at most.
+RIM_PX = 0.12
+
+
+def area_floor(expected_area: float, min_area_ratio: float = MIN_AREA_RATIO) -> float:
+    """Smallest blob area (px²) of an unoccluded marker whose exact image area is
+    ``expected_area``: ``expected × min(min_area_ratio, 1 − 2 RIM_PX / r)``, r = √(expected / π)."""
+    r = math.sqrt(expected_area / math.pi) if expected_area > 0 else math.inf
+    return expected_area * min(min_area_ratio, 1.0 - 2.0 * RIM_PX / r)
 
 
 # --------------------------------------------------------------------------------------------
@@ -218,8 +234,9 @@ def assess(
         reason = "cut by the image border"
     elif blob.pieces > 1:
         reason = f"split in {blob.pieces} pieces (occluded)"
-    elif expected_area is not None and blob.area < min_area_ratio * expected_area:
-        reason = f"occluded: area {blob.area:.0f} px² < {min_area_ratio:g} × expected {expected_area:.0f} px²"
+    elif expected_area is not None and blob.area < (floor := area_floor(expected_area, min_area_ratio)):
+        reason = (f"occluded: area {blob.area:.0f} px² < {floor / expected_area:.3g} × expected "
+                  f"{expected_area:.0f} px²")
     ok = reason == "ok"
     return Measurement(camera, blob.centroid, blob.area, ok, not ok, frame, time, expected_area, roi,
                        fallback, reason)
