@@ -70,6 +70,29 @@ def space_robot(problem, x):
     return problem.space.decode(x).robot
 
 
+def test_the_rendered_horizon_is_the_pipelines_rendered_run(problem, seed_scores):
+    """horizon="rendered": the set-up and servo the pipeline's comparison runs (rendered,
+    segmented frames; ``validation_starts`` IK starts), the same numbers; closed form and
+    rendering close at the rule's lens, where the marker is 13-25 px across."""
+    import dataclasses
+
+    from mjmanip.pipeline.servo import servo_waypoints
+    from mjmanip.pipeline.setup import prepare
+
+    x0, _, full = seed_scores
+    prob = dataclasses.replace(problem, validation_starts=4)
+    rend = evaluate_candidate(prob, x0, "rendered")
+    assert rend.horizon == "rendered" and rend.feasible and rend.all_reached and rend.goals == 3
+    s = prepare("a", "a", "predefined", space_robot(prob, x0), WELD_LINE[:4], mode="rendered", n_starts=4)
+    run = servo_waypoints(s, mode="rendered", time_limit_s=6.0)
+    assert run.summary["mode"] == "rendered"
+    assert rend.time_per_waypoint_s == pytest.approx(run.summary["time_per_waypoint_s"], abs=1e-12)
+    assert rend.time_per_waypoint_s == pytest.approx(full.time_per_waypoint_s, abs=0.15)
+    assert rend.qep == full.qep and rend.indices == full.indices
+    with pytest.raises(ValueError, match="validation_starts"):
+        dataclasses.replace(problem, validation_starts=0)
+
+
 def test_an_infeasible_candidate_scores_inf_with_its_reason(problem, seed_scores):
     x0, short, _ = seed_scores
     x = x0.copy()
@@ -126,6 +149,35 @@ def test_search_serial_equals_process_pool_and_validates_its_finalists(problem, 
     json.dumps(a.summary())  # report.json-ready
 
 
+def test_rendered_finalists_decide_the_choice(problem, seed_scores):
+    """With render_finalists the finalists run once more with rendered cameras, the choice is the
+    best rendered fitness among those that reach every waypoint, and the report carries both."""
+    import dataclasses
+
+    _, short, _ = seed_scores
+    prob = dataclasses.replace(problem, validation_starts=4)
+    fit = CoDesignFitness(THESIS_INDICES, reference=short.indices)
+    r = co_design(prob, fit, pop_size=4, generations=1, seed=5, x0=prob.space.encode(SEED)[None], finalists=2,
+                  sample=1, render_finalists=True, progress=False)
+    assert len(r.validated_rendered) == 2 and all(v.horizon == "rendered" for v in r.validated_rendered)
+    reached = [v for v in r.validated_rendered if v.all_reached]
+    assert reached and r.rendered is not None and r.rendered.all_reached
+    assert fit(r.rendered) == min(fit(v) for v in reached)
+    k = next(i for i, v in enumerate(r.validated_rendered) if v is r.rendered)
+    np.testing.assert_array_equal(r.x, r.validated_x[k])
+    assert r.full is r.validated_full[k]
+    again = evaluate_candidate(prob, r.x, "rendered")
+    assert again.time_per_waypoint_s == r.rendered.time_per_waypoint_s
+    sm = r.summary()
+    assert sm["rendered"]["horizon"] == "rendered" and sm["spearman"]["n_rendered"] <= 2
+    assert all(("rendered_time_s" in v) == (i < 2) for i, v in enumerate(sm["validated"]))
+    json.dumps(sm)
+    # without rendering the closed-form full fitness decides, as before
+    plain = co_design(prob, fit, pop_size=4, generations=1, seed=5, x0=prob.space.encode(SEED)[None], finalists=2,
+                      sample=1, progress=False)
+    assert plain.rendered is None and plain.validated_rendered == () and "rho_rendered" not in plain.spearman
+
+
 def test_search_on_a_dask_local_cluster_equals_serial(problem, seed_scores):
     distributed = pytest.importorskip("distributed")
     _, short, _ = seed_scores
@@ -143,6 +195,7 @@ def test_spearman():
     assert spearman([1, 2, 3, 4], [10, 20, 30, 45]) == pytest.approx(1.0)
     assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
     assert math.isnan(spearman([1, 2], [2, 1]))
+    assert math.isnan(spearman([1, 2, 3], [1.25, 1.25, 1.25]))  # constant: no ranking, no warning
 
 
 def test_pipeline_refuses_co_design_on_a_pose_task():

@@ -4,12 +4,15 @@ A candidate (robot parameters + camera parameters, :class:`~mjmanip.codesign.spa
 goes through the pipeline's own set-up (:func:`mjmanip.pipeline.setup.prepare`: IK along the task,
 the CRS-motor rule, the placement-rule cameras with the candidate's clearance and lens, the gain
 transfer) and is servoed with the thesis law on the servo loop
-(:func:`mjmanip.pipeline.servo.servo_waypoints`, closed-form cameras). Two horizons:
+(:func:`mjmanip.pipeline.servo.servo_waypoints`). Three horizons:
 
-* ``"full"`` — every waypoint of the task, as the pipeline servoes it;
 * ``"short"`` — the surrogate: only the first ``short_steps`` waypoint steps (default 2: waypoint
-  1 → 2 → 3), with a shorter time limit per step. Its rank correlation with the full metric is measured by every search
-  (:attr:`mjmanip.codesign.search.CoDesignResult.spearman`).
+  1 → 2 → 3), with a shorter time limit per step, closed-form cameras. Its rank correlation with
+  the full metric is measured by every search (:attr:`mjmanip.codesign.search.CoDesignResult.spearman`);
+* ``"full"`` — every waypoint of the task, closed-form cameras;
+* ``"rendered"`` — every waypoint, rendered and segmented camera frames, set up and servoed
+  exactly as the pipeline's comparison does it (``validation_starts`` IK starts, the rendered
+  set-up's marker-visibility check): the validation whose numbers are results.
 
 Nothing here is new control code: the score is what the pipeline would measure.
 """
@@ -30,7 +33,7 @@ from .space import CoDesignSpace
 
 __all__ = ["CoDesignProblem", "ServoScore", "evaluate_candidate", "HORIZONS"]
 
-HORIZONS = ("short", "full")
+HORIZONS = ("short", "full", "rendered")
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,10 @@ class CoDesignProblem:
     short_time_limit_s : the surrogate's, per step.
     short_steps : how many of the task's steps the surrogate servoes.
     sampling : the law's sampling (``"multirate"``, the pipeline's).
-    n_starts : IK random starts per waypoint.
+    n_starts : IK random starts per waypoint (the search's horizons).
+    validation_starts : IK random starts per waypoint of the ``"rendered"`` horizon: the
+        pipeline's own (16 with ``--quick``, else 32), so that its run of the chosen design is the
+        one that was validated.
     """
 
     space: CoDesignSpace
@@ -57,6 +63,7 @@ class CoDesignProblem:
     sampling: str = "multirate"
     n_starts: int = 8
     short_steps: int = 2
+    validation_starts: int = 16
 
     def __post_init__(self) -> None:
         if not isinstance(self.space, CoDesignSpace):
@@ -74,6 +81,7 @@ class CoDesignProblem:
         for name in ("time_limit_s", "short_time_limit_s"):
             number(getattr(self, name), name, positive=True)
         number(self.n_starts, "n_starts", integer=True, minimum=1)
+        number(self.validation_starts, "validation_starts", integer=True, minimum=1)
         number(self.short_steps, "short_steps", integer=True, minimum=1)
 
 
@@ -85,7 +93,7 @@ class ServoScore:
     ----------
     feasible : the pipeline set the candidate up (it reaches the task, has >= 3 joints, a
         positive loop gain); else ``reason`` says why and the servo fields are NaN.
-    horizon : ``"short"`` or ``"full"``.
+    horizon : ``"short"``, ``"full"`` or ``"rendered"`` (module docstring).
     qep : Σ ‖p* − p‖² of the IK at the waypoints, m².
     goals, waypoints_reached : steps servoed and reached (within 5 px, held 0.2 s).
     time_per_waypoint_s : mean time per step, a step not reached counting its time limit.
@@ -155,8 +163,9 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     choice(horizon, "horizon", HORIZONS)
     t0 = time.perf_counter()
     cand = problem.space.decode(x)
-    s = prepare("candidate", "co-design candidate", "co-designed", cand.robot, problem.task, mode="fast",
-                n_starts=problem.n_starts, cameras=cand.cameras)
+    mode = "rendered" if horizon == "rendered" else "fast"
+    s = prepare("candidate", "co-design candidate", "co-designed", cand.robot, problem.task, mode=mode,
+                n_starts=problem.validation_starts if mode == "rendered" else problem.n_starts, cameras=cand.cameras)
     if s.refused is not None or s.Q is None:
         return ServoScore(False, horizon, reason=s.refused or "no IK", wall_s=time.perf_counter() - t0)
     qep = float(np.sum(np.asarray(s.ik_error) ** 2))
@@ -164,7 +173,7 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     steps = min(problem.short_steps, len(problem.task) - 1)
     run_setup, limit = ((_truncate(s, steps), problem.short_time_limit_s) if horizon == "short"
                         else (s, problem.time_limit_s))
-    run = servo_waypoints(run_setup, mode="fast", sampling=problem.sampling, time_limit_s=limit, log_every=10)
+    run = servo_waypoints(run_setup, mode=mode, sampling=problem.sampling, time_limit_s=limit, log_every=10)
     ws = run.waypoints
     goals = run.summary["goals"]
     times = [w.time_s if w.reached else limit for w in ws] + [limit] * (goals - len(ws))

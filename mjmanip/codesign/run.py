@@ -51,12 +51,14 @@ def executor_for(scheduler: str | None, workers: int) -> Iterator[Executor | Non
 def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot | None = None,
                   optimizer: str = "evonorm", seed: int = 0, quick: bool = True, time_limit_s: float = 10.0,
                   population: int | None = None, generations: int | None = None,
-                  executor: Executor | None = None, progress: bool = True) -> CoDesignResult:
+                  executor: Executor | None = None, render_finalists: bool = False,
+                  progress: bool = True) -> CoDesignResult:
     """Co-design a robot for a position task from ``spec`` (template, bounds, pins): the search of
     :func:`mjmanip.codesign.search.co_design` on the template's design space plus the cameras,
     seeded with the template (and ``designed``, the index-designed robot), its index terms and
     its Cartesian accuracy referenced to the template's (with the placement rule's cameras, over
-    the whole task)."""
+    the whole task). ``render_finalists``: choose among the finalists on rendered runs set up as
+    the pipeline sets up its comparison (its IK starts: 16 with ``quick``, else 32)."""
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: its surrogate runs the one-marker law, and a pose task "
@@ -64,7 +66,7 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                          "yet; use a position task")
     space = CoDesignSpace(DesignSpace(spec.template, spec.free, pin=spec.pin, name=f"{spec.template.name}_codesign"))
     indices = verdict_indices("position", [k == "P" for k in spec.template.kinds])
-    problem = CoDesignProblem(space, W, indices, time_limit_s=time_limit_s)
+    problem = CoDesignProblem(space, W, indices, time_limit_s=time_limit_s, validation_starts=16 if quick else 32)
     # seeds: the template and the index-designed robot, each with the rule's cameras and with the
     # widest lens allowed (the two ends of the image-scale trade-off)
     wide = {"lens_fraction": float(space.bounds[-1, 0])} if "lens_fraction" in space.camera_free else {}
@@ -77,7 +79,7 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     pop, gens = co_design_budget(quick)
     return co_design(problem, fitness, optimizer=optimizer, pop_size=population or pop,
                      generations=generations or gens, seed=seed, x0=np.array(x0), executor=executor,
-                     progress=progress)
+                     render_finalists=render_finalists, progress=progress)
 
 
 def plot_tradeoff(result: CoDesignResult, path: Path, *, chosen_full_time: float | None = None) -> Path:

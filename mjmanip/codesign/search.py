@@ -8,12 +8,18 @@
 2. The best ``finalists`` distinct candidates, and a sample of the archive spread over its fitness
    range, are re-run over the whole task (``horizon="full"``); the surrogate's Spearman rank
    correlation with the full metric (time per waypoint) over that set is reported.
-3. The chosen design is the finalist with the best full fitness among those that reach every
-   waypoint (the best full fitness if none does). The pipeline then servoes it with rendered
+3. With ``render_finalists`` (the pipeline's rendered mode) the finalists are run over the whole
+   task once more with rendered, segmented camera frames (``horizon="rendered"``, set up as the
+   pipeline's comparison sets them up), and the chosen design is the finalist with the best
+   rendered fitness among those that reach every waypoint; otherwise the best closed-form full
+   fitness decides (the best full fitness if none reaches every waypoint). Closed-form cameras
+   see a marker of any size; a wide lens makes it a few pixels across in the rendered images,
+   where segmentation noise can slow the loop the closed form says is fastest — the rendered
+   validation is what catches that. The pipeline then servoes the chosen design with rendered
    cameras; only those validated numbers are results.
 
-Every evaluation is deterministic (closed-form cameras, seeded IK), so a search gives the same
-result serially and through any executor.
+Every evaluation is deterministic (closed-form cameras or rendered frames, seeded IK), so a
+search gives the same result serially and through any executor.
 """
 from __future__ import annotations
 
@@ -46,11 +52,17 @@ class CoDesignResult:
     ----------
     x, candidate : the chosen decision vector and its robot + camera keywords.
     full : the chosen design's full-task :class:`ServoScore` (closed-form cameras).
+    rendered : its rendered full-task score (None without ``render_finalists``).
     archive_x, archive_f, archive : every surrogate evaluation (in order), its fitness and score.
     validated_x, validated_short, validated_full : the validation set (finalists first, then
         the rank-correlation sample) with both scores.
+    validated_rendered : the finalists' rendered full-task scores (empty without ``render_finalists``).
+    chosen_on : which runs the choice was made on, ``"rendered"`` or ``"closed-form"`` (no
+        rendering, or no finalist reached every waypoint in its rendered run).
     spearman : the surrogate's rank correlation with the full time per waypoint over the
-        validation set (feasible candidates), and ``n`` used.
+        validation set (feasible candidates), and ``n`` used; with rendered finalists also
+        ``rho_rendered`` / ``n_rendered`` (surrogate against the rendered full time over the
+        finalists) and ``rho_closed_form_rendered`` (closed-form full against rendered full).
     pareto : indices into the archive of its non-dominated candidates (surrogate time vs the
         Pareto index, every waypoint of the short run reached).
     pareto_index : the index of the Pareto set, e.g. ``"km"``.
@@ -61,12 +73,15 @@ class CoDesignResult:
     x: np.ndarray
     candidate: Candidate
     full: ServoScore
+    rendered: ServoScore | None
     archive_x: np.ndarray
     archive_f: np.ndarray
     archive: tuple[ServoScore, ...]
     validated_x: np.ndarray
     validated_short: tuple[ServoScore, ...]
     validated_full: tuple[ServoScore, ...]
+    validated_rendered: tuple[ServoScore, ...]
+    chosen_on: str
     spearman: dict
     pareto: np.ndarray
     pareto_index: str
@@ -81,11 +96,18 @@ class CoDesignResult:
         """A JSON-friendly digest."""
         return {"optimizer": self.optimizer, "seed": self.seed, "generations": self.generations, "nfev": self.nfev,
                 "seconds": self.seconds, "x": self.x.tolist(), "cameras": self.candidate.cameras,
-                "full": self.full.as_dict(), "spearman": self.spearman, "pareto_index": self.pareto_index,
+                "full": self.full.as_dict(), "rendered": None if self.rendered is None else self.rendered.as_dict(),
+                "chosen_on": self.chosen_on,
+                "spearman": self.spearman, "pareto_index": self.pareto_index,
                 "pareto_size": int(len(self.pareto)), "history_best_f": self.history_best_f.tolist(),
                 "validated": [{"short_time_s": s.time_per_waypoint_s, "full_time_s": f.time_per_waypoint_s,
-                               "full_all_reached": f.all_reached} for s, f in zip(self.validated_short,
-                                                                                   self.validated_full)]}
+                               "full_all_reached": f.all_reached, "lens_fraction": s.camera.get("lens_fraction"),
+                               **({"rendered_time_s": r.time_per_waypoint_s, "rendered_all_reached": r.all_reached,
+                                   "rendered_worst_cartesian_mm": r.worst_cartesian_mm,
+                                   "rendered_failure": r.reason or r.stop_reason} if r is not None else {})}
+                              for s, f, r in zip(self.validated_short, self.validated_full,
+                                                 list(self.validated_rendered)
+                                                 + [None] * (len(self.validated_full) - len(self.validated_rendered)))]}
 
 
 def _job(args: tuple[CoDesignProblem, np.ndarray, str]) -> ServoScore:
@@ -102,14 +124,20 @@ def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor 
 
 
 def spearman(a, b) -> float:
-    """Spearman's rank correlation of two samples (scipy), NaN with fewer than 3 pairs."""
+    """Spearman's rank correlation of two samples (scipy), NaN with fewer than 3 pairs or when
+    either sample is constant (no ranking to correlate: e.g. every time the same frame count)."""
     from scipy.stats import spearmanr
 
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.isfinite(a) & np.isfinite(b)
-    if ok.sum() < 3:
+    if ok.sum() < 3 or np.ptp(a[ok]) == 0 or np.ptp(b[ok]) == 0:
         return math.nan
     return float(spearmanr(a[ok], b[ok]).statistic)
+
+
+def _pairs(a: tuple[ServoScore, ...], b: tuple[ServoScore, ...]) -> int:
+    """How many candidates have a finite time per waypoint in both score lists."""
+    return int(sum(1 for s, f in zip(a, b) if np.isfinite(s.time_per_waypoint_s) and np.isfinite(f.time_per_waypoint_s)))
 
 
 def _pareto(scores: list[ServoScore], index: str) -> np.ndarray:
@@ -124,7 +152,7 @@ def _pareto(scores: list[ServoScore], index: str) -> np.ndarray:
 def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: str = "evonorm",
               pop_size: int = 16, generations: int = 8, seed: int = 0, x0=None, finalists: int = 8,
               sample: int = 8, pareto_index: str | None = None, executor: Executor | None = None,
-              progress: bool = True, label: str = "co-design",
+              render_finalists: bool = False, progress: bool = True, label: str = "co-design",
               callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> CoDesignResult:
     """Run the search (module docstring).
 
@@ -134,6 +162,8 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
     optimizer : ``"evonorm"`` or ``"cmaes"``; pop_size × generations surrogate evaluations.
     x0 : seed decision vector(s) (the first also starts CMA-ES).
     finalists, sample : sizes of the validation set (full-task runs).
+    render_finalists : also run the finalists with rendered cameras and choose on those runs
+        (module docstring).
     pareto_index : the index of the Pareto set (default: KM of the problem's index set).
     """
     number(generations, "generations", integer=True, minimum=1)
@@ -183,18 +213,27 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
     vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
     vfull = tuple(evaluate_many(problem, VX, "full", executor, on_done=lambda k: advance(vbar, k)))
     vbar.close()
-    rho = spearman([s.time_per_waypoint_s for s in vshort], [s.time_per_waypoint_s for s in vfull])
+    times = (lambda scores: [s.time_per_waypoint_s for s in scores])
+    rho = {"rho": spearman(times(vshort), times(vfull)), "n": _pairs(vshort, vfull),
+           "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"}
     fin = list(range(n_fin))
-    full_f = np.array([fitness(vfull[i]) for i in fin])
-    reached = [i for i in fin if vfull[i].all_reached]
-    pool = reached or fin
-    k = min(pool, key=lambda i: full_f[fin.index(i)])
+    vrend: tuple[ServoScore, ...] = ()
+    if render_finalists:
+        rbar = progress_bar(n_fin, f"{label} rendered validation", unit="run", enabled=progress)
+        vrend = tuple(evaluate_many(problem, VX[:n_fin], "rendered", executor, on_done=lambda k: advance(rbar, k)))
+        rbar.close()
+        rho.update(rho_rendered=spearman(times(vshort[:n_fin]), times(vrend)), n_rendered=_pairs(vshort[:n_fin], vrend),
+                   rho_closed_form_rendered=spearman(times(vfull[:n_fin]), times(vrend)))
+    # the choice: the best rendered fitness among the finalists that reach every waypoint rendered,
+    # else (none does, or no rendering) the best closed-form one among those that reach it so
+    options = ([("rendered", vrend)] if vrend else []) + [("closed-form", vfull[:n_fin])]
+    chosen_on, judged, pool = next(((name, sc, [i for i in fin if sc[i].all_reached]) for name, sc in options
+                                    if any(sc[i].all_reached for i in fin)), ("closed-form", vfull[:n_fin], fin))
+    k = min(pool, key=lambda i: fitness(judged[i]))
     return CoDesignResult(
-        x=VX[k].copy(), candidate=space.decode(VX[k]), full=vfull[k], archive_x=AX, archive_f=AF,
-        archive=tuple(arch_s), validated_x=VX, validated_short=vshort, validated_full=vfull,
-        spearman={"rho": rho, "n": int(sum(1 for s, f in zip(vshort, vfull)
-                                             if np.isfinite(s.time_per_waypoint_s) and np.isfinite(f.time_per_waypoint_s))),
-                  "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"},
+        x=VX[k].copy(), candidate=space.decode(VX[k]), full=vfull[k], rendered=vrend[k] if vrend else None,
+        archive_x=AX, archive_f=AF, archive=tuple(arch_s), validated_x=VX, validated_short=vshort,
+        validated_full=vfull, validated_rendered=vrend, chosen_on=chosen_on, spearman=rho,
         pareto=_pareto(list(arch_s), pidx), pareto_index=pidx, optimizer=optimizer, seed=int(seed),
         generations=int(generations), nfev=int(opt.nfev), seconds=time.perf_counter() - t0,
         history_best_f=np.array(best))

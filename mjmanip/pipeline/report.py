@@ -80,11 +80,29 @@ def _co_design_section(c: dict) -> list[str]:
              f"over the whole task with closed-form cameras {_fmt(full['time_per_waypoint_s'])} s per waypoint, "
              f"{full['waypoints_reached']}/{full['goals']} reached (the rendered run below is the result). "
              f"Pareto set (time vs {c['pareto_index']}): {c['pareto_size']} candidates "
-             "(co_design_tradeoff.png).", "",
-             "| validated candidate | surrogate time (s) | full time (s) | full: all reached |", "|---|---|---|---|"]
+             "(co_design_tradeoff.png)."]
+    rendered = c.get("rendered") is not None
+    if rendered:
+        on = ("the choice made on those runs" if c.get("chosen_on") == "rendered" else
+              "none reached every waypoint, so the choice was made on the closed-form runs")
+        n_fin = sum(1 for v in c["validated"] if "rendered_time_s" in v)
+        n_ok = sum(1 for v in c["validated"] if v.get("rendered_all_reached"))
+        lines[0] += (f" The {n_fin} finalists were run again with rendered cameras ({n_ok} reached every "
+                     f"waypoint), {on}; Spearman ρ of the surrogate with the rendered time: "
+                     f"{_fmt(sp['rho_rendered'], '.2f')}, of the closed-form full time with it: "
+                     f"{_fmt(sp['rho_closed_form_rendered'], '.2f')}.")
+    head = "| validated candidate | lens fraction | surrogate time (s) | full time (s) | full: all reached |"
+    if rendered:
+        head += " rendered time (s) | rendered: all reached | rendered worst Cartesian error (mm) | rendered: why not |"
+    lines += ["", head, "|---" * head.count(" |") + "|"]
     for i, v in enumerate(c["validated"]):
-        lines.append(f"| {i + 1} | {_fmt(v['short_time_s'])} | {_fmt(v['full_time_s'])} | "
-                     f"{'yes' if v['full_all_reached'] else 'no'} |")
+        row = (f"| {i + 1} | {_fmt(v.get('lens_fraction'), '.3f')} | {_fmt(v['short_time_s'])} | {_fmt(v['full_time_s'])} | "
+               f"{'yes' if v['full_all_reached'] else 'no'} |")
+        if rendered:
+            row += (f" {_fmt(v['rendered_time_s'])} | {'yes' if v['rendered_all_reached'] else 'no'} | "
+                    f"{_fmt(v['rendered_worst_cartesian_mm'], '.1f')} | {(v['rendered_failure'] or '').split(' (')[0]} |"
+                    if "rendered_time_s" in v else " — | — | — | |")
+        lines.append(row)
     return lines + [""]
 
 

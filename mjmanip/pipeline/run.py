@@ -208,12 +208,12 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
         cpop, cgens = co_design_budget(config.quick)
         cpop, cgens = config.co_population or cpop, config.co_generations or cgens
         say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
-            "then the finalists over the whole task")
+            "then the finalists over the whole task" + (", closed-form and rendered" if config.mode == "rendered" else ""))
         with executor_for(config.scheduler, config.workers) as executor:
             co = run_co_design(spec, task.waypoints, designed=designed, optimizer=config.optimizer, seed=config.seed,
                                quick=config.quick, time_limit_s=config.limit, executor=executor,
                                population=config.co_population, generations=config.co_generations,
-                               progress=config.progress)
+                               render_finalists=config.mode == "rendered", progress=config.progress)
         report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
     runs: dict[str, ServoRun] = {}
