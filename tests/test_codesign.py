@@ -178,6 +178,23 @@ def test_rendered_finalists_decide_the_choice(problem, seed_scores):
     assert plain.rendered is None and plain.validated_rendered == () and "rho_rendered" not in plain.spearman
 
 
+def test_local_workers_render_after_the_parent_has_rendered(problem, seed_scores):
+    """executor_for's worker processes are spawned: a forked one hangs in its first render once
+    the parent has rendered (llvmpipe's threads). The worker's rendered run equals the parent's."""
+    import dataclasses
+
+    from mjmanip.codesign.run import executor_for
+
+    x0 = seed_scores[0]
+    prob = dataclasses.replace(problem, validation_starts=4)
+    here = evaluate_candidate(prob, x0, "rendered")  # the parent renders first
+    with executor_for(None, 2) as ex:
+        there = ex.submit(evaluate_candidate, prob, x0, "rendered").result(timeout=300)
+    a, b = here.as_dict(), there.as_dict()
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b and here.all_reached
+
+
 def test_search_on_a_dask_local_cluster_equals_serial(problem, seed_scores):
     distributed = pytest.importorskip("distributed")
     _, short, _ = seed_scores

@@ -120,7 +120,8 @@ def default_controllers(rendered: bool) -> list[str]:
 
 def _executor(args):
     from contextlib import nullcontext
-    from concurrent.futures import ProcessPoolExecutor
+
+    from mjmanip.util.parallel import process_pool
 
     if args.scheduler:
         try:
@@ -130,7 +131,7 @@ def _executor(args):
         client = Client(args.scheduler)
         return client, client.get_executor()
     if args.workers > 1:
-        ex = ProcessPoolExecutor(args.workers)
+        ex = process_pool(args.workers)  # spawned: rendered episodes render in the workers
         return ex, ex
     return nullcontext(), None
 

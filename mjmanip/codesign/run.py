@@ -5,8 +5,7 @@ template and the index-designed robot; its outputs (the trade-off figure, the se
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -17,6 +16,7 @@ from ..design.space import DesignSpace
 from ..design.task_file import DesignSpec
 from ..kinematics.indices import verdict_indices
 from ..model.dh import DHRobot
+from ..util.parallel import process_pool
 from .evaluate import CoDesignProblem, evaluate_candidate
 from .fitness import CoDesignFitness
 from .search import CoDesignResult, co_design
@@ -33,7 +33,8 @@ def co_design_budget(quick: bool) -> tuple[int, int]:
 @contextmanager
 def executor_for(scheduler: str | None, workers: int) -> Iterator[Executor | None]:
     """A dask cluster's executor when ``scheduler`` (an address such as ``tcp://host:8786``) is
-    given, else worker processes when ``workers`` > 1, else None (serial)."""
+    given, else worker processes when ``workers`` > 1 (:func:`mjmanip.util.parallel.process_pool`,
+    spawned: the rendered validation renders in them), else None (serial)."""
     if scheduler:
         try:
             from distributed import Client
@@ -42,7 +43,7 @@ def executor_for(scheduler: str | None, workers: int) -> Iterator[Executor | Non
         with Client(scheduler) as client:
             yield client.get_executor()
     elif workers > 1:
-        with ProcessPoolExecutor(min(workers, os.cpu_count() or 1)) as ex:
+        with process_pool(workers) as ex:
             yield ex
     else:
         yield None

@@ -2,10 +2,12 @@
 ``Client.get_executor()``) or serially, results in order."""
 from __future__ import annotations
 
-from concurrent.futures import Executor
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
-__all__ = ["map_in_order"]
+__all__ = ["map_in_order", "process_pool"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -22,3 +24,12 @@ def map_in_order(fn: Callable[[T], R], items: Iterable[T], executor: Executor | 
         if on_done is not None:
             on_done(len(out))
     return out
+
+
+def process_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` worker processes (at most the CPU count), started with ``spawn``.
+
+    Not ``fork``: a process forked after its parent has rendered inherits the locks of Mesa's
+    llvmpipe threads and hangs in its first render (measured: a rendered co-design validation
+    made no progress in 10 minutes), and a pool forks new workers whenever it needs them."""
+    return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"))
