@@ -18,8 +18,9 @@
    validation is what catches that. The pipeline then servoes the chosen design with rendered
    cameras; only those validated numbers are results.
 
-Every evaluation is deterministic (closed-form cameras or rendered frames, seeded IK), so a
-search gives the same result serially and through any executor.
+Every evaluation is deterministic (closed-form cameras, seeded IK; rendered frames from the same
+renderer), so a search gives the same result serially and through any executor whose workers
+render with the same OpenGL (the rendered validation runs where the executor puts it).
 """
 from __future__ import annotations
 
