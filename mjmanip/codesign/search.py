@@ -13,10 +13,10 @@
    pipeline's comparison sets them up), and the chosen design is the finalist with the best
    rendered fitness among those that reach every waypoint; otherwise the best closed-form full
    fitness decides (the best full fitness if none reaches every waypoint). Closed-form cameras
-   see a marker of any size; a wide lens makes it a few pixels across in the rendered images,
-   where segmentation noise can slow the loop the closed form says is fastest — the rendered
-   validation is what catches that. The pipeline then servoes the chosen design with rendered
-   cameras; only those validated numbers are results.
+   see through the robot and see a marker of any size: a finalist whose marker the robot hides
+   at some waypoint, or whose marker is too small to segment, fails its rendered run and is not
+   chosen. The pipeline then servoes the chosen design with rendered cameras; only those
+   validated numbers are results.
 
 Every evaluation is deterministic (closed-form cameras, seeded IK; rendered frames from the same
 renderer), so a search gives the same result serially and through any executor whose workers
@@ -214,7 +214,9 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
     vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
     vfull = tuple(evaluate_many(problem, VX, "full", executor, on_done=lambda k: advance(vbar, k)))
     vbar.close()
-    times = (lambda scores: [s.time_per_waypoint_s for s in scores])
+    def times(scores):
+        return [s.time_per_waypoint_s for s in scores]
+
     rho = {"rho": spearman(times(vshort), times(vfull)), "n": _pairs(vshort, vfull),
            "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"}
     fin = list(range(n_fin))
