@@ -30,6 +30,6 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     """``workers`` worker processes (at most the CPU count), started with ``spawn``.
 
     Not ``fork``: a process forked after its parent has rendered inherits the locks of Mesa's
-    llvmpipe threads and hangs in its first render (measured: a rendered co-design validation
-    made no progress in 10 minutes), and a pool forks new workers whenever it needs them."""
+    llvmpipe threads and hangs in its first render (reproduced with a rendered co-design
+    candidate: no result in 60 s), and a pool forks new workers whenever it needs them."""
     return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"))

@@ -58,7 +58,8 @@ class CameraSensor:
     roi_size : minimum side of the (square) region-of-interest window, px. The window grows to the
         expected marker diameter + 2 × ``roi_margin`` when the marker appears larger.
     roi_margin : how far (px) the prediction may be off and the marker still fit in the window.
-    min_area_ratio : blob area below this fraction of the expected area → occluded.
+    min_area_ratio : blob area below this fraction of the expected area → occluded (a lower
+        fraction for markers under 9.6 px radius: :func:`~mjmanip.vision.segmentation.area_floor`).
     check_area : use the expected area at all (False: only border and split tests).
 
     The renderer is created once, here, and freed by :meth:`close` (idempotent) or by leaving a
