@@ -101,14 +101,20 @@ class CoDesignResult:
                 "chosen_on": self.chosen_on,
                 "spearman": self.spearman, "pareto_index": self.pareto_index,
                 "pareto_size": int(len(self.pareto)), "history_best_f": self.history_best_f.tolist(),
-                "validated": [{"short_time_s": s.time_per_waypoint_s, "full_time_s": f.time_per_waypoint_s,
-                               "full_all_reached": f.all_reached, "lens_fraction": s.camera.get("lens_fraction"),
-                               **({"rendered_time_s": r.time_per_waypoint_s, "rendered_all_reached": r.all_reached,
-                                   "rendered_worst_cartesian_mm": r.worst_cartesian_mm,
-                                   "rendered_failure": r.reason or r.stop_reason} if r is not None else {})}
-                              for s, f, r in zip(self.validated_short, self.validated_full,
-                                                 list(self.validated_rendered)
-                                                 + [None] * (len(self.validated_full) - len(self.validated_rendered)))]}
+                "validated": self._validated_rows()}
+
+    def _validated_rows(self) -> list[dict]:
+        """One row per validated candidate; the finalists' rows also carry their rendered run."""
+        rows = []
+        for i, (s, f) in enumerate(zip(self.validated_short, self.validated_full)):
+            row = {"short_time_s": s.time_per_waypoint_s, "full_time_s": f.time_per_waypoint_s,
+                   "full_all_reached": f.all_reached, "lens_fraction": s.camera.get("lens_fraction")}
+            if i < len(self.validated_rendered):
+                r = self.validated_rendered[i]
+                row.update(rendered_time_s=r.time_per_waypoint_s, rendered_all_reached=r.all_reached,
+                           rendered_worst_cartesian_mm=r.worst_cartesian_mm, rendered_failure=r.reason or r.stop_reason)
+            rows.append(row)
+        return rows
 
 
 def _job(args: tuple[CoDesignProblem, np.ndarray, str]) -> ServoScore:
