@@ -32,17 +32,6 @@ __all__ = ["CameraSensor", "RigSensor"]
 # --------------------------------------------------------------------------------------------
 # sensors
 # --------------------------------------------------------------------------------------------
-def _check_renderer_internals(r: mujoco.Renderer) -> None:
-    # ROI rendering draws into the existing renderer's buffer with its scene and context
-    # (mujoco.Renderer has no public API for a viewport); fail loudly if a release renames them.
-    for key in ("_scene", "_scene_option", "_mjr_context", "_gl_context"):
-        if not hasattr(r, key):
-            raise RuntimeError(
-                f"mujoco.Renderer {mujoco.__version__} has no attribute {key!r}; region-of-interest "
-                "rendering in mjmanip.vision needs updating for this MuJoCo version"
-            )
-
-
 class CameraSensor:
     """Marker measurements from one MuJoCo camera, through one persistent renderer.
 
@@ -145,7 +134,7 @@ class CameraSensor:
         self.frame = 0
         self.info: gl.RendererInfo = gl.renderer_info()
         self._renderer = mujoco.Renderer(model, height=H, width=W)
-        _check_renderer_internals(self._renderer)
+        roi.renderer_internals(self._renderer)  # fails early, naming what a new MuJoCo renamed
         cam = mujoco.MjvCamera()
         cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, cid
         self._cameras = {cid: cam}

@@ -76,6 +76,12 @@ def _osmesa_present() -> bool:
     return ctypes.util.find_library("OSMesa") is not None
 
 
+#: Where MuJoCo's bindings keep the ``GLContext`` class that ``mujoco.Renderer`` instantiates (a
+#: private layout: 4.x's renderer reads ``mujoco.rendering.classic.gl_context.GLContext``);
+#: :func:`_rebind` re-points each. tests/test_mujoco_version.py checks the installed release.
+GL_CONTEXT_HOLDERS = ("mujoco.rendering.classic.gl_context", "mujoco.gl_context", "mujoco")
+
+
 def _rebind(backend: str) -> bool:
     """Point an already-imported mujoco at another GL backend (possible while PyOpenGL is unloaded,
     since ``mujoco.Renderer`` looks ``gl_context.GLContext`` up when it is created)."""
@@ -84,7 +90,7 @@ def _rebind(backend: str) -> bool:
     try:
         os.environ["PYOPENGL_PLATFORM"] = backend
         context = importlib.import_module(f"mujoco.{backend}").GLContext
-        for name in ("mujoco.rendering.classic.gl_context", "mujoco.gl_context", "mujoco"):
+        for name in GL_CONTEXT_HOLDERS:
             if name in sys.modules:
                 setattr(sys.modules[name], "GLContext", context)
         return True

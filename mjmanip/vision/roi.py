@@ -25,7 +25,24 @@ import numpy as np
 
 from .cameras import Camera, write_intrinsics
 
-__all__ = ["Window", "render_windows", "fits", "outside_window", "bounding_radius", "plane_fills_window"]
+__all__ = ["Window", "render_windows", "renderer_internals", "RENDERER_INTERNALS", "fits", "outside_window",
+           "bounding_radius", "plane_fills_window"]
+
+#: The private ``mujoco.Renderer`` attributes that ROI rendering draws with: the class has no public
+#: way to render a viewport into its buffer. tests/test_mujoco_version.py checks them on every
+#: supported release.
+RENDERER_INTERNALS = ("_scene", "_scene_option", "_mjr_context", "_gl_context")
+
+
+def renderer_internals(renderer: mujoco.Renderer) -> tuple:
+    """``(scene, scene_option, mjr_context, gl_context)`` of ``renderer``; a RuntimeError naming
+    the attribute when the installed MuJoCo has renamed or removed one."""
+    for key in RENDERER_INTERNALS:
+        if not hasattr(renderer, key):
+            raise RuntimeError(
+                f"mujoco.Renderer (MuJoCo {mujoco.__version__}) has no attribute {key!r}: region-of-interest "
+                "rendering (mjmanip.vision.roi) needs updating for this MuJoCo release")
+    return tuple(getattr(renderer, key) for key in RENDERER_INTERNALS)
 
 #: (MuJoCo camera id, the camera, x0, y0, width, height): one pixel window of one camera.
 Window = tuple[int, Camera, int, int, int, int]
@@ -161,7 +178,7 @@ def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequ
                          f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} offscreen buffer")
     saved = [(cid, model.cam_resolution[cid].copy(), model.cam_sensorsize[cid].copy(), model.cam_intrinsic[cid].copy())
              for cid, *_ in windows]
-    scene, ctx, option = renderer._scene, renderer._mjr_context, renderer._scene_option
+    scene, option, ctx, gl_context = renderer_internals(renderer)
     if ctx is None:
         raise RuntimeError("render_windows: the renderer is closed")
     hidden = np.flatnonzero(np.asarray(option.geomgroup) == 0) if cull else np.zeros(0, int)  # a group not drawn
@@ -169,8 +186,8 @@ def render_windows(renderer: mujoco.Renderer, data: mujoco.MjData, windows: Sequ
     radius = bounding_radius(model) if hidden.size else None
     skybox = bool(scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX])
     try:
-        if renderer._gl_context:
-            renderer._gl_context.make_current()
+        if gl_context:
+            gl_context.make_current()
         x = 0
         for cid, cam, x0, y0, w, h in windows:
             write_intrinsics(model, cam, (x0, y0, w, h), cam_id=cid)
