@@ -1,6 +1,7 @@
 """CRS A465 (first three joints) rebuilt from [V] App. A, C, D — see docs/crs_a465.md."""
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import mujoco
@@ -375,10 +376,55 @@ ASSET_FILES = sorted(p.name for p in ASSETS.glob("*.xml"))
 @pytest.mark.parametrize("variant", ["thesis", "physical"])
 @pytest.mark.parametrize("part", ["robot", "scene"])
 def test_committed_assets_are_current(variant, part):
+    """The committed file is what the code emits, as parsed XML: the same elements, attributes
+    and words, and every number to the precision it is determined to. The inertials and
+    armatures come from the least-squares fit (:func:`crs.fit_inertial_parameters`), whose
+    backward-stable solution is determined to about √(m·n)·κ·ε·‖θ‖∞ absolute (Golub & Van Loan
+    §5.3; m×n the system, κ its condition number, ≈ 12); every number is written with 15
+    significant digits, so two writings of one value differ by up to 1e-14 relative. Written on
+    MuJoCo 4.0.1 and emitted on 4.2.0 with today's numpy, the fitted inertias differ by up to
+    8.5e-14 kg·m² (the tolerance here is ~1e-12)."""
     name = crs.asset_name(variant, part)
     text = crs.asset_xml(variant) if part == "robot" else scene_xml(variant)
-    assert (ASSETS / name).read_text() == text, (
-        f"assets/{name} is stale: regenerate with `python scripts/make_assets.py`")
+    fit = crs.fit_inertial_parameters(variant)
+    m, n = 6 * len(crs._fit_grid()), 6 - len(fit.active)  # the 6 upper-triangle entries of H per grid point
+    atol = np.sqrt(m * n) * fit.condition * np.finfo(float).eps * max(abs(v) for v in fit.theta.values())
+    _assert_same_xml(ET.fromstring((ASSETS / name).read_text()), ET.fromstring(text), atol=atol, rtol=1e-14,
+                     where=f"assets/{name} (regenerate with `python scripts/make_assets.py`)")
+
+
+def _numbers(text: str) -> np.ndarray | None:
+    try:
+        return np.array([float(w) for w in text.split()])
+    except ValueError:
+        return None
+
+
+def _assert_same_xml(a: ET.Element, b: ET.Element, *, atol: float, rtol: float, where: str, path: str = "") -> None:
+    path = f"{path}/{a.tag}[{a.get('name', '')}]"
+    assert a.tag == b.tag and sorted(a.attrib) == sorted(b.attrib), f"{where}: {path} differs: {a.attrib} vs {b.attrib}"
+    for key, va in a.attrib.items():
+        vb = b.attrib[key]
+        na, nb = _numbers(va), _numbers(vb)
+        if na is None or nb is None or na.shape != nb.shape:
+            assert va == vb, f"{where}: {path} {key}={va!r}, emitted {vb!r}"
+        else:
+            assert np.all(np.abs(na - nb) <= atol + rtol * np.abs(nb)), f"{where}: {path} {key}={va!r}, emitted {vb!r}"
+    assert (a.text or "").strip() == (b.text or "").strip(), f"{where}: {path} text differs"
+    assert len(a) == len(b), f"{where}: {path} has {len(a)} children, emitted {len(b)}"
+    for ca, cb in zip(a, b):
+        _assert_same_xml(ca, cb, atol=atol, rtol=rtol, where=where, path=path)
+
+
+def test_the_asset_comparison_sees_a_changed_number_and_a_changed_word():
+    text = crs.asset_xml("thesis")
+    fit = crs.fit_inertial_parameters("thesis")
+    assert fit.condition < 100  # the fit is well-conditioned: the tolerance above is ~1e-12 kg·m²
+    for old, new in (('damping="25"', 'damping="25.000001"'), ('type="hinge"', 'type="slide"')):
+        assert old in text
+        with pytest.raises(AssertionError):
+            _assert_same_xml(ET.fromstring(text.replace(old, new, 1)), ET.fromstring(text), atol=1e-12, rtol=1e-14,
+                             where="test")
 
 
 def test_assets_follow_menageries_split_and_load_and_write(tmp_path):

@@ -345,7 +345,8 @@ class InertialFit:
     ``mass`` (3,) kg; ``com`` (3, 3) m; ``inertia`` (3, 3, 3) kg·m² about the COM; ``armature``
     (3,) kg·m²; ``gravity`` the model's |g|, m/s²; ``theta`` the fitted unknowns by name;
     ``active`` those held at their lower bound; ``rms_residual`` the RMS error of the fitted H
-    entries over the fitting grid, kg·m².
+    entries over the fitting grid, kg·m²; ``condition`` the 2-norm condition number κ of the
+    least-squares system in the unknowns left free (the solution is determined to about κ ε).
     """
 
     variant: str
@@ -357,6 +358,7 @@ class InertialFit:
     theta: Mapping[str, float]
     active: tuple
     rms_residual: float
+    condition: float
 
     def pi(self) -> np.ndarray:
         """The 33-vector of :func:`inertia_regressor` for these parameters."""
@@ -461,7 +463,8 @@ def fit_inertial_parameters(variant: str = "thesis") -> InertialFit:
     pi0 = pi_of(np.zeros(6))
     B = np.stack([pi_of(e) - pi0 for e in np.eye(6)], axis=1)  # pi is affine in theta
     lb = np.array([prior[i, j] for i, j in _FREE_SIGMA] + [0.0, 0.0, 0.0])
-    theta, active = _bounded_lstsq(Y @ B, h - Y @ pi0, lb)
+    A = Y @ B
+    theta, active = _bounded_lstsq(A, h - Y @ pi0, lb)
     sig = prior.copy()
     for k, (i, j) in enumerate(_FREE_SIGMA):
         sig[i, j] = theta[k]
@@ -474,6 +477,7 @@ def fit_inertial_parameters(variant: str = "thesis") -> InertialFit:
         variant=variant, gravity=G, mass=mass, com=com, inertia=inertias, armature=armature,
         theta=MappingProxyType(dict(zip(_THETA_NAMES, theta.tolist()))),
         active=tuple(_THETA_NAMES[k] for k in active), rms_residual=float(np.sqrt(np.mean(resid ** 2))),
+        condition=float(np.linalg.cond(np.delete(A, list(active), axis=1))),
     )
 
 
