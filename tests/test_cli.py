@@ -184,7 +184,8 @@ def test_bench_all_writes_rows_with_their_anchors(tmp_path, capfd):
         assert r["ratio"] == pytest.approx(r["value"] / r["anchor_value"])
         assert r["max_centroid_diff_px"] < 0.01  # ROI, full frame and one-window centroids agree
     roi = rows["roi_measurement_ms"]
-    assert roi["unit"] == "ms per camera" and roi["target"] == "value <= 1.5" and isinstance(roi["met"], bool)
+    assert roi["unit"] == "ms per camera" and roi["target"] == "value <= 1.5"
+    assert roi["met"] is (roi["value"] <= 1.5)  # the row's verdict is its target applied to its value
     assert doc["machine"]["cpus"] >= 1 and doc["sections"] == ["vision"]
     assert main(["bench", "all", "--only", "no_such_section"]) == 2
 

@@ -8,6 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
+from scipy.stats import rankdata
 
 from mjmanip.codesign import (CoDesignFitness, CoDesignProblem, CoDesignSpace, co_design, evaluate_candidate,
                               make_optimizer, spearman)
@@ -144,7 +145,17 @@ def test_search_serial_equals_process_pool_and_validates_its_finalists(problem, 
     assert all(v.horizon == "full" for v in a.validated_full) and a.full.horizon == "full"
     assert a.full.time_per_waypoint_s == min(v.time_per_waypoint_s for v in a.validated_full[:2]
                                              if v.all_reached) or not a.full.all_reached
-    assert a.spearman["n"] >= 3 and -1 <= a.spearman["rho"] <= 1
+    # ρ is the rank correlation of the validated short and full times (ties ranked by their mean,
+    # as Spearman's definition has it), over the pairs where both are finite
+    short = np.array([v.time_per_waypoint_s for v in a.validated_short])
+    full = np.array([v.time_per_waypoint_s for v in a.validated_full])
+    ok = np.isfinite(short) & np.isfinite(full)
+    assert a.spearman["n"] == ok.sum() >= 3
+    if np.ptp(short[ok]) == 0 or np.ptp(full[ok]) == 0:
+        assert math.isnan(a.spearman["rho"])
+    else:
+        ranks = [rankdata(v[ok]) for v in (short, full)]
+        assert a.spearman["rho"] == pytest.approx(np.corrcoef(*ranks)[0, 1], abs=1e-12)
     assert set(a.summary()) >= {"optimizer", "nfev", "spearman", "cameras", "full", "validated"}
     json.dumps(a.summary())  # report.json-ready
 

@@ -268,7 +268,9 @@ def test_test_one_continuous_converges():
     s = run_servo(ServoConfig(test="one", sampling="continuous", seconds=12.0)).summary
     assert not s["diverged"] and s["stop_reason"] is None
     assert s["final_error_px"] < 5.0 and s["settling_time_norm_s"] is not None
-    assert 20.0 < s["overshoot_px"][0] < 60.0  # thesis: ≈ 50 px
+    # y1's overshoot is docs/control.md's 41 px (its table rounds to 1 px; the thesis reads ≈ 50 px
+    # off its Fig. 4.3): the run is deterministic, so a change of the plant or the law moves it
+    assert s["overshoot_px"][0] == pytest.approx(41.0, abs=0.5)
     assert max(s["peak_voltage_v"]) < 15.0  # thesis: < 15 V
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import mujoco
 import numpy as np
@@ -232,9 +233,13 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     task.write_text("name = 'three_points'\nwaypoints = [[3.0, 1.0, 2.0], [2.5, 1.5, 2.0], [2.0, 2.0, 2.0]]\n")
     cfg = PL.PipelineConfig(task=str(task), quick=True, population=16, generations=4,
                             robots=("designed", "crs_a465"), time_limit_s=10.0, video_fps=2.0, progress=False)
+    t0 = time.perf_counter()
     report = PL.run_pipeline(cfg, tmp_path / "out", say=lambda s: None)
+    elapsed = time.perf_counter() - t0
     out = tmp_path / "out"
     doc = json.loads((out / "report.json").read_text())
+    # the reported wall time is this run's (how long it takes is the benchmarks' business)
+    assert 0 < report["wall_time_s"] <= elapsed and doc["wall_time_s"] == report["wall_time_s"]
     assert doc["task"]["name"] == "three_points" and [r["name"] for r in doc["robots"]][-1] == "crs_a465"
     # two RRR arms on a position task: no robot mixes units, the comparison is on the raw indices
     assert doc["indices"] == list(THESIS_INDICES)
@@ -269,7 +274,6 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     assert (out / "designed_cameras.mp4").stat().st_size > 0 and (out / "servo_errors.png").is_file()
     md = (out / "report.md").read_text()
     assert "| robot | joints | task | control |" in md and "CRS A465 (thesis plant)" in md
-    assert report["wall_time_s"] < 120
 
 
 def test_a_robot_that_cannot_reach_the_task_is_refused_with_its_miss(capsys):

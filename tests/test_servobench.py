@@ -212,10 +212,11 @@ def test_ibvs_rejects_bad_inner_loop_gains():
 def test_throughput_reports_the_run_and_its_floors():
     from mjmanip.benchmarks.servo_suite import throughput
 
-    r = throughput(0.1)  # the figures themselves are the benchmark's, not asserted here
-    assert r["simulated_s"] == 0.1 and r["wall_s"] > 0
-    assert all(math.isfinite(r[k]) and r[k] > 0 for k in ("realtime_factor", "render_floor_factor", "physics_factor"))
-    assert r["of_floor"] == pytest.approx(r["realtime_factor"] / r["render_floor_factor"])
+    r = throughput(0.1)  # the figures are the benchmark's; asserted here is how they relate
+    assert r["simulated_s"] == 0.1 and math.isfinite(r["wall_s"])
+    assert r["realtime_factor"] == pytest.approx(r["simulated_s"] / r["wall_s"], rel=1e-12)
+    assert all(math.isfinite(r[k]) for k in ("render_floor_factor", "physics_factor"))
+    assert r["of_floor"] == pytest.approx(r["realtime_factor"] / r["render_floor_factor"], rel=1e-12)
 
 
 def test_a_channel_does_not_change_the_seeded_goal():
