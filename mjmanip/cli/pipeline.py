@@ -39,12 +39,15 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
                               mode=args.mode, time_limit_s=args.time_limit, video=not args.no_video,
                               progress=not args.no_progress, co_design=getattr(args, "co_design", False),
                               optimizer=getattr(args, "optimizer", "evonorm"),
-                              scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1))
+                              scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1),
+                              co_population=getattr(args, "co_population", None),
+                              co_generations=getattr(args, "co_generations", None))
     except ValueError as exc:  # a bad task file names its field; a bad option names itself
         msg = str(exc)
         if msg.startswith("co-design"):
             raise CliError(f"--co-design: {msg}") from None
-        for opt in ("robots", "fitness", "mode", "population", "generations", "seed", "optimizer", "workers"):
+        for opt in ("robots", "fitness", "mode", "co_population", "co_generations", "population", "generations", "seed",
+                    "optimizer", "workers"):
             if msg.startswith(opt):
                 raise CliError(f"--{opt.replace('_', '-')}: {msg}") from None
         if msg.startswith("time_limit_s"):
@@ -77,6 +80,10 @@ def add_parser(sub) -> None:
                     help="the co-design's optimiser (default evonorm, the thesis')")
     pp.add_argument("--scheduler", default=None,
                     help="dask scheduler address (e.g. tcp://10.0.0.5:8786) to evaluate co-design candidates on")
+    pp.add_argument("--co-population", type=int, default=None,
+                    help="the co-design's surrogate population (quick 16, else 32; at least 4, its seeds)")
+    pp.add_argument("--co-generations", type=int, default=None,
+                    help="the co-design's surrogate generations (quick 10, else 25; at least 1)")
     pp.add_argument("--workers", type=int, default=1, help="local worker processes for co-design candidates (default 1)")
     add_json(pp)
     pp.set_defaults(func=cmd_pipeline)

@@ -113,7 +113,8 @@ class PipelineConfig:
             raise ValueError(f"fitness must be 'weighted' or 'discriminant', got {self.fitness!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        for key, lo in (("population", 8), ("generations", 1), ("co_population", 2), ("co_generations", 1)):
+        # co_population: the search starts from 4 seeds (template and designed robot, each with two lenses)
+        for key, lo in (("population", 8), ("generations", 1), ("co_population", 4), ("co_generations", 1)):
             v = getattr(self, key)
             if v is not None and not (isinstance(v, int) and v >= lo):
                 raise ValueError(f"{key} must be an integer >= {lo}, got {v!r}")
