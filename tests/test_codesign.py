@@ -245,7 +245,8 @@ def test_pipeline_compares_a_co_designed_robot(tmp_path):
     assert roles[0] == "co-designed" and "designed" in roles
     for r in report["robots"]:
         sm = r["servo"]["summary"]
-        assert isinstance(sm["all_reached"], bool) and sm["time_per_waypoint_s"] > 0
+        assert sm["all_reached"] is all(w["reached"] for w in r["servo"]["waypoints"])
+        assert sm["time_per_waypoint_s"] > 0
     co = report["robots"][0]
     assert co["cameras"]["lens_fraction"] == report["co_design"]["cameras"]["lens_fraction"]
     for f in ("co_designed_robot.xml", "co_designed_robot.urdf", "co_designed_robot.toml", "co_designed_scene.xml",

@@ -334,9 +334,13 @@ def replace_mode(cfg: ServoConfig, mode: str) -> ServoConfig:
 def test_linearised_stability_thesis_unstable_multirate_stable():
     th = linearised_stability(ServoConfig(test="one", sampling="thesis"))
     mr = linearised_stability(ServoConfig(test="one", sampling="multirate"))
-    assert th["rho"] > 10 and not th["stable"]
+    # docs/control.md's rho = 51.6 per 450 ms period (rounded to 0.1; finite differences at h = 1e-6
+    # move it far less)
+    assert th["rho"] == pytest.approx(51.6, abs=0.05) and not th["stable"]
     assert mr["rho"] < 1 and mr["stable"]
-    assert th["equilibrium_drift"] < 1e-8 and mr["equilibrium_drift"] < 1e-8
+    # the period is linearised about an equilibrium: its nominal run stays within a tenth of the
+    # finite-difference step h = 1e-6 (round-off grows by up to rho per period in the thesis loop)
+    assert th["equilibrium_drift"] < 1e-7 and mr["equilibrium_drift"] < 1e-7
 
 
 def test_external_control_holds_each_coordinate_from_its_last_sighting():

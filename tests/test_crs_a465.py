@@ -198,7 +198,10 @@ def test_printed_g_is_inconsistent_with_printed_h(models):
     w2 = np.zeros(33)
     w2[11], w2[10], w2[20] = 1.0, crs.A2, crs.A2  # (h2x + a2·m2) + a2·m3
     assert np.abs(null @ w3).max() < 1e-12  # identified by H ...
-    assert w3 @ x == pytest.approx(crs.P[3] / crs.A2, rel=1e-12)  # ... = 0.00787 kg·m
+    # ... = 0.00787 kg·m, to the precision of the minimum-norm solution (√(m·r)·κ·ε·‖x‖∞·‖w3‖₁)
+    kappa = sv[0] / sv[rank - 1]
+    precision = np.sqrt(Y.shape[0] * rank) * kappa * np.finfo(float).eps * np.abs(x).max() * np.abs(w3).sum()
+    assert abs(w3 @ x - crs.P[3] / crs.A2) <= precision
     assert np.abs(null @ w2).max() > 0.1  # not identified
     g3_at_earth = 9.81 * crs.P[3] / crs.A2
     assert g3_at_earth == pytest.approx(0.0772, abs=1e-4)
@@ -295,7 +298,8 @@ def test_physical_variant_g_exact_and_h_residual(models):
     assert res["rel_entry"][1, 1] == pytest.approx(0.0574, abs=1e-4)  # H22: 5.7 %
     assert res["rel_norm"] == pytest.approx(0.0933, abs=1e-4)
     thesis = crs.inertia_residual("thesis")
-    assert thesis["rel_norm"] < 1e-13 and np.all(thesis["abs"] < 1e-13)
+    # the thesis variant reproduces H exactly, to the fit's precision (≈ 1.5e-12 kg·m²)
+    assert np.all(thesis["abs"] <= fit_precision(crs.fit_inertial_parameters("thesis")))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -359,12 +363,13 @@ def test_mujoco_drop_matches_reference(models, reference_drop):
         np.testing.assert_allclose(np.abs(d.efc_force), [0.0, crs.P[15], crs.P[16]], atol=1e-12)
     assert err <= 1e-3
     assert err < 1e-4  # measured 4.7e-5 rad (implicitfast, 1 ms; RK4 at 1 ms gives 7e-11)
-    # the physical variant (same g, H off by the residual above) droops by only ≈ 4e-3 rad differently
+    # the physical variant (same g, H off by the residual above) ends the drop docs/crs_a465.md's
+    # 3.9e-3 rad away (rounded to 0.1e-3), give or take the integration error bounded above
     mp = models["physical"]
     dp = mujoco.MjData(mp)
     mujoco.mj_resetDataKeyframe(mp, dp, 0)
     mujoco.mj_step(mp, dp, nstep=2000)
-    assert 2e-3 < np.abs(dp.qpos - reference_drop[-1, :3]).max() < 6e-3
+    assert np.abs(dp.qpos - reference_drop[-1, :3]).max() == pytest.approx(3.9e-3, abs=0.05e-3 + 1e-4)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -386,11 +391,17 @@ def test_committed_assets_are_current(variant, part):
     8.5e-14 kg·m² (the tolerance here is ~1e-12)."""
     name = crs.asset_name(variant, part)
     text = crs.asset_xml(variant) if part == "robot" else scene_xml(variant)
-    fit = crs.fit_inertial_parameters(variant)
-    m, n = 6 * len(crs._fit_grid()), 6 - len(fit.active)  # the 6 upper-triangle entries of H per grid point
-    atol = np.sqrt(m * n) * fit.condition * np.finfo(float).eps * max(abs(v) for v in fit.theta.values())
+    atol = fit_precision(crs.fit_inertial_parameters(variant))
     _assert_same_xml(ET.fromstring((ASSETS / name).read_text()), ET.fromstring(text), atol=atol, rtol=1e-14,
                      where=f"assets/{name} (regenerate with `python scripts/make_assets.py`)")
+
+
+def fit_precision(fit: crs.InertialFit) -> float:
+    """√(m·n)·κ·ε·‖θ‖∞: how precisely the backward-stable least-squares fit determines its unknowns
+    (Golub & Van Loan §5.3), m×n the system (6 upper-triangle entries of H per grid point × the
+    unknowns left free), κ its condition number."""
+    m, n = 6 * len(crs._fit_grid()), 6 - len(fit.active)
+    return float(np.sqrt(m * n) * fit.condition * np.finfo(float).eps * max(abs(v) for v in fit.theta.values()))
 
 
 def _numbers(text: str) -> np.ndarray | None:
