@@ -41,7 +41,7 @@ def _fmt(values) -> str:
 
 def _origin(parent: ET.Element, pos, rot: np.ndarray) -> None:
     """``<origin xyz rpy>`` of a rotation matrix: URDF's rpy is fixed-axis X, Y, Z (= R = Rz Ry Rx)."""
-    rpy = Rotation.from_matrix(rot).as_euler("xyz")
+    rpy = Rotation.from_matrix(np.array(rot)).as_euler("xyz")  # a copy: SciPy 1.15.0 refuses read-only arrays
     ET.SubElement(parent, "origin", xyz=_fmt(pos), rpy=_fmt(rpy))
 
 

@@ -54,7 +54,7 @@ class CameraCalibration:
     @property
     def rvec(self) -> np.ndarray:
         """R as a Rodrigues rotation vector (what ``cv2.projectPoints`` takes)."""
-        return Rotation.from_matrix(self.R).as_rotvec()
+        return Rotation.from_matrix(np.array(self.R)).as_rotvec()  # a copy: SciPy 1.15.0 refuses read-only arrays
 
     @property
     def P(self) -> np.ndarray:
