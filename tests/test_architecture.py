@@ -1,53 +1,148 @@
-"""The package's structure, checked from its source: one-way layers, no import cycles, no module
-over ~600 lines, a control layer that knows no particular robot, the physics stepped in one place.
+"""The package's structure, checked from its source: every subpackage in a layer, one-way layers,
+no two subpackages of one layer importing each other, no import cycles, no module over ~600 lines,
+a control layer that knows no particular robot, the physics stepped in one place.
 
 The import graph is read with :mod:`ast` from every module of ``mjmanip/`` and ``envs/`` (installed
-as ``mjmanip.envs``), function-level imports included and ``if TYPE_CHECKING:`` blocks left out
-(annotations only). docs/architecture.md draws the same graph.
+as ``mjmanip.envs``): ``import`` and ``from … import`` at any depth (function-level included),
+``importlib.import_module("mjmanip…")`` and ``__import__`` with a literal name; ``if TYPE_CHECKING:``
+blocks are left out (annotations only). docs/architecture.md draws the same graph. Each check is a
+function of a source tree, and the last tests inject each kind of violation into a copy of the tree
+and see the check report it.
 """
 from __future__ import annotations
 
 import ast
+import shutil
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = {"mjmanip": ROOT / "mjmanip", "mjmanip.envs": ROOT / "envs"}
 
 #: Layer of each subpackage, lowest first: a module may import its own layer and the ones below.
 LAYERS = {
     "util": 0, "optim": 1, "model": 2, "kinematics": 3, "vision": 4, "control": 5, "servo": 6,
-    "envs": 7, "design": 7, "pipeline": 8, "codesign": 8, "servobench": 8, "cli": 9, "benchmarks": 9,
+    "envs": 7, "design": 7, "plant": 8, "pipeline": 9, "codesign": 9, "servobench": 9, "cli": 10, "benchmarks": 10,
 }
 MAX_LINES = 600
+#: the MuJoCo calls that advance the simulation
+STEP_CALLS = {"mj_step", "mj_step1", "mj_step2"}
+#: who may call them: the servo loop's physics step, and the benchmarks' raw anchors
+STEP_ALLOWED_PREFIXES = ("mjmanip.servo.loop", "mjmanip.benchmarks.")
 
 
-def _modules() -> dict[str, Path]:
-    out = {}
-    for pkg, folder in SOURCES.items():
-        for path in sorted(folder.rglob("*.py")):
-            rel = path.relative_to(folder).with_suffix("")
-            parts = [p for p in rel.parts if p != "__init__"]
-            name = ".".join([pkg, *parts]) if parts else pkg
-            if pkg == "mjmanip" and parts[:1] == ["envs"]:
-                continue  # not a folder of the source tree (envs/ is mapped onto it)
-            out[name] = path
-    return out
+class Tree:
+    """The modules of one source tree (``mjmanip/`` and ``envs/`` below ``root``) and their imports."""
 
+    def __init__(self, root: Path):
+        self.modules: dict[str, Path] = {}
+        for pkg, folder in {"mjmanip": root / "mjmanip", "mjmanip.envs": root / "envs"}.items():
+            for path in sorted(folder.rglob("*.py")):
+                parts = [p for p in path.relative_to(folder).with_suffix("").parts if p != "__init__"]
+                if pkg == "mjmanip" and parts[:1] == ["envs"]:
+                    continue  # not a folder of the source tree (envs/ is mapped onto it)
+                self.modules[".".join([pkg, *parts]) if parts else pkg] = path
+        self.trees = {name: ast.parse(path.read_text()) for name, path in self.modules.items()}
+        self.graph = {name: self._imports(name) for name in self.modules}
 
-MODULES = _modules()
+    def _is_package(self, name: str) -> bool:
+        return self.modules[name].name == "__init__.py"
 
+    def _resolve(self, module: str, level: int, target: str | None) -> str:
+        base = module if self._is_package(module) else module.rsplit(".", 1)[0]
+        for _ in range(level - 1):
+            base = base.rsplit(".", 1)[0]
+        return f"{base}.{target}" if target else base
 
-def _is_package(name: str) -> bool:
-    return MODULES[name].name == "__init__.py"
+    def _imports(self, name: str) -> set[str]:
+        """mjmanip modules that ``name`` imports at run time."""
+        tree = self.trees[name]
+        skip = _type_checking_lines(tree)
+        found: set[str] = set()
+        for node in ast.walk(tree):
+            if getattr(node, "lineno", None) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                found.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                mod = self._resolve(name, node.level, node.module) if node.level else (node.module or "")
+                for alias in node.names:  # `from pkg import submodule` imports the submodule
+                    sub = f"{mod}.{alias.name}"
+                    found.add(sub if sub in self.modules else mod)
+            elif isinstance(node, ast.Call) and _called_name(node.func) in ("import_module", "__import__"):
+                if node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
+                    found.add(node.args[0].value)
+        return {m for m in found if m in self.modules and m != name}
 
+    # ---- the checks: each returns its violations ----------------------------------------------
+    def unlayered(self) -> list[str]:
+        return sorted({sub for name in self.modules if (sub := _subpackage(name)) and sub not in LAYERS})
 
-def _resolve(module: str, level: int, target: str | None) -> str:
-    base = module if _is_package(module) else module.rsplit(".", 1)[0]
-    for _ in range(level - 1):
-        base = base.rsplit(".", 1)[0]
-    return f"{base}.{target}" if target else base
+    def upward_imports(self) -> list[tuple[str, str]]:
+        bad = []
+        for name, deps in self.graph.items():
+            mine = _layer(name)
+            for dep in deps:
+                if dep == "mjmanip":  # the top-level package (GL first, registration) is above every layer
+                    if mine is not None and mine < LAYERS["cli"]:
+                        bad.append((name, dep))
+                    continue
+                theirs = _layer(dep)
+                if mine is not None and theirs is not None and theirs > mine:
+                    bad.append((name, dep))
+        return bad
+
+    def two_way_within_a_layer(self) -> list[tuple[str, str]]:
+        edges = {(_subpackage(a), _subpackage(b)) for a, deps in self.graph.items() for b in deps}
+        return sorted((a, b) for a, b in edges if a and b and a < b and (b, a) in edges
+                      and LAYERS.get(a) is not None and LAYERS.get(a) == LAYERS.get(b))
+
+    def cycles(self) -> list[list[str]]:
+        """Tarjan's strongly connected components with more than one module."""
+        index: dict[str, int] = {}
+        low: dict[str, int] = {}
+        stack: list[str] = []
+        on: set[str] = set()
+        out: list[list[str]] = []
+
+        def visit(v: str) -> None:
+            index[v] = low[v] = len(index)
+            stack.append(v)
+            on.add(v)
+            for w in self.graph[v]:
+                if w not in index:
+                    visit(w)
+                    low[v] = min(low[v], low[w])
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+
+        for v in self.graph:
+            if v not in index:
+                visit(v)
+        return out
+
+    def step_callers(self) -> set[str]:
+        """Modules that reach ``mj_step``/``mj_step1``/``mj_step2`` in any spelling: ``mujoco.mj_step(…)``,
+        ``from mujoco import mj_step [as s]``, ``step = mujoco.mj_step``, ``getattr(mujoco, "mj_step")``."""
+        callers = set()
+        for name, tree in self.trees.items():
+            for node in ast.walk(tree):
+                hit = ((isinstance(node, ast.Attribute) and node.attr in STEP_CALLS)
+                       or (isinstance(node, ast.ImportFrom) and any(a.name in STEP_CALLS for a in node.names))
+                       or (isinstance(node, ast.Constant) and node.value in STEP_CALLS))
+                if hit:
+                    callers.add(name)
+        return callers
 
 
 def _type_checking_lines(tree: ast.AST) -> set[int]:
@@ -59,113 +154,121 @@ def _type_checking_lines(tree: ast.AST) -> set[int]:
     return lines
 
 
-def _imports(name: str) -> set[str]:
-    """mjmanip modules that ``name`` imports at run time."""
-    tree = ast.parse(MODULES[name].read_text())
-    skip = _type_checking_lines(tree)
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        if getattr(node, "lineno", None) in skip:
-            continue
-        if isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-            found.update(t for t in targets if t == "mjmanip" or t.startswith("mjmanip."))
-        elif isinstance(node, ast.ImportFrom):
-            mod = _resolve(name, node.level, node.module) if node.level else (node.module or "")
-            if not (mod == "mjmanip" or mod.startswith("mjmanip.")):
-                continue
-            for alias in node.names:  # `from pkg import submodule` imports the submodule
-                sub = f"{mod}.{alias.name}"
-                found.add(sub if sub in MODULES else mod)
-    return {m for m in found if m in MODULES and m != name}
+def _called_name(func: ast.expr) -> str | None:
+    return func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else None
 
 
-GRAPH = {name: _imports(name) for name in MODULES}
+def _subpackage(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[1] if len(parts) > 2 or (len(parts) == 2 and parts[1] not in ("__main__",)) else None
 
 
 def _layer(name: str) -> int | None:
-    parts = name.split(".")
-    return LAYERS.get(parts[1]) if len(parts) > 1 else None
+    sub = _subpackage(name)
+    return LAYERS.get(sub) if sub else None
 
 
+TREE = Tree(ROOT)
+
+
+# --------------------------------------------------------------------------------------------
+# the source tree as it is
+# --------------------------------------------------------------------------------------------
 def test_the_graph_covers_every_module():
-    assert {"mjmanip.servo.loop", "mjmanip.envs.visual_servo", "mjmanip.control.laws"} <= set(MODULES)
-    assert "mjmanip.kinematics.site" in GRAPH["mjmanip.control.laws"]  # the reader sees relative imports
+    assert {"mjmanip.servo.loop", "mjmanip.envs.visual_servo", "mjmanip.control.laws"} <= set(TREE.modules)
+    assert "mjmanip.kinematics.site" in TREE.graph["mjmanip.control.laws"]  # the reader sees relative imports
+
+
+def test_every_subpackage_has_a_layer():
+    assert not TREE.unlayered(), f"subpackages missing from LAYERS: {TREE.unlayered()}"
 
 
 def test_no_import_cycles():
-    """Tarjan's strongly connected components: every one is a single module."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on: set[str] = set()
-    cycles: list[list[str]] = []
-    counter = [0]
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        for w in GRAPH[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
-
-    for v in GRAPH:
-        if v not in index:
-            visit(v)
-    assert not cycles, f"import cycles: {cycles}"
+    assert not TREE.cycles(), f"import cycles: {TREE.cycles()}"
 
 
 def test_lower_layers_never_import_higher_ones():
-    bad = []
-    for name, deps in GRAPH.items():
-        mine = _layer(name)
-        for dep in deps:
-            if dep == "mjmanip":  # the top-level package (GL first, registration) is above every layer
-                if mine is not None and mine < LAYERS["cli"]:
-                    bad.append((name, dep))
-                continue
-            theirs = _layer(dep)
-            if mine is not None and theirs is not None and theirs > mine:
-                bad.append((name, dep))
-    assert not bad, f"imports of a higher layer: {bad}"
+    assert not TREE.upward_imports(), f"imports of a higher layer: {TREE.upward_imports()}"
+
+
+def test_no_two_subpackages_of_one_layer_import_each_other():
+    assert not TREE.two_way_within_a_layer(), f"imported both ways: {TREE.two_way_within_a_layer()}"
 
 
 def test_control_imports_no_robot():
     robots = {"mjmanip.model.robots", "mjmanip.model.crs_a465", "mjmanip.model.robot_file"}
-    for name, deps in GRAPH.items():
+    for name, deps in TREE.graph.items():
         if name.startswith("mjmanip.control"):
             assert not deps & robots, f"{name} imports {deps & robots}"
 
 
-@pytest.mark.parametrize("name", sorted(MODULES))
+@pytest.mark.parametrize("name", sorted(TREE.modules))
 def test_no_module_over_600_lines(name):
-    n = len(MODULES[name].read_text().splitlines())
-    assert n <= MAX_LINES, f"{MODULES[name]} has {n} lines"
+    n = len(TREE.modules[name].read_text().splitlines())
+    assert n <= MAX_LINES, f"{TREE.modules[name]} has {n} lines"
 
 
 def test_the_physics_is_stepped_in_the_servo_loop_only():
     """``mj_step`` is called by the servo loop's physics step and by the benchmarks' raw anchors;
     everything else (environments, experiments, the pipeline, the demo) goes through it."""
-    callers = set()
-    for name, path in MODULES.items():
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "mj_step":
-                callers.add(name)
-    allowed = {"mjmanip.servo.loop"} | {m for m in MODULES if m.startswith("mjmanip.benchmarks.")}
-    assert callers <= allowed, f"mj_step called in {sorted(callers - allowed)}"
+    callers = TREE.step_callers()
+    assert {c for c in callers if not c.startswith(STEP_ALLOWED_PREFIXES)} == set(), callers
     assert "mjmanip.servo.loop" in callers
+
+
+# --------------------------------------------------------------------------------------------
+# each check sees the violation it is for, injected into a copy of the tree
+# --------------------------------------------------------------------------------------------
+@pytest.fixture()
+def copy(tmp_path):
+    for folder in ("mjmanip", "envs"):
+        shutil.copytree(ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    return tmp_path
+
+
+def _append(root: Path, rel: str, code: str) -> None:
+    path = root / rel
+    path.write_text(path.read_text() + "\n" + code + "\n")
+
+
+STEP_SPELLINGS = [
+    "from mujoco import mj_step",
+    "from mujoco import mj_step as advance",
+    "import mujoco\nadvance = mujoco.mj_step",
+    "import mujoco\ndef f(m, d):\n    mujoco.mj_step1(m, d)\n    mujoco.mj_step2(m, d)",
+    "import mujoco\nadvance = getattr(mujoco, 'mj_step')",
+]
+
+
+@pytest.mark.parametrize("code", STEP_SPELLINGS, ids=["from-import", "aliased", "attribute", "step1-2", "getattr"])
+def test_a_step_in_any_spelling_is_seen(copy, code):
+    _append(copy, "mjmanip/design/loop.py", code)
+    assert "mjmanip.design.loop" in Tree(copy).step_callers()
+
+
+@pytest.mark.parametrize("code", ["import importlib\nimportlib.import_module('mjmanip.cli.bench')",
+                                  "from importlib import import_module\nimport_module('mjmanip.cli.bench')",
+                                  "__import__('mjmanip.cli.bench')",
+                                  "def f():\n    from ..cli import bench"])
+def test_an_upward_import_in_any_spelling_is_seen(copy, code):
+    _append(copy, "mjmanip/vision/features.py", code)
+    assert ("mjmanip.vision.features", "mjmanip.cli.bench") in Tree(copy).upward_imports()
+
+
+def test_a_subpackage_without_a_layer_is_seen(copy):
+    (copy / "mjmanip" / "newthing").mkdir()
+    (copy / "mjmanip" / "newthing" / "__init__.py").write_text("from ..util import checks\n")
+    assert Tree(copy).unlayered() == ["newthing"]
+
+
+def test_imports_both_ways_within_a_layer_are_seen(copy):
+    assert Tree(copy).two_way_within_a_layer() == []
+    _append(copy, "mjmanip/codesign/space.py", "def f():\n    from ..pipeline import run")
+    _append(copy, "mjmanip/pipeline/report.py", "def g():\n    from ..codesign import space")
+    assert ("codesign", "pipeline") in Tree(copy).two_way_within_a_layer()
+
+
+def test_a_cycle_is_seen(copy):
+    _append(copy, "mjmanip/util/checks.py", "def f():\n    from . import jsonio")
+    _append(copy, "mjmanip/util/jsonio.py", "def g():\n    from . import checks")
+    assert ["mjmanip.util.checks", "mjmanip.util.jsonio"] in Tree(copy).cycles()

@@ -52,8 +52,8 @@ def test_space_adds_the_two_camera_parameters(problem):
 def test_a_candidate_is_scored_by_the_pipelines_own_closed_loop(problem, seed_scores):
     """The seed's full run is the pipeline's fast servo of angular3 (same set-up, same numbers);
     the surrogate is its first two steps; both deterministic."""
-    from mjmanip.pipeline.servo import servo_waypoints
-    from mjmanip.pipeline.setup import prepare
+    from mjmanip.plant.servo import servo_waypoints
+    from mjmanip.plant.setup import prepare
 
     x0, short, full = seed_scores
     assert short.feasible and full.feasible and full.all_reached and short.goals == 2 and full.goals == 3
@@ -77,8 +77,8 @@ def test_the_rendered_horizon_is_the_pipelines_rendered_run(problem, seed_scores
     rendering close at the rule's lens, where the marker is 13-25 px across."""
     import dataclasses
 
-    from mjmanip.pipeline.servo import servo_waypoints
-    from mjmanip.pipeline.setup import prepare
+    from mjmanip.plant.servo import servo_waypoints
+    from mjmanip.plant.setup import prepare
 
     x0, _, full = seed_scores
     prob = dataclasses.replace(problem, validation_starts=4)

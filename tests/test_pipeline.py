@@ -14,13 +14,14 @@ from mjmanip import DHRobot, Link
 from mjmanip.model import robots, tasks
 from mjmanip.model import crs_a465 as crs
 from mjmanip import pipeline as PL
+from mjmanip import plant
 from mjmanip.vision.cameras import CameraRig
 from mjmanip.control import THESIS_GAINS
 from mjmanip.servo.experiments import ServoConfig, run_servo
 from mjmanip.design.task_file import load_task, task_from_mapping
 from mjmanip.model.robot_file import RobotFileError, load_robot, robot_from_mapping, robot_to_toml
 from mjmanip.kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
-from mjmanip.pipeline.setup import prepare
+from mjmanip.plant.setup import prepare
 
 
 # --------------------------------------------------------------------------------------------
@@ -28,7 +29,7 @@ from mjmanip.pipeline.setup import prepare
 # --------------------------------------------------------------------------------------------
 def test_scaled_motors_of_the_crs_itself_are_the_crs_motors():
     robot = crs.crs_a465("thesis")
-    scaled, m = PL.scaled_crs_motors(robot, crs.Q_HOME)
+    scaled, m = plant.scaled_crs_motors(robot, crs.Q_HOME)
     np.testing.assert_allclose(m.k, 1.0, rtol=1e-12)
     for a, b in zip(scaled.links, robot.links):
         assert a.gear == pytest.approx(b.gear) and a.armature == pytest.approx(b.armature)
@@ -40,8 +41,8 @@ def test_motor_scaling_follows_the_gravity_load():
     """Twice the masses → twice the gravity moments → gear × 2, armature and damping × 4, friction × 2."""
     base = crs.crs_a465("thesis")
     heavy = base.replace(links=[l.with_(mass=2 * l.mass) for l in base.links])
-    _, m1 = PL.scaled_crs_motors(base, crs.Q_HOME)
-    _, m2 = PL.scaled_crs_motors(heavy, crs.Q_HOME)
+    _, m1 = plant.scaled_crs_motors(base, crs.Q_HOME)
+    _, m2 = plant.scaled_crs_motors(heavy, crs.Q_HOME)
     np.testing.assert_allclose(m2.k, 2 * m1.k, rtol=1e-9)
     np.testing.assert_allclose(m2.armature, 4 * m1.armature, rtol=1e-9)
     np.testing.assert_allclose(m2.damping, 4 * m1.damping, rtol=1e-9)
@@ -49,20 +50,20 @@ def test_motor_scaling_follows_the_gravity_load():
 
 
 def test_gravity_moment_of_the_crs_matches_its_printed_g():
-    S = PL.gravity_moments(crs.crs_a465("thesis"), crs.Q_HOME)
+    S = plant.gravity_moments(crs.crs_a465("thesis"), crs.Q_HOME)
     # at home the upper arm is vertical, the forearm horizontal: joint 3 carries p18 = 11 N·m
     assert S[2] == pytest.approx(crs.P[18], rel=1e-9)
 
 
 def test_gain_transfer_is_the_identity_on_the_reference_loop():
-    kappa = PL.loop_gain(crs.crs_a465("thesis"), crs.Q_HOME, CameraRig.thesis())
-    gains, factor = PL.transfer_gains(kappa)
+    kappa = plant.loop_gain(crs.crs_a465("thesis"), crs.Q_HOME, CameraRig.thesis())
+    gains, factor = plant.transfer_gains(kappa)
     assert factor == pytest.approx(1.0) and gains.k_p[0] == pytest.approx(THESIS_GAINS.k_p[0])
     # a loop twice as stiff per unit Kp gets half the Kp; every other gain is kept
-    gains2, f2 = PL.transfer_gains(2 * kappa)
+    gains2, f2 = plant.transfer_gains(2 * kappa)
     assert f2 == pytest.approx(0.5) and gains2.lambda_y == THESIS_GAINS.lambda_y and gains2.k_d == THESIS_GAINS.k_d
     with pytest.raises(ValueError, match="loop gain must be positive"):
-        PL.transfer_gains(0.0)
+        plant.transfer_gains(0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -70,9 +71,9 @@ def test_gain_transfer_is_the_identity_on_the_reference_loop():
 # --------------------------------------------------------------------------------------------
 def test_fit_rig_keeps_the_placement_rule_and_every_waypoint_in_view():
     robot = robots.angular3()
-    q0 = PL.ik_chain(robot, tasks.WELD_LINE, np.array([0.32, 1.29, -1.97]))[0][0]
-    r = PL.marker_radius(robot)
-    rig, info = PL.fit_rig(robot, q0, tasks.WELD_LINE, r)
+    q0 = plant.ik_chain(robot, tasks.WELD_LINE, np.array([0.32, 1.29, -1.97]))[0][0]
+    r = plant.marker_radius(robot)
+    rig, info = plant.fit_rig(robot, q0, tasks.WELD_LINE, r)
     x0 = robot.fk(q0)[:3, 3]
     oc1, oc2 = rig[0].image_plane_point, rig[1].image_plane_point
     assert oc1[0] == pytest.approx(x0[0]) and oc1[2] == pytest.approx(x0[2]) and oc2[1] == 0.0  # [V §3.2]
@@ -86,7 +87,7 @@ def test_fit_rig_keeps_the_placement_rule_and_every_waypoint_in_view():
 def test_scene_drops_the_joint_geom_that_encloses_the_marker():
     robot = robots.scara()
     rig = CameraRig.thesis()
-    xml = PL.scene_xml(robot, rig, PL.marker_radius(robot))
+    xml = plant.scene_xml(robot, rig, plant.marker_radius(robot))
     model = mujoco.MjModel.from_xml_string(xml)
     body = model.body("link4").id
     geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body]
@@ -94,7 +95,7 @@ def test_scene_drops_the_joint_geom_that_encloses_the_marker():
 
 
 def test_crs_task_is_scaled_into_the_crs_workspace():
-    W, note = PL.crs_task(tasks.WELD_LINE, robots.angular3())
+    W, note = plant.crs_task(tasks.WELD_LINE, robots.angular3())
     s = 0.711 / 6.0
     assert note["scale"] == pytest.approx(s, rel=1e-3)
     assert W[:, 2].mean() == pytest.approx(0.305)
@@ -108,8 +109,8 @@ def test_crs_task_is_scaled_into_the_crs_workspace():
 def test_three_joint_law_reproduces_the_thesis_experiment():
     """n = 3: the pipeline's loop (TransposeLaw) is the thesis law; from home to test one's goal
     it gives run_servo's result (the multirate predictor's Σ J Δq becomes the exact Δx)."""
-    setup = PL.crs_experiment(crs.Q_HOME, (1850.0, 100.0, 200.0))
-    run = PL.servo_waypoints(setup, mode="fast", sampling="multirate", time_limit_s=8.0, hold_s=8.0)
+    setup = plant.crs_experiment(crs.Q_HOME, (1850.0, 100.0, 200.0))
+    run = plant.servo_waypoints(setup, mode="fast", sampling="multirate", time_limit_s=8.0, hold_s=8.0)
     ref = run_servo(ServoConfig(test="one", sampling="multirate", mode="fast", seconds=8.0))
     w = run.waypoints[0]
     y_ref = np.array(ref.summary["final_y_px"])
@@ -122,29 +123,29 @@ def test_more_than_three_joints_position_rows_and_null_space_hold():
     """A 6-joint arm on a position task: the image loop reaches the waypoint and the null-space PD
     keeps the arm at the IK reference; without it the null space drifts."""
     robot = robots.angular6()
-    setup = PL.prepare("angular6", "angular6", "predefined", robot, tasks.WELD_LINE[:2], mode="fast")
+    setup = plant.prepare("angular6", "angular6", "predefined", robot, tasks.WELD_LINE[:2], mode="fast")
     assert setup.refused is None and setup.robot.n == 6
-    run = PL.servo_waypoints(setup, mode="fast", time_limit_s=8.0)
+    run = plant.servo_waypoints(setup, mode="fast", time_limit_s=8.0)
     assert run.summary["all_reached"] and run.summary["stop_reason"] is None
     q_end = run.log["q"][-1]
     held = float(np.linalg.norm(q_end - setup.Q[1]))
-    loose = PL.RobotSetup(**{**setup.__dict__, "k_null": np.zeros(6), "d_null": np.zeros(6)})
-    run2 = PL.servo_waypoints(loose, mode="fast", time_limit_s=8.0)
+    loose = plant.RobotSetup(**{**setup.__dict__, "k_null": np.zeros(6), "d_null": np.zeros(6)})
+    run2 = plant.servo_waypoints(loose, mode="fast", time_limit_s=8.0)
     drift = float(np.linalg.norm(run2.log["q"][-1] - setup.Q[1]))
     assert held < 0.05 and drift > 5 * held
 
 
 def test_fewer_than_three_joints_are_refused():
     planar = DHRobot([Link(a=0.5, mass=1.0), Link(a=0.4, mass=1.0)], name="planar2")
-    s = PL.prepare("planar2", "planar", "predefined", planar, np.array([[0.5, 0.3, 0.0], [0.6, 0.2, 0.0]]), mode="fast")
+    s = plant.prepare("planar2", "planar", "predefined", planar, np.array([[0.5, 0.3, 0.0], [0.6, 0.2, 0.0]]), mode="fast")
     assert "needs at least 3 joints" in s.refused
     with pytest.raises(ValueError, match="refused"):
-        PL.servo_waypoints(s)
+        plant.servo_waypoints(s)
 
 
 def test_pose_task_with_three_joints_is_servoed_on_positions_only():
-    W, _ = PL.crs_task(tasks.TUBE_WELD, robots.fanuc_arc_mate_100())
-    s = PL.prepare("crs_a465", "crs", "reference", crs.crs_a465(), W, mode="fast", own_motors=True)
+    W, _ = plant.crs_task(tasks.TUBE_WELD, robots.fanuc_arc_mate_100())
+    s = plant.prepare("crs_a465", "crs", "reference", crs.crs_a465(), W, mode="fast", own_motors=True)
     assert s.refused is None and not s.orientation
     assert s.task_note["orientation"].startswith("not controlled")
     assert s.rows_label.startswith("position")

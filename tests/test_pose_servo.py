@@ -21,9 +21,9 @@ from mjmanip.kinematics.site import SiteKinematics
 from mjmanip.model import robots
 from mjmanip.model.markers import MARKER_COLOURS, TRIAD_SPREAD, ToolMarkers
 from mjmanip.model.transforms import rpy_to_matrix
-from mjmanip.pipeline import pose as P
-from mjmanip.pipeline import servo as PS
-from mjmanip.pipeline.setup import prepare
+from mjmanip.plant import pose as P
+from mjmanip.plant import servo as PS
+from mjmanip.plant.setup import prepare
 from mjmanip.servo.goals import GoalSchedule
 from mjmanip.vision.cameras import CameraRig
 from mjmanip.vision.features import ImageFeatures

@@ -178,7 +178,7 @@ def test_another_robot_gets_scaled_motors_placement_cameras_and_transferred_gain
     crs = plant("crs_a465")
     assert crs.gains is None and np.all(crs.motor_scale == 1.0)
     p = plant("angular3")
-    from mjmanip.pipeline.setup import loop_gain, transfer_gains
+    from mjmanip.plant.setup import loop_gain, transfer_gains
 
     expected, factor = transfer_gains(loop_gain(p.robot, p.robot.qhome, p.rig))
     assert p.gains == expected and factor != pytest.approx(1.0)  # Kp transferred to this loop

@@ -1,5 +1,5 @@
 """``mjmanip servo``: the vision thesis' experiments on the CRS A465 (:mod:`mjmanip.servo.experiments`),
-or a custom goal or start (the pipeline's loop, :func:`mjmanip.pipeline.servo_waypoints`)."""
+or a custom goal or start (the pipeline's loop, :func:`mjmanip.plant.servo_waypoints`)."""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +10,7 @@ import numpy as np
 
 from ..control.gains import THESIS_Y_GOAL
 from ..control.sampling import SAMPLINGS
-from ..pipeline import crs_experiment, servo_waypoints
+from ..plant import crs_experiment, servo_waypoints
 from ..servo.experiments import ServoConfig, run_servo
 from ..servo.figures import write_outputs
 from ..util.jsonio import dumps, write_json

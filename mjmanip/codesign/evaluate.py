@@ -1,10 +1,10 @@
 """Scoring a co-design candidate by the closed loop it produces.
 
 A candidate (robot parameters + camera parameters, :class:`~mjmanip.codesign.space.CoDesignSpace`)
-goes through the pipeline's own set-up (:func:`mjmanip.pipeline.setup.prepare`: IK along the task,
+goes through the pipeline's own set-up (:func:`mjmanip.plant.setup.prepare`: IK along the task,
 the CRS-motor rule, the placement-rule cameras with the candidate's clearance and lens, the gain
 transfer) and is servoed with the thesis law on the servo loop
-(:func:`mjmanip.pipeline.servo.servo_waypoints`). Three horizons:
+(:func:`mjmanip.plant.servo.servo_waypoints`). Three horizons:
 
 * ``"short"`` — the surrogate: only the first ``short_steps`` waypoint steps (default 2: waypoint
   1 → 2 → 3), with a shorter time limit per step, closed-form cameras. Its rank correlation with
@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics.indices import INDICES
-from ..pipeline.servo import servo_waypoints
-from ..pipeline.setup import RobotSetup, prepare
+from ..plant.servo import servo_waypoints
+from ..plant.setup import RobotSetup, prepare
 from ..util.checks import choice, number
 from .space import CoDesignSpace
 

@@ -63,7 +63,7 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: its surrogate runs the one-marker law, and a pose task "
-                         "(x, y, z, μ, β, γ) needs the three-marker tool of mjmanip.pipeline.pose, not co-designed "
+                         "(x, y, z, μ, β, γ) needs the three-marker tool of mjmanip.plant.pose, not co-designed "
                          "yet; use a position task")
     space = CoDesignSpace(DesignSpace(spec.template, spec.free, pin=spec.pin, name=f"{spec.template.name}_codesign"))
     indices = verdict_indices("position", [k == "P" for k in spec.template.kinds])

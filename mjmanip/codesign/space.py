@@ -7,7 +7,7 @@ placement rule leaves to the designer.
   1.089 m for Table 4.3);
 * ``lens_fraction`` — the focal length as a fraction of the longest lens that keeps every waypoint
   (and the marker) inside both images with the pipeline's 10 % margin
-  (:func:`mjmanip.pipeline.setup.fit_rig`): a shorter lens sees the task smaller, so an image
+  (:func:`mjmanip.plant.setup.fit_rig`): a shorter lens sees the task smaller, so an image
   step is fewer pixels — and a pixel more millimetres.
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ CAMERA_DEFAULTS = {"clearance": 1.089, "lens_fraction": 1.0}
 @dataclass(frozen=True)
 class Candidate:
     """One decoded co-design: the robot (without motors: the pipeline's motor rule gives them)
-    and the keywords of :func:`~mjmanip.pipeline.setup.fit_rig` for its cameras."""
+    and the keywords of :func:`~mjmanip.plant.setup.fit_rig` for its cameras."""
 
     robot: DHRobot
     cameras: dict

@@ -105,7 +105,7 @@ def marker_law(kinematics: MarkerKinematics, camera_rotations, gains: Gains = TH
     positive definite where the markers' image points determine the pose (three non-collinear
     markers; m ≥ n). The equilibrium of the law is y = y_f with the integral terms holding gravity,
     as in the thesis. Kp may be one gain per joint (the pipeline scales them so that the loop's
-    slowest mode is 4 × the thesis' test one's loop gain, :func:`mjmanip.pipeline.pose.transfer_joint_gains`).
+    slowest mode is 4 × the thesis' test one's loop gain, :func:`mjmanip.plant.pose.transfer_joint_gains`).
     The output stage uses the robot's motor constants (:func:`motor_constants`).
     """
     if not isinstance(kinematics, MarkerKinematics):

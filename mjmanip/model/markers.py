@@ -101,7 +101,7 @@ class ToolMarkers:
         and along its y axis (green); ``spread`` defaults to :data:`TRIAD_SPREAD` radii.
         ``rotation`` (3 × 3, tool ← triad) and ``offset`` (3,, m, tool frame) mount the triad turned
         and moved on the tool — e.g. so that no two markers line up along a camera's line of sight
-        and the wrist hides none during a task (:func:`mjmanip.pipeline.pose.pose_markers`)."""
+        and the wrist hides none during a task (:func:`mjmanip.plant.pose.pose_markers`)."""
         a = TRIAD_SPREAD * float(radius) if spread is None else float(spread)
         off = np.array([[0.0, 0.0, 0.0], [a, 0.0, 0.0], [0.0, a, 0.0]])
         if rotation is not None:

@@ -15,11 +15,11 @@ from ..model.dh import DHRobot
 from ..model.robot_file import robot_to_toml
 from ..vision.sensors import RigSensor
 from ..vision.views import render_snapshot
-from .pose import marker_points
-from .setup import TOLERANCE_PX, RobotSetup
+from ..plant.pose import marker_points
+from ..plant.setup import TOLERANCE_PX, RobotSetup
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .servo import ServoRun
+    from ..plant.servo import ServoRun
 
 __all__ = ["comparison_table", "report_markdown", "write_outputs"]
 

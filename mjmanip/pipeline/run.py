@@ -21,7 +21,7 @@ Steps (docs/pipeline.md explains every decision):
    ``tolerance_px`` for ``hold_s`` — and, for pose tasks, the tool orientation within
    ``tolerance_rad`` — or after ``time_limit_s``). For a pose task and n ≥ 6 joints the tool
    carries three markers and the law servoes their 12 image coordinates, orientation included
-   (:func:`mjmanip.control.laws.marker_law`, :mod:`mjmanip.pipeline.pose`); for n > 3 joints on a
+   (:func:`mjmanip.control.laws.marker_law`, :mod:`mjmanip.plant.pose`); for n > 3 joints on a
    position task it uses the position rows of the Jacobian, τ = −Kp J_pᵀ R_θ'ᵀ s0, plus a
    joint-space hold in the null space of J_p (:class:`mjmanip.control.laws.NullSpaceLaw`).
 5. **Report** (:mod:`mjmanip.pipeline.report`): DIR/report.json, DIR/report.md, figures, the designed
@@ -48,11 +48,11 @@ from ..model.dh import DHRobot
 from ..util.jsonio import to_builtin, write_json
 from ..util.progress import progress_bar
 from .report import report_markdown, write_outputs
-from .servo import ServoRun, servo_waypoints
+from ..plant.servo import ServoRun, servo_waypoints
 from ..control.gains import THESIS_GAINS
-from .setup import (PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare,
+from ..plant.setup import (PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare,
                     reference_loop_gain)
-from .setup import _CRS as CRS_REFERENCE
+from ..plant.setup import _CRS as CRS_REFERENCE
 
 __all__ = ["PipelineConfig", "run_pipeline", "DECISIONS"]
 

@@ -67,7 +67,7 @@ def _task_poses(waypoints: np.ndarray) -> np.ndarray:
 
 
 #: The pose triad's markers: radius this fraction of the one-marker radius of
-#: :func:`mjmanip.pipeline.setup.marker_radius` (≈ 17 px in the tube weld's images — centroids stay
+#: :func:`mjmanip.plant.setup.marker_radius` (≈ 17 px in the tube weld's images — centroids stay
 #: sub-pixel), spread :data:`POSE_SPREAD` one-marker radii (12 of their own): three full-size
 #: markers 6 radii apart overlap in some view along the task for most mountings.
 POSE_MARKER_SCALE = 0.5
@@ -188,7 +188,7 @@ def pose_chain(s, robot: DHRobot, scene: Callable[[ToolMarkers | None], mujoco.M
     says per waypoint what is hidden. The rendered cameras are kept either way (the law degrades to the visible features).
     Returns (branch label, Q, IK errors).
 
-    ``s`` is the robot's :class:`~mjmanip.pipeline.setup.RobotSetup` (its rig, marker radius and
+    ``s`` is the robot's :class:`~mjmanip.plant.setup.RobotSetup` (its rig, marker radius and
     features are read; ``markers``, ``camera["marker_mounting"]``, ``visibility``, ``hidden`` and
     ``task_note`` are set), ``scene(markers)`` the scene model with those markers, ``chains`` the
     candidate IK chains (label, (Q, errors) or None, start q), ``W`` the waypoint poses and
@@ -263,7 +263,7 @@ def loop_map(robot: DHRobot, q, rig: CameraRig, markers: ToolMarkers, features: 
     """(n, n) ``D⁻¹ Jᵀ Gᵀ L J`` at ``q``: the joint-space loop of the law on the stacked features per
     unit Kp (J the markers' Jacobian, G the law's image map — with its ``relative_weight`` —, L the
     cameras' true image Jacobian, D the joint damping): with the plant dominated by its damping, as
-    the thesis' κ (:func:`mjmanip.pipeline.setup.loop_gain`) assumes, δq̇ ≈ −Kp (D⁻¹ Jᵀ Gᵀ L J) δq ×
+    the thesis' κ (:func:`mjmanip.plant.setup.loop_gain`) assumes, δq̇ ≈ −Kp (D⁻¹ Jᵀ Gᵀ L J) δq ×
     (the law's gains on the image error)."""
     features = features or ImageFeatures(markers.k, len(rig))
     kin = MarkerKinematics(robot, markers)

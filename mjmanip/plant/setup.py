@@ -329,7 +329,7 @@ class RobotSetup:
     reach, the marker hidden at every IK branch). ``reached`` / ``miss_m``: whether the IK reaches
     every waypoint, and by how much it misses each (m; None for a robot with fewer than 3 joints).
     ``markers`` / ``features``: the tool's markers and the law's features — one marker and the
-    thesis' y, or for a pose task the triad and its 12 stacked features (:mod:`mjmanip.pipeline.pose`);
+    thesis' y, or for a pose task the triad and its 12 stacked features (:mod:`mjmanip.plant.pose`);
     ``hidden`` then says, per waypoint, which markers the cameras do not see (the law runs on the
     rest) and whether the rest still determine the pose.
     """
