@@ -37,6 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
+from mjmanip.util.jsonio import from_jsonable, write_json  # noqa: E402 (after the checkout's path)
+
 ENVS = {
     "reach": ("mjmanip/Reach-v0", {"action": "position", "normalize_action": True}, "distance", "m"),
     "reach-torque": ("mjmanip/Reach-v0", {"normalize_action": True}, "distance", "m"),
@@ -132,7 +134,7 @@ def train(args) -> dict:
                "train_reward_scale": TRAIN_REWARD_SCALE[args.env],
                "steps": args.steps, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
                "train_steps_per_s": args.steps / max(train_wall[0], 1e-9), "final": rows[-1], "initial": first}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary, indent=2)
     print(f"{args.steps} steps at {summary['train_steps_per_s']:.0f} steps/s (training, evaluations excluded); "
           f"wrote {out}")
     return summary
@@ -158,7 +160,7 @@ def plot(dirs: list[Path], figure: Path) -> None:
 
     fig, axes = plt.subplots(len(dirs), 2, figsize=(9, 2.8 * len(dirs)), dpi=90, squeeze=False)
     for row, d in zip(axes, dirs):
-        s = json.loads((d / "summary.json").read_text())
+        s = from_jsonable(json.loads((d / "summary.json").read_text()))
         with (d / "curve.csv").open() as f:
             data = list(csv.DictReader(f))
         x = [int(r["step"]) for r in data]

@@ -145,6 +145,23 @@ class Tree:
         return callers
 
 
+def json_writers(root: Path) -> list[str]:
+    """Files of ``mjmanip/``, ``envs/`` and ``scripts/`` that call ``json.dump``/``json.dumps``
+    themselves: JSON is written by :mod:`mjmanip.util.jsonio` only (it refuses NaN/∞ spelt
+    ``NaN``/``Infinity``, which are not JSON)."""
+    out = []
+    for folder in ("mjmanip", "envs", "scripts"):
+        for path in sorted((root / folder).rglob("*.py")):
+            if path == root / "mjmanip" / "util" / "jsonio.py":
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if (isinstance(node, ast.Attribute) and node.attr in ("dump", "dumps")
+                        and isinstance(node.value, ast.Name) and node.value.id == "json"):
+                    out.append(str(path.relative_to(root)))
+                    break
+    return out
+
+
 def _type_checking_lines(tree: ast.AST) -> set[int]:
     lines: set[int] = set()
     for node in ast.walk(tree):
@@ -216,12 +233,16 @@ def test_the_physics_is_stepped_in_the_servo_loop_only():
     assert "mjmanip.servo.loop" in callers
 
 
+def test_json_is_written_by_util_jsonio_only():
+    assert json_writers(ROOT) == []
+
+
 # --------------------------------------------------------------------------------------------
 # each check sees the violation it is for, injected into a copy of the tree
 # --------------------------------------------------------------------------------------------
 @pytest.fixture()
 def copy(tmp_path):
-    for folder in ("mjmanip", "envs"):
+    for folder in ("mjmanip", "envs", "scripts"):
         shutil.copytree(ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
     return tmp_path
 
@@ -272,3 +293,8 @@ def test_a_cycle_is_seen(copy):
     _append(copy, "mjmanip/util/checks.py", "def f():\n    from . import jsonio")
     _append(copy, "mjmanip/util/jsonio.py", "def g():\n    from . import checks")
     assert ["mjmanip.util.checks", "mjmanip.util.jsonio"] in Tree(copy).cycles()
+
+
+def test_a_json_dump_outside_jsonio_is_seen(copy):
+    _append(copy, "scripts/servo.py", "import json\ndef f(x):\n    return json.dumps(x)")
+    assert json_writers(copy) == ["scripts/servo.py"]

@@ -233,3 +233,11 @@ def test_design_on_an_unreachable_task_warns_and_says_reached_false(tmp_path, ca
     tables = (tmp_path / "d" / "tables.md").read_text()
     pose_rows = [ln for ln in tables.splitlines() if re.match(r"\| [^|]*\| [12] \|", ln)]
     assert len(pose_rows) >= 2 * len(doc["robots"]) and all("not reached: misses by" in ln for ln in pose_rows)
+
+
+def test_bench_name_help_shows_the_benchmarks_own_options(capfd):
+    assert main(["bench", "servo-suite", "--help"]) == 0
+    out = capfd.readouterr().out
+    assert "mjmanip bench servo-suite" in out and "--controllers" in out and "--families" in out
+    assert main(["bench", "--help"]) == 0 and "--list" in capfd.readouterr().out
+    assert main(["bench", "no-such", "--help"]) == 2

@@ -13,7 +13,6 @@ and the ratio CMA-ES / EvoNorm.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
@@ -21,6 +20,7 @@ import numpy as np
 from mjmanip.codesign.run import executor_for, run_co_design
 from mjmanip.design.case_studies import default_design
 from mjmanip.design.task_file import load_task
+from mjmanip.util.jsonio import write_json
 
 __all__ = ["main", "compare"]
 
@@ -76,8 +76,7 @@ def main(argv=None) -> int:
     rows = compare(seeds, pop, gens, args.workers)
     print(table(rows))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"rows": rows}, fh, indent=2)
+        write_json(args.json, {"rows": rows}, indent=2)
     return 0
 
 

@@ -80,16 +80,19 @@ def one_core_throughput(seconds: float = 3.0) -> dict:
     import os
     import subprocess
 
-    code = ("import json, os, sys\n"
+    from ..util.jsonio import from_jsonable
+
+    code = ("import os\n"
             "if hasattr(os, 'sched_setaffinity'):\n"
             "    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
             "from mjmanip.benchmarks.servo_suite import throughput\n"
-            f"print(json.dumps(throughput({float(seconds)!r})))\n")
+            "from mjmanip.util.jsonio import dumps\n"
+            f"print(dumps(throughput({float(seconds)!r}), indent=None))\n")
     env = dict(os.environ, LP_NUM_THREADS="0")
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"one-core throughput run failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out = from_jsonable(json.loads(proc.stdout.strip().splitlines()[-1]))
     out["setup"] += "; one CPU (sched_setaffinity), LP_NUM_THREADS=0"
     return out
 

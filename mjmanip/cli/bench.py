@@ -47,6 +47,15 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     modules = available()
     if not modules:
         raise CliError("bench: no benchmarks found in mjmanip.benchmarks (is the package installed completely?)")
+    if args.help:  # `bench NAME --help`: the benchmark's own options, from the benchmark itself
+        bad = [n for n in args.names if n.replace("_", "-") not in modules]
+        if bad:
+            raise CliError(f"bench: unknown benchmark {bad[0]!r}; available: {', '.join(modules)}")
+        if not args.names:
+            args.print_help()
+        for name in args.names:
+            subprocess.run([sys.executable, "-m", modules[name.replace("_", "-")], "--help"], check=False)
+        return {}
     if args.list:
         for name, module in modules.items():
             say(f"{name}: python -m {module}")
@@ -78,7 +87,8 @@ def cmd_bench(args: argparse.Namespace) -> dict:
 
 
 def add_parser(sub) -> None:
-    b = sub.add_parser("bench", help="run the benchmarks that ship with the package (all, or those named)")
+    b = sub.add_parser("bench", add_help=False, help="run the benchmarks that ship with the package (all, or those named)")
+    b.add_argument("-h", "--help", action="store_true", help="show this help; with NAME, that benchmark's own options")
     b.add_argument("names", nargs="*", help="benchmarks to run, default every one but `all` (see --list); `all`: "
                    "every headline row in one run; options a benchmark takes (e.g. servo-suite --out DIR) are "
                    "passed to it")
@@ -89,4 +99,4 @@ def add_parser(sub) -> None:
                    help="print the result as JSON on standard output; --json FILE writes it to FILE instead "
                    "(with `all`: the rows, {\"rows\": [{\"name\", \"value\", \"unit\", \"anchor\", "
                    "\"anchor_value\", \"ratio\"}, …]})")
-    b.set_defaults(func=cmd_bench)
+    b.set_defaults(func=cmd_bench, print_help=b.print_help)
