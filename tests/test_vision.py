@@ -584,3 +584,25 @@ def test_closed_form_thesis_path_is_the_general_projection(small):
         np.testing.assert_array_equal(vis, [a, a, b])
         flags.add((a, b))
     assert len(flags) >= 2  # seen and not seen both visited
+
+
+def test_one_visibility_rule_for_points_discs_and_the_far_edge():
+    """frame_margin is the rule every visibility check uses: marker_in_frame, Camera.in_image,
+    the camera sensor's 'wholly outside' and the co-design's visibility margin."""
+    from mjmanip.vision.cameras import Camera
+    from mjmanip.vision.features import FRAME_MARGIN_PX, frame_margin, marker_in_frame
+
+    W, H = 640, 480
+    assert frame_margin(100.0, 50.0, 10.0, W, H) == 40.0  # the top border is nearest
+    assert frame_margin(-12.0, 50.0, -10.0, W, H) == -2.0  # far edge 2 px beyond the left border
+    uv = np.array([[100.0, 50.0], [np.nan, 10.0], [639.0, 240.0]])
+    m = frame_margin(uv[:, 0], uv[:, 1], np.array([10.0, 1.0, 0.0]), W, H)
+    assert m[0] == 40.0 and np.isnan(m[1]) and m[2] == 1.0
+    assert math.isnan(frame_margin(50.0, math.nan, 1.0, W, H)) and math.isnan(frame_margin(math.nan, 5.0, 1.0, W, H))
+    # a disc is seen with FRAME_MARGIN_PX to spare, exactly at the boundary included
+    r = 5.0
+    assert marker_in_frame(r + FRAME_MARGIN_PX, 100, r, W, H) and not marker_in_frame(r + 0.999, 100, r, W, H)
+    assert not marker_in_frame(100, math.nan, r, W, H)
+    cam = Camera("c", (0.0, -2.0, 0.5), (0.0, 1.0, 0.0), resolution=(W, H))
+    pts = np.array([[3.0, 4.0], [2.9, 240.0], [np.nan, 100.0], [320.0, H - 3.0]])
+    np.testing.assert_array_equal(cam.in_image(pts, margin=3.0), [True, False, False, True])

@@ -29,6 +29,7 @@ from ..kinematics.indices import INDICES
 from ..plant.servo import servo_waypoints
 from ..plant.setup import RobotSetup, prepare
 from ..util.checks import choice, number
+from ..vision.features import frame_margin
 from .space import CoDesignSpace
 
 __all__ = ["CoDesignProblem", "ServoScore", "evaluate_candidate", "HORIZONS"]
@@ -151,9 +152,7 @@ def _visibility_margin(setup: RobotSetup, x: np.ndarray) -> float:
     for cam in setup.rig:
         uv = cam.project(x)
         r = cam.focal_pixels * setup.marker_r / cam.depth(x)
-        W, H = cam.resolution
-        m = np.min(np.stack([uv[:, 0] - r, W - uv[:, 0] - r, uv[:, 1] - r, H - uv[:, 1] - r]), axis=0)
-        worst = min(worst, float(np.nanmin(m)))
+        worst = min(worst, float(np.nanmin(frame_margin(uv[:, 0], uv[:, 1], r, *cam.resolution))))
     return worst
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import gl, roi
 from .cameras import Camera, CameraRig
+from .features import FRAME_MARGIN_PX, frame_margin
 from .segmentation import MIN_AREA_RATIO, Measurement, assess, find_marker
 
 __all__ = ["CameraSensor", "RigSensor"]
@@ -38,7 +39,7 @@ class CameraSensor:
     Parameters
     ----------
     model : compiled model holding a camera named ``camera.name`` with ``camera``'s intrinsics
-        (e.g. from :meth:`mjmanip.cameras.CameraRig.to_model`); its offscreen buffer must hold the
+        (e.g. from :meth:`mjmanip.vision.cameras.CameraRig.to_model`); its offscreen buffer must hold the
         camera's resolution.
     camera : the camera's physical description.
     marker_geom : name of the marker geom (its pose and radius give the expected blob area), or the
@@ -69,7 +70,7 @@ class CameraSensor:
     ) -> None:
         self._renderer: mujoco.Renderer | None = None
         if not isinstance(camera, Camera):
-            raise ValueError(f"CameraSensor: camera must be a mjmanip.cameras.Camera, got {type(camera).__name__}")
+            raise ValueError(f"CameraSensor: camera must be a mjmanip.vision.Camera, got {type(camera).__name__}")
         cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera.name)
         if cid < 0:
             names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
@@ -238,9 +239,8 @@ class CameraSensor:
         if image is None:
             return True
         (u, v), area = image
-        r = math.sqrt(area / math.pi) + 1.0
-        W, H = self.camera.resolution
-        return u < -r or v < -r or u > W + r or v > H + r
+        W, H = self.camera.resolution  # the disc's far edge more than the rule's margin beyond a border
+        return frame_margin(float(u), float(v), -math.sqrt(area / math.pi), W, H) < -FRAME_MARGIN_PX
 
     def measure(self, data: mujoco.MjData, predicted=None, *, frame: int | None = None,
                 marker: int = 0) -> Measurement:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Iterable, Iterator, Sequence
 import numpy as np
 
 from ..util.checks import number, resolution, vector
+from .features import frame_margin
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
@@ -241,12 +242,12 @@ class Camera:
         return np.stack([du, dv], axis=-2)
 
     def in_image(self, uv, margin: float = 0.0) -> np.ndarray:
-        """True where (u, v) lies inside the image, at least ``margin`` px from its border."""
+        """True where the point (u, v) lies inside the image, at least ``margin`` px from its border
+        (:func:`mjmanip.vision.features.frame_margin` of a point)."""
         uv = np.asarray(uv, dtype=float)
         W, H = self.resolution
         with np.errstate(invalid="ignore"):
-            return ((uv[..., 0] >= margin) & (uv[..., 0] <= W - margin)
-                    & (uv[..., 1] >= margin) & (uv[..., 1] <= H - margin))
+            return np.asarray(frame_margin(uv[..., 0], uv[..., 1], 0.0, W, H) >= margin)
 
     def project_sphere(self, centre, radius: float) -> tuple[np.ndarray, float]:
         """Exact image of a sphere: (centroid (u, v) of its elliptical outline, area in px²).
@@ -391,7 +392,7 @@ class CameraRig(Sequence[Camera]):
             raise ValueError("CameraRig: cameras must contain at least one Camera, got none")
         for i, c in enumerate(cams):
             if not isinstance(c, Camera):
-                raise ValueError(f"CameraRig: cameras[{i}] must be a mjmanip.cameras.Camera, got {type(c).__name__}")
+                raise ValueError(f"CameraRig: cameras[{i}] must be a mjmanip.vision.Camera, got {type(c).__name__}")
         names = [c.name for c in cams]
         if len(set(names)) != len(names):
             raise ValueError(f"CameraRig: camera names must be unique, got {names}")
@@ -437,7 +438,7 @@ class CameraRig(Sequence[Camera]):
 
     # -- MuJoCo -----------------------------------------------------------------------------------
     def to_mjcf(self, robot: "DHRobot", **kwargs) -> str:
-        """``robot``'s MJCF (:func:`mjmanip.mjcf.to_mjcf`, keywords passed on) with these cameras in
+        """``robot``'s MJCF (:func:`mjmanip.model.mjcf.to_mjcf`, keywords passed on) with these cameras in
         its world body and an offscreen buffer at least as large as the largest camera."""
         extra = list(kwargs.pop("worldbody_extra", ()))
         W, H = self.max_resolution

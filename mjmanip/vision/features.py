@@ -18,9 +18,12 @@ image border is not a measurement (:func:`mjmanip.vision.segmentation.assess`).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["image_point", "feature_visibility", "y1_prime", "marker_in_frame", "ImageFeatures", "camera_axes"]
+__all__ = ["image_point", "feature_visibility", "y1_prime", "FRAME_MARGIN_PX", "frame_margin", "marker_in_frame",
+           "ImageFeatures", "camera_axes"]
 
 _CAMERA_NAMES = ("camera one", "camera two", "camera three", "camera four")
 
@@ -44,11 +47,29 @@ def y1_prime(uv) -> np.ndarray:
     return np.asarray(uv, dtype=float)[..., 1, 0]
 
 
-def marker_in_frame(u: float, v: float, radius_px: float, width: int, height: int) -> bool:
+#: the visibility rule's spare pixels: a marker is seen when its whole image disc lies this far
+#: inside the frame (the segmentation's blobs touching the border are discarded)
+FRAME_MARGIN_PX = 1.0
+
+
+def frame_margin(u, v, radius_px, width: float, height: float):
+    """The one visibility rule's measure: the signed distance (px) from the image disc of radius
+    ``radius_px`` centred at (u, v) to the nearest border of a ``width`` × ``height`` image —
+    positive with the whole disc inside; a negative radius measures the disc's far edge, so
+    ``frame_margin(u, v, -r, W, H) < -m`` says the disc lies wholly outside, beyond ``m`` px.
+    Scalars or arrays (broadcast); NaN where (u, v) is NaN."""
+    left, right = u - radius_px, width - u - radius_px
+    top, bottom = v - radius_px, height - v - radius_px
+    if isinstance(left, float) and isinstance(top, float):  # the sensors' per-frame path: builtin min is ~20x numpy's
+        return min(left, right, top, bottom) if left == left and top == top else math.nan
+    return np.minimum(np.minimum(left, right), np.minimum(top, bottom))
+
+
+def marker_in_frame(u: float, v: float, radius_px: float, width: int, height: int,
+                    margin: float = FRAME_MARGIN_PX) -> bool:
     """True when a marker disc of ``radius_px`` centred at (u, v) lies inside a ``width`` × ``height``
-    image with at least one pixel to spare on every side."""
-    r = radius_px + 1.0
-    return bool(r <= u <= width - r and r <= v <= height - r)
+    image with at least ``margin`` pixels to spare on every side (:func:`frame_margin`)."""
+    return bool(frame_margin(float(u), float(v), float(radius_px), width, height) >= margin)
 
 
 def camera_axes(rotation) -> np.ndarray:
