@@ -12,7 +12,7 @@ frame is.
 Observation (Dict; the keys are fixed):
 
 * ``image_coords`` — (y1, y2, y3, y'1) px of the latest frame: camera one's column and row, camera
-  two's row and column [V 2.49] (continuous image coordinates, :mod:`mjmanip.cameras`). Where a
+  two's row and column [V 2.49] (continuous image coordinates, :mod:`mjmanip.vision.cameras`). Where a
   camera does not see the marker its two values are held from its last sighting and its
   ``visible`` flag is 0: a held value is never presented as fresh;
 * ``visible`` — one flag per camera for the latest frame;
@@ -86,7 +86,7 @@ class VisualServoEnv(MjManipEnv):
     robot : a :class:`~mjmanip.DHRobot`, a predefined robot's name or a robot file
         (:func:`mjmanip.model.robots.resolve`); default the CRS A465, thesis variant (the plant
         the thesis' controller was tuned on).
-    rig : the :class:`~mjmanip.cameras.CameraRig` (two cameras: front, overhead). Default: the
+    rig : the :class:`~mjmanip.vision.cameras.CameraRig` (two cameras: front, overhead). Default: the
         thesis rig for the CRS A465, else the thesis' placement rule for ``robot`` at its home.
     measurement : ``"rendered"`` (render and segment each frame; region-of-interest rendering
         keeps it fast) or ``"projection"`` (the closed-form projection of the marker centre; the

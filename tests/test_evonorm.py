@@ -1,4 +1,4 @@
-"""Tests for mjmanip.evonorm (EvoNorm box-bounded minimiser)."""
+"""Tests for mjmanip.optim.evonorm (EvoNorm box-bounded minimiser)."""
 from __future__ import annotations
 
 import math

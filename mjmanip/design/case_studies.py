@@ -9,13 +9,13 @@ tasks — and the design of a robot for any task (``mjmanip design``, ``scripts/
 Cases:
 
 * ``predefined-weld-line`` — the 3-DOF angular arm, the SCARA and the 6-DOF angular arm of
-  [D Tables 4.2.2–4.2.4] (as built by :mod:`mjmanip.robots`: thesis COM convention, bases 3 m up)
+  [D Tables 4.2.2–4.2.4] (as built by :mod:`mjmanip.model.robots`: thesis COM convention, bases 3 m up)
   on the weld line [D Table 4.2.1] → the layout of [D Table 4.2.11].
 * ``evonorm-weld-line`` — EvoNorm-designed RRR, SCARA (RRRP) and 6-DOF robots, each seeded with
   its predefined robot ("sembrado"), on the weld line → [D Table 4.3.21].
 * ``tube-weld`` — the FANUC Arc Mate 100 [D Table 4.4.23] against an EvoNorm-designed 6-DOF robot
   seeded with it, on the tube weld [D Table 4.4.22] → [D Table 4.4.29].
-* ``--task`` — one design for a task (a thesis task or a task file, :func:`mjmanip.robot_file.load_task`)
+* ``--task`` — one design for a task (a thesis task or a task file, :func:`mjmanip.design.task_file.load_task`)
   from the file's ``[design]`` table, or by default the thesis' seed and bounds for the task kind
   (:func:`default_design`): the 3-DOF angular arm for a position task, the FANUC for a pose task.
 
@@ -121,7 +121,8 @@ def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, rows: 
         "mixed_units": mixes_units(rows, prism),
         "lengths": {"cn_h": characteristic_length(J, rows=rows, prismatic=prism).describe(),
                     "J_bar": homogenizing_length(J, rows=rows, prismatic=prism).describe()},
-        # the thesis' own CN formula, for side-by-side tables only (mjmanip.indices.thesis_condition_number)
+        # the thesis' own CN formula, for side-by-side tables only
+        # (mjmanip.kinematics.homogenization.thesis_condition_number)
         "cn_thesis": thesis_condition_number(e.jacobian[0]),
     }
     rec.update(extra)
@@ -462,7 +463,7 @@ def case_tube(args):
     r = robots.fanuc_arc_mate_100()
     records, runs, tables, verdict = _design_case(args, specs, TUBE_WELD, "Tube weld (layout of [D] Table 4.4.29)",
                                                   combined=True, extra_robots=[r])
-    # the FANUC as mjmanip.robots builds it (thesis point-mass convention), for reference
+    # the FANUC as mjmanip.model.robots builds it (thesis point-mass convention), for reference
     space = DesignSpace(r, {}, inertia="scaled")
     ev = evaluate_population(report_problem(space, TUBE_WELD, args.quick, verdict), np.zeros((1, 0)))
     records.insert(0, robot_record("fanuc_arc_mate_100", "FANUC Arc Mate 100 (thesis point masses)", "predefined",

@@ -88,7 +88,7 @@ class ModelState:
 class ModelEditor:
     """ONE compiled MuJoCo model of a design space's template, edited in place per design.
 
-    The model is :func:`mjmanip.mjcf.to_model` of the template (``scene=False`` and the other
+    The model is :func:`mjmanip.model.mjcf.to_model` of the template (``scene=False`` and the other
     keywords by default), so its layout is mjmanip's: bodies ``world, base, link1 … linkn``, body i
     at the origin of DH frame i-1 carrying joint i, the inertial of link i mapped through X_i, site
     ``ee`` = X_n · tool in the last body. :meth:`apply` writes what depends on the design —

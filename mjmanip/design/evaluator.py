@@ -59,12 +59,12 @@ class DesignProblem:
     ----------
     space : the :class:`DesignSpace`.
     task : (P, 3) positions (orientation free) or (P, 6) poses (x, y, z, μ, β, γ), m and rad
-        (:mod:`mjmanip.tasks`). Position tasks use the 3 position rows of J, pose tasks all 6.
+        (:mod:`mjmanip.model.tasks`). Position tasks use the 3 position rows of J, pose tasks all 6.
     indices : index names from :data:`mjmanip.kinematics.indices.INDICES`; default the thesis'
         six, homogenised where the task rows or the template's joints mix units
         (:func:`~mjmanip.kinematics.indices.verdict_indices`).
     ik : ``"dls"`` (default; damped least squares, vectorised) or ``"evonorm"`` (the thesis' IK,
-        :meth:`mjmanip.ik.IKSolver.solve_evonorm` on the edited model, ``evonorm_ik`` keywords).
+        :meth:`mjmanip.kinematics.ik.IKSolver.solve_evonorm` on the edited model, ``evonorm_ik`` keywords).
     branch : ``"first"`` or ``"best"`` (see the module docstring).
     n_starts : random starts per pose when the warm start fails (and for ``branch="best"``).
     tol_position, tol_orientation : IK convergence, m and rad.
@@ -75,7 +75,7 @@ class DesignProblem:
     qep_orientation_weight : w_o, m/rad, of the orientation term of the QEP.
     branch_weights : weights of the index score that ranks branches (default
         :data:`~mjmanip.design.fitness.DEFAULT_WEIGHTS` on ``indices``).
-    evonorm_ik : keywords of :meth:`~mjmanip.ik.IKSolver.solve_evonorm` for ``ik="evonorm"``.
+    evonorm_ik : keywords of :meth:`~mjmanip.kinematics.ik.IKSolver.solve_evonorm` for ``ik="evonorm"``.
     """
 
     space: DesignSpace
@@ -200,14 +200,14 @@ def _aggregate(values: np.ndarray, names: Sequence[str], how: str) -> np.ndarray
 class DesignEvaluator:
     """Evaluates batches of designs of a :class:`DesignProblem` on its task (not thread-safe).
 
-    For ``ik="dls"`` :func:`mjmanip.ik.dls_solve` iterates every (design, pose, start) at once, the
+    For ``ik="dls"`` :func:`mjmanip.kinematics.dls.dls_solve` iterates every (design, pose, start) at once, the
     linear algebra batched over the whole population; its kinematics callback computes the
     configurations on :class:`SlotModel` s (sizes :data:`SLOTS`): up to 64 configurations, each
     on its own design, per ``mj_kinematics`` + ``mj_comPos`` call. For ``ik="evonorm"`` an
-    :class:`~mjmanip.ik.IKSolver` built once on the :class:`ModelEditor` model (explicit
+    :class:`~mjmanip.kinematics.ik.IKSolver` built once on the :class:`ModelEditor` model (explicit
     ``q_range`` and ``orientation_weight``, so nothing it caches goes stale) solves each pose with
     the model edited in place per design. The indices come from
-    :meth:`mjmanip.indices.IndexEvaluator.values_from` on MuJoCo's J and M at the solutions.
+    :meth:`mjmanip.kinematics.index_evaluator.IndexEvaluator.values_from` on MuJoCo's J and M at the solutions.
     """
 
     def __init__(self, problem: DesignProblem) -> None:
@@ -263,7 +263,7 @@ class DesignEvaluator:
         return pe ** 2 + ((self.problem.qep_orientation_weight * oe) ** 2 if self.pose_task else 0.0)
 
     def _dls(self, st: Any, owner: np.ndarray, pose: np.ndarray, Q: np.ndarray, group: np.ndarray | None):
-        """:func:`mjmanip.ik.dls_solve` of configurations Q of designs ``owner`` at task poses ``pose``;
+        """:func:`mjmanip.kinematics.dls.dls_solve` of configurations Q of designs ``owner`` at task poses ``pose``;
         returns q, position and orientation errors (zeros for position tasks), convergence."""
         pr, s = self.problem, self.ik_solver
         res = dls_solve(lambda Qc, rows: self._kinematics(st, owner[rows], Qc)[:3], Q, self.tp[pose],

@@ -29,7 +29,7 @@ class DesignResult:
     ----------
     x, robot : the best design and its :class:`DHRobot`.
     fun : its fitness; evaluation : its one-design :class:`Evaluation`.
-    history : the EvoNorm :class:`~mjmanip.evonorm.EvoNormHistory`; best_qep : (nit,) QEP of the
+    history : the EvoNorm :class:`~mjmanip.optim.evonorm.EvoNormHistory`; best_qep : (nit,) QEP of the
         best design after each generation.
     nfev, nit, stop_reason, seconds : budget used, wall time.
     fitness : the fitness object (its ``best`` holds the final BV_k for the discriminant method).
@@ -100,7 +100,7 @@ def design(
         (:class:`WeightedSumFitness` referenced to the first seed, or unreferenced without a
         seed), or a callable ``f(Evaluation) -> (k,)`` called once per generation, in order.
     pop_size, generations, max_evals, target, seed, sigma_mode, select_frac : EvoNorm settings
-        (:class:`mjmanip.evonorm.EvoNorm`).
+        (:class:`mjmanip.optim.evonorm.EvoNorm`).
     x0 : seed robot(s) ("sembrado" [D §3.3.1]) or decision vectors; robots are encoded with their
         parameters clipped into the bounds (reported in ``seed_clipped``).
     executor, n_chunks : evaluate each population through an Executor (:func:`evaluate_population`).

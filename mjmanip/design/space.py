@@ -74,9 +74,9 @@ class DesignSpace:
     pin : names/patterns pinned at the template's value, or ``{pattern: value}`` pinned at a value;
         applied after ``free``.
     inertia : inertia model of a link as its parameters change: ``"rod"`` (default: a solid
-        cylinder between the frame origins, :func:`mjmanip.dh.rod_inertia`, about the COM),
+        cylinder between the frame origins, :func:`mjmanip.model.dh.rod_inertia`, about the COM),
         ``"point"`` (the thesis' point masses as a sphere of radius max(1 % of the link length,
-        5 mm), the convention of :mod:`mjmanip.robots`) or ``"scaled"`` (the template's tensor ×
+        5 mm), the convention of :mod:`mjmanip.model.robots`) or ``"scaled"`` (the template's tensor ×
         m / m_template). With ``"point"`` and free COMs an optimiser can put every COM on a joint
         axis and drive M towards 0 (dynamic manipulability → ∞); the rod keeps at least m L²/12.
     name : name of decoded robots (default ``template.name + "_design"``).
@@ -271,10 +271,10 @@ class DesignSpace:
             return self._template_inertia[None] * (mass / self._template_mass)[..., None, None]
         X = link_transforms(L[..., 0], L[..., 1], L[..., 2], L[..., 3])
         t = X[..., :3, 3]
-        if self.inertia == "point":  # the rule of mjmanip.robots._thesis_link
+        if self.inertia == "point":  # the rule of mjmanip.model.robots._thesis_link
             r = np.maximum(0.01 * np.linalg.norm(t, axis=-1), 0.005)
             return np.eye(3) * (0.4 * mass * r * r)[..., None, None]
-        # rod: mjmanip.dh.rod_inertia(m, p0, 0) with p0 = origin of frame i-1 in frame i = -Rᵀt
+        # rod: mjmanip.model.dh.rod_inertia(m, p0, 0) with p0 = origin of frame i-1 in frame i = -Rᵀt
         axis = np.einsum("...ji,...j->...i", X[..., :3, :3], t)
         length = np.linalg.norm(axis, axis=-1)
         r = np.maximum(length / 20.0, 0.005)

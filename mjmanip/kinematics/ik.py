@@ -7,17 +7,17 @@ Two solvers with one result type (:class:`IKResult`):
   joint limits enforced by projection. Distinct converged solutions (IK branches: elbow up/down,
   shoulder left/right…) are collected and de-duplicated. The fast default.
   :meth:`IKSolver.solve_batch` does the same for many targets in one batch.
-* :meth:`IKSolver.solve_evonorm` — the thesis' way: EvoNorm (:func:`mjmanip.evonorm.minimize`)
+* :meth:`IKSolver.solve_evonorm` — the thesis' way: EvoNorm (:func:`mjmanip.optim.evonorm.minimize`)
   minimising the squared pose error over the joint box, with forward kinematics only.
 
 The DLS iteration itself is :func:`dls_solve` (step kernel :func:`dls_step`): it takes the
 kinematics as a callable, so one implementation serves one model (:class:`IKSolver`) and batches
 that mix models (:class:`mjmanip.design.DesignEvaluator`: designs × poses × starts, on models
 edited in place). :func:`site_kinematics` is the per-configuration MuJoCo pass of
-:class:`IKSolver` and :class:`mjmanip.indices.IndexEvaluator`.
+:class:`IKSolver` and :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
 
 Targets are a position (3,), a position + RPY angles (6,) ``(x, y, z, μ, β, γ)`` with
-``R = Rz(γ) Ry(β) Rx(μ)`` [D p. 11] (:func:`mjmanip.transforms.rpy_to_matrix`), or a 4x4
+``R = Rz(γ) Ry(β) Rx(μ)`` [D p. 11] (:func:`mjmanip.model.transforms.rpy_to_matrix`), or a 4x4
 homogeneous transform. Lengths in metres, angles in radians.
 
 The pose error is ``e = [p* − p; w · log(R* Rᵀ)]`` (world frame; ``log`` the rotation vector),
@@ -101,7 +101,7 @@ class IKSolver:
 
     Parameters
     ----------
-    robot : a :class:`~mjmanip.dh.DHRobot` or a compiled ``mujoco.MjModel`` (hinge/slide joints).
+    robot : a :class:`~mjmanip.model.dh.DHRobot` or a compiled ``mujoco.MjModel`` (hinge/slide joints).
     site : the end-effector site.
     orientation_weight : w in m/rad (see the module docstring). Default: the RMS lever arm of
         the revolute joints at the home pose (the robot's own length scale), at least 0.1 m.

@@ -74,7 +74,7 @@ class IndexEvaluator:
 
     Parameters
     ----------
-    robot : a :class:`~mjmanip.dh.DHRobot` (compiled once with :func:`mjmanip.mjcf.to_model`) or
+    robot : a :class:`~mjmanip.model.dh.DHRobot` (compiled once with :func:`mjmanip.model.mjcf.to_model`) or
         a compiled ``mujoco.MjModel`` with hinge/slide joints only.
     rows : task rows of J (see :func:`task_rows`): ``"position"`` for position tasks, ``"pose"``
         for pose tasks.
@@ -153,7 +153,7 @@ class IndexEvaluator:
         return np.atleast_2d(Q), single
 
     def _fill(self, Q: np.ndarray, need_mass: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        # qpos is the DH q (mjmanip.mjcf: flipped joints use axis -z)
+        # qpos is the DH q (mjmanip.model.mjcf: flipped joints use axis -z)
         _, R, J, M = site_kinematics(self.model, self.data, self.site_id, Q, mass=need_mass)
         if self.jacobian_kind == "analytic":
             J[:, 3:] = _rpy_rates(R, J[:, 3:])

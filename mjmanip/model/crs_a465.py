@@ -77,7 +77,7 @@ Q_LIMITS.setflags(write=False)
 VARIANTS = ("thesis", "physical")
 #: Assumed link masses of the physical variant, kg (links 1, 2, 3); no masses are given in [V].
 MASSES_PHYSICAL = (6.0, 8.0, 4.0)
-#: Options of :func:`mjmanip.mjcf.to_mjcf` for the assets (its defaults, stated): the 2 s
+#: Options of :func:`mjmanip.model.mjcf.to_mjcf` for the assets (its defaults, stated): the 2 s
 #: zero-voltage drop agrees with an RK4 solution of [V A.1] to 5e-5 rad with these (docs/crs_a465.md).
 MJCF_OPTIONS = MappingProxyType({"timestep": 0.001, "integrator": "implicitfast"})
 
@@ -502,7 +502,7 @@ def inertia_residual(variant: str, q: np.ndarray | None = None) -> dict[str, np.
 
 
 def crs_a465(variant: str = "thesis") -> DHRobot:
-    """The CRS A465's first three joints as a :class:`~mjmanip.dh.DHRobot` (kinematic q).
+    """The CRS A465's first three joints as a :class:`~mjmanip.model.dh.DHRobot` (kinematic q).
 
     Parameters
     ----------

@@ -6,7 +6,7 @@ A revolute joint has ``θ_i = ±q_i + offset_i`` with ``d_i`` constant; a prisma
 ``T(q) = base · A_1 ⋯ A_n · tool``.
 
 The closed forms here (:meth:`DHRobot.fk`, :meth:`DHRobot.jacobian`) are plain numpy, batched over
-configurations; MuJoCo is the engine for everything dynamic (see :mod:`mjmanip.mjcf`), and the
+configurations; MuJoCo is the engine for everything dynamic (see :mod:`mjmanip.model.mjcf`), and the
 test-suite checks both against Pinocchio and Robotics Toolbox.
 """
 from __future__ import annotations
@@ -462,7 +462,7 @@ class DHRobot:
 
     # -- MuJoCo ------------------------------------------------------------------------------------
     def to_mjcf(self, **kwargs) -> str:
-        """The robot as a complete MJCF document; keywords as :func:`mjmanip.mjcf.to_mjcf`."""
+        """The robot as a complete MJCF document; keywords as :func:`mjmanip.model.mjcf.to_mjcf`."""
         from .mjcf import to_mjcf
 
         return to_mjcf(self, **kwargs)

@@ -247,7 +247,7 @@ def _toml_value(v: Any) -> str:
 
 def robot_to_toml(robot: DHRobot) -> str:
     """The robot as a robot file (radians and metres; exact round trip through :func:`load_robot`)."""
-    lines = [f"# {robot.name}: {robot.kinds}, written by mjmanip.robot_file.robot_to_toml",
+    lines = [f"# {robot.name}: {robot.kinds}, written by mjmanip.model.robot_file.robot_to_toml",
              f"name = {_toml_value(robot.name)}", 'angles = "rad"', 'lengths = "m"']
     if not np.allclose(robot.base, np.eye(4)):
         lines.append(f"base = {_toml_value(robot.base)}")

@@ -1,4 +1,4 @@
-"""The predefined robots of the two theses, as :class:`~mjmanip.dh.DHRobot` constructors.
+"""The predefined robots of the two theses, as :class:`~mjmanip.model.dh.DHRobot` constructors.
 
 Lengths are in metres (the design thesis prints millimetres), angles in radians.
 
@@ -12,7 +12,7 @@ Conventions shared by the design-thesis robots ([D] Tables 4.2.2–4.2.4, 4.4.23
   (point masses), so each link gets the inertia of a small sphere of radius 1 % of its length —
   MuJoCo needs a positive inertia — which changes M by ~1e-5 relative.
 * ``com="midpoint"`` instead puts each COM at the midpoint of the segment between the frame
-  origins, with a solid-cylinder inertia (:func:`mjmanip.dh.rod_inertia`): the physical reading.
+  origins, with a solid-cylinder inertia (:func:`mjmanip.model.dh.rod_inertia`): the physical reading.
 * A link the thesis gives mass 0 (a pure wrist or turret joint) gets :data:`MASSLESS_LINK_MASS`,
   since a massless moving body is not a rigid body MuJoCo (or physics) accepts.
 * Revolute joints are unlimited (the thesis' IK solutions range over 0–360°).
@@ -163,7 +163,7 @@ def puma560() -> DHRobot:
     * link 1 is massless with inertia diag(0, 0.35, 0): it gets mass 1e-3 kg and inertia
       diag(0.175, 0.35, 0.175) (the moment about the joint axis, y1, is kept);
     * link 3's principal moments (0.066, 0.086, 0.0125) break the triangle inequality
-      (0.066 + 0.0125 < 0.086), which MuJoCo rejects: :func:`mjmanip.dh.repair_inertia` raises the
+      (0.066 + 0.0125 < 0.086), which MuJoCo rejects: :func:`mjmanip.model.dh.repair_inertia` raises the
       two smaller moments by 0.00375 each.
 
     Rotor inertias enter as ``armature`` = Jm·G² (the toolbox's motor inertia and gear ratio).

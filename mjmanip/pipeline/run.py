@@ -10,7 +10,7 @@ Steps (docs/pipeline.md explains every decision):
 3. **Per robot** (:func:`prepare`): IK through the waypoints (the design's best-index branch at the
    first one, then warm-started), motor terms (:func:`scaled_crs_motors`: the CRS A465's motors
    behind a gear scaled by the joint's gravity moment), the two cameras by the placement rule of
-   [V §3.2] (:func:`fit_rig`: :func:`mjmanip.cameras.thesis_placement` with the longest lens that
+   [V §3.2] (:func:`fit_rig`: :func:`mjmanip.vision.thesis_model.thesis_placement` with the longest lens that
    keeps every waypoint in both images), the scene MJCF, the gain transfer (:func:`transfer_gains`:
    Kp so the image-space loop gain equals test one's), the indices at the task poses.
 4. **Servo** (:func:`servo_waypoints`, on the one loop :class:`mjmanip.servo.loop.ServoLoop`): the
@@ -61,7 +61,7 @@ __all__ = ["PipelineConfig", "run_pipeline", "DECISIONS"]
 class PipelineConfig:
     """Settings of :func:`run_pipeline` (``None`` = the default for ``quick``).
 
-    task : a :class:`~mjmanip.robot_file.Task` (or a name/file for :func:`~mjmanip.robot_file.load_task`).
+    task : a :class:`~mjmanip.design.task_file.Task` (or a name/file for :func:`~mjmanip.design.task_file.load_task`).
     quick : smaller design budget, shorter time limits, a lighter video (`--quick`: < 5 min on 2 cores).
     seed : EvoNorm seed.   population, generations : EvoNorm budget (quick 60 × 30, else 100 × 100).
     fitness : ``"weighted"`` / ``"discriminant"`` (default: the task's design table, else weighted).

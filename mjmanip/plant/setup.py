@@ -162,7 +162,7 @@ def crs_motors(robot: DHRobot) -> MotorScaling:
 # cameras, marker, scene
 # --------------------------------------------------------------------------------------------
 def marker_radius(robot: DHRobot) -> float:
-    """Marker radius scaled with the robot: 10 mm (:data:`mjmanip.mjcf.MARKER_RADIUS`, the CRS A465's)
+    """Marker radius scaled with the robot: 10 mm (:data:`mjmanip.model.mjcf.MARKER_RADIUS`, the CRS A465's)
     × reach / the CRS's reach, so it covers a similar part of the images under the placement rule."""
     return MARKER_RADIUS * reach(robot) / reach(_CRS)
 

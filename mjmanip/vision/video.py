@@ -3,7 +3,7 @@
 Overlays (drawn after scaling, so they stay crisp): the current centroid of each camera (green
 cross, one per marker; red text with the reason when a marker is not visible), the desired image
 points (yellow circles) and the trail of past visible centroids (cyan). Points are continuous image coordinates
-(:mod:`mjmanip.cameras`); OpenCV draws at pixel-centre indices, hence the ``− 0.5``.
+(:mod:`mjmanip.vision.cameras`); OpenCV draws at pixel-centre indices, hence the ``− 0.5``.
 """
 from __future__ import annotations
 

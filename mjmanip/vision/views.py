@@ -7,7 +7,7 @@ Writes DIR/views_home.png (both views side by side, measured centroid and the in
 overlaid) and DIR/views_motion.mp4 (a sinusoidal joint motion about home, measured at the thesis'
 22 frames/s with region-of-interest tracking, trail overlaid). The CRS A465 gets the cameras of
 [V Table 4.3]; other robots are given cameras by the placement rule of [V §3.2]
-(:func:`mjmanip.cameras.thesis_placement`).
+(:func:`mjmanip.vision.thesis_model.thesis_placement`).
 """
 from __future__ import annotations
 
