@@ -8,6 +8,7 @@ from typing import Callable
 import numpy as np
 
 from ..util.checks import number, vector
+from .frames import LatestFrame
 from .predictor import FramePredictor
 from .sampling import Clock, Sampling, make_sampling
 
@@ -90,15 +91,13 @@ class SampledServo:
         self.law.reset(y0, y_goal, t0, **law_kwargs)
         if self.predictor is not None:
             self.predictor.reset(q0, y0)
-        self.y_held = y0.copy()
+        self.frame = LatestFrame(len(y0))
+        self.frame.reset(y0, t0)
         self._t = float(t0)
         self.frame_clock.reset(t0)
         self.control_clock.reset(t0)
-        self.frames = 1
         self.updates = 1
         self.lost_time = 0.0
-        self.last_seen = np.full(len(y0), float(t0))
-        self._seen_min = float(t0)
         self._q_last = q0
         self._rank_ok_t = float(t0)
         self._mask: tuple | None = None
@@ -110,6 +109,34 @@ class SampledServo:
         if self.mask_lost_after is not None:
             self.law.set_visible(None)
         self.v = np.array(self.law(t0, y0, q0), dtype=float)
+
+    # the held frame (one holder: :class:`~mjmanip.control.frames.LatestFrame`)
+    @property
+    def y_held(self) -> np.ndarray:
+        """The image point held from each coordinate's last sighting."""
+        return self.frame.held
+
+    @y_held.setter
+    def y_held(self, y) -> None:
+        self.frame.held = y
+
+    @property
+    def last_seen(self) -> np.ndarray:
+        """Time of each coordinate's last sighting, s."""
+        return self.frame.last_seen
+
+    @last_seen.setter
+    def last_seen(self, times) -> None:
+        self.frame.last_seen = times
+
+    @property
+    def frames(self) -> int:
+        """Frames taken since :meth:`reset` (the first frame included)."""
+        return self.frame.frames
+
+    @frames.setter
+    def frames(self, n: int) -> None:
+        self.frame.frames = int(n)
 
     def frame_due(self, t: float) -> bool:
         """Whether a camera frame is taken at time ``t`` (the loop measures only then)."""
@@ -136,20 +163,17 @@ class SampledServo:
         if frame is not None:
             y, vis = frame
             y = np.asarray(y, dtype=float)
-            if y.shape != self.y_held.shape:
-                raise ValueError(f"SampledServo.step: frame y must have shape {self.y_held.shape}, got {y.shape}")
+            if y.shape != (len(self.frame),):
+                raise ValueError(f"SampledServo.step: frame y must have shape ({len(self.frame)},), got {y.shape}")
             vis = np.broadcast_to(np.asarray(vis, dtype=bool), y.shape) & np.isfinite(y)
-            self.frames += 1
-            self.y_held = np.where(vis, y, self.y_held)
-            self.last_seen = np.where(vis, t, self.last_seen)
-            self._seen_min = float(self.last_seen.min())
+            self.frame.update(t, y, vis)
             if self.predictor is not None:
                 self.predictor.correct(y, vis)
             self.frame_clock.advance(t)
             if self.mask_lost_after is not None:
                 self._update_mask(float(t), q, vis, y)
         if self.mask_lost_after is None:
-            self.lost_time = float(t) - self._seen_min
+            self.lost_time = self.frame.lost_time(t)
         else:
             self.lost_time = float(t) - self._rank_ok_t
             if self._mask is not None:
@@ -242,8 +266,7 @@ class SampledServo:
         self.set_state(snap["state"])
         self._t, self.frame_clock.next, self.control_clock.next = snap["t"], snap["next_frame"], snap["next_ctrl"]
         self.law.time = snap["law_t"]
-        self.last_seen = snap["last_seen"].copy()
-        self._seen_min = float(self.last_seen.min())
+        self.last_seen = snap["last_seen"]
         self.frames, self.updates, self._q_last = snap["frames"], snap["updates"], snap["q_last"].copy()
         if self.predictor is not None:
             p = self.predictor

@@ -32,6 +32,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from ..control.frames import LatestFrame
 from ..control.sampling import Clock
 from ..vision.features import ImageFeatures
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
@@ -151,8 +152,9 @@ class StopRules:
 # --------------------------------------------------------------------------------------------
 class ExternalControl:
     """Controls set from outside (an environment's action), held between settings, with the camera
-    clock and the bookkeeping of :class:`~mjmanip.control.sampled.SampledServo` (held image point,
-    last sighting, lost time) so that :class:`ServoLoop` treats both alike."""
+    clock and the held frame of :class:`~mjmanip.control.sampled.SampledServo` (one
+    :class:`~mjmanip.control.frames.LatestFrame`: held image point, last sightings, lost time) so
+    that :class:`ServoLoop` treats both alike."""
 
     def __init__(self, n_controls: int, camera_period: float | None, dt: float) -> None:
         self.dt = float(dt)
@@ -161,31 +163,31 @@ class ExternalControl:
         self.v = self.action
         self.predictor = None
         self.law = None
-        self.frames = self.updates = 0
+        self.frame: LatestFrame | None = None
+        self.updates = 0
+        self.lost_time = 0.0
         self._t: float | None = None
-        # the held point and last sightings as Python floats: a few coordinates per frame cost less
-        # than through numpy's per-call overhead (the environments' hot path)
-        self._held: list[float] = []
-        self._seen: list[float] = []
 
     def reset(self, y0, y_goal, q0, t0: float = 0.0) -> None:
-        y0 = np.asarray(y0, dtype=float)
-        self._held = np.where(np.isfinite(y0), y0, 0.0).tolist()
-        self._seen = [float(t0)] * len(y0)  # "lost" counts from the start
-        self._seen_min = float(t0)  # min(_seen), kept as frames arrive
+        self.frame = LatestFrame(len(y0))
+        self.frame.reset(y0, t0)
         self.lost_time = 0.0
         self.frame_clock.reset(t0)
-        self.frames, self.updates, self._t = 1, 0, float(t0)
+        self.updates, self._t = 0, float(t0)
+
+    @property
+    def frames(self) -> int:
+        return 0 if self.frame is None else self.frame.frames
 
     @property
     def y_held(self) -> np.ndarray:
         """The image point held from each coordinate's last sighting."""
-        return np.array(self._held)
+        return self.frame.held
 
     @property
     def last_seen(self) -> np.ndarray:
         """Time of each coordinate's last sighting, s."""
-        return np.array(self._seen)
+        return self.frame.last_seen
 
     def set_action(self, action: np.ndarray) -> None:
         self.action = np.asarray(action, dtype=float)
@@ -200,32 +202,20 @@ class ExternalControl:
         return self.y_held
 
     def step(self, t: float, q, frame: tuple | None = None) -> np.ndarray:
-        self._t = float(t)
         if frame is not None:
-            self._frame(float(t), *frame)
-        self.lost_time = float(t) - self._seen_min
+            self.take_frame(t, *frame)
+        self.at(t)
         return self.v
 
-    def _frame(self, t: float, y, vis) -> None:
-        yl = np.asarray(y, dtype=float).tolist()
-        if isinstance(vis, np.ndarray) and vis.ndim:  # one flag per coordinate (what the sensors give)
-            vl = vis.tolist()
-        elif isinstance(vis, (list, tuple)):
-            vl = [bool(v) for v in vis]
-        else:  # one flag for every coordinate
-            vl = [bool(vis)] * len(yl)
-        total = sum(yl)
-        if all(vl) and total - total == 0.0:  # every coordinate seen, and finite (else the difference is NaN)
-            self._held, self._seen, self._seen_min = yl, [t] * len(yl), t
-        else:
-            held, seen = self._held, self._seen
-            for i, (yi, vi) in enumerate(zip(yl, vl)):
-                if vi and math.isfinite(yi):
-                    held[i] = yi
-                    seen[i] = t
-            self._seen_min = min(seen)
-        self.frames += 1
+    def take_frame(self, t: float, y, visible) -> None:
+        """A camera frame at time ``t`` (the camera clock moves on to the next one)."""
+        self.frame.update(t, y, visible)
         self.frame_clock.advance(t)
+
+    def at(self, t: float) -> None:
+        """The time is now ``t`` (the lost time counts on)."""
+        self._t = float(t)
+        self.lost_time = self.frame.lost_time(t)
 
 
 # --------------------------------------------------------------------------------------------
@@ -572,7 +562,7 @@ class ServoLoop:
         while n_left > 0:
             n = clock.steps_until_due(t)
             if n == 0:  # a frame is due: take it, then run to the next one
-                servo._frame(t, *self._take_frame(t))
+                servo.take_frame(t, *self._take_frame(t))
                 n = clock.steps_until_due(t)
             if n > n_left:
                 n = n_left
@@ -581,8 +571,7 @@ class ServoLoop:
             t = d.time
         stepper.check(before, n_total)
         if clock.due(t):
-            servo._frame(t, *self._take_frame(t))  # the frame at t_end
-        servo._t = t
-        servo.lost_time = t - servo._seen_min
+            servo.take_frame(t, *self._take_frame(t))  # the frame at t_end
+        servo.at(t)
         if self._scene_time != t:  # positions of the new state (cameras and lights: at the next frame)
             mujoco.mj_kinematics(model, d)
