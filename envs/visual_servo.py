@@ -53,13 +53,14 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from mjmanip.control.frames import LatestFrame
 from mjmanip.model import robots
 from mjmanip.model.dh import DHRobot
 from mjmanip.servo.loop import ExternalControl, Goal, GoalSchedule, ServoLoop, StopRules
 from mjmanip.util.checks import choice, number
 from mjmanip.vision.cameras import CameraRig, write_pose
 from mjmanip.vision.features import image_point
-from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor, RigSensor
+from mjmanip.vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
 from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
@@ -75,7 +76,6 @@ PRESETS = {
 _OBS_MODES = ("state", "pixels", "both")
 # "human" is offered only where a window can open (so env checkers don't try it headless)
 _HAS_DISPLAY = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-_MEASUREMENTS = ("rendered", "projection")
 
 
 class VisualServoEnv(MjManipEnv):
@@ -89,7 +89,7 @@ class VisualServoEnv(MjManipEnv):
     rig : the :class:`~mjmanip.vision.cameras.CameraRig` (two cameras: front, overhead). Default: the
         thesis rig for the CRS A465, else the thesis' placement rule for ``robot`` at its home.
     measurement : ``"rendered"`` (render and segment each frame; region-of-interest rendering
-        keeps it fast) or ``"projection"`` (the closed-form projection of the marker centre; the
+        keeps it fast) or ``"closed-form"`` (the closed-form projection of the marker centre; the
         marker is visible when its whole disc lies inside an image with a pixel to spare —
         :func:`mjmanip.vision.features.marker_in_frame`, the rule the rendered segmentation agrees
         with — and occlusion is not modelled).
@@ -134,7 +134,7 @@ class VisualServoEnv(MjManipEnv):
         latency_frames: int = 0,
         terminate_on_goal: bool = True,
     ) -> None:
-        choice(measurement, "measurement", _MEASUREMENTS)
+        choice(measurement, "measurement", MEASUREMENTS)
         choice(obs_mode, "obs_mode", _OBS_MODES)
         if render_mode == "human" and not _HAS_DISPLAY:
             raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
@@ -213,9 +213,9 @@ class VisualServoEnv(MjManipEnv):
         self._step_s = self.dt
         self.goal = np.zeros(3)
         self._err = 0.0
-        # the latest frame's coordinates (y1, y2, y3, y'1) and visibility per camera, as Python values
-        # (a frame updates a few numbers: no numpy calls on the environments' hot path)
-        self._c = [0.0, 0.0, 0.0, 0.0]
+        # the observed frame's coordinates (y1, y2, y3, y'1), each held from its camera's last sighting
+        self._seen = LatestFrame(4)
+        self._seen.reset([0.0] * 4)
         self._vis = [False, False]
         self._g = [0.0, 0.0, 0.0]
         self._both = False
@@ -256,11 +256,7 @@ class VisualServoEnv(MjManipEnv):
                 uv = np.clip(uv, 0.0, self._image_size)  # noise never moves a coordinate off its image
             (u1, v1), (u2, v2) = uv.tolist()
             a, b = seen.tolist()
-        c = self._c
-        if a:
-            c[0], c[1] = u1, v1
-        if b:
-            c[3], c[2] = u2, v2
+        self._seen.update(self.data.time, (u1, v1, v2, u2), (a, a, b, b))  # y = (u1, v1, v2), y'1 = u2
         if self.render_mode is not None:  # the overlay's trails: only a rendering env draws them
             for k, (seen_k, uv_k) in enumerate(((a, (u1, v1)), (b, (u2, v2)))):
                 if seen_k:
@@ -332,7 +328,7 @@ class VisualServoEnv(MjManipEnv):
             self.goal = self._sample_goal()
         self.goals.goals[0] = Goal(self.goal.copy())
         self._g = self.goal.tolist()
-        self._c = [math.nan] * 4
+        self._seen.reset([math.nan] * 4, float(self.data.time))  # never seen yet: 0, not NaN
         self._trail = [deque(maxlen=300), deque(maxlen=300)]
         self._measurements = [None, None]
         self._control.set_action(np.zeros(self.model.nu))
@@ -340,8 +336,6 @@ class VisualServoEnv(MjManipEnv):
             self._channel.reset(self.np_random)
         self.loop.start()  # the first frame, at the reset time
         self.goals.begin(float(self.data.time))
-        if not all(self._vis):
-            self._c = [0.0 if v != v else v for v in self._c]  # never seen yet: 0, not NaN
         self._err = self._error()
 
     def _sample_goal(self) -> np.ndarray:
@@ -396,7 +390,7 @@ class VisualServoEnv(MjManipEnv):
                           for v, lo, hi in zip(d.qpos.tolist(), self._q_lo_list, self._q_hi_list)])
         age = d.time - self.loop.frame_time
         obs = {
-            "image_coords": np.array(self._c),
+            "image_coords": self._seen.held,
             "visible": self._vis_obs[self._vis[0]][self._vis[1]].copy(),
             "qpos": q,
             "goal": self.goal.copy(),
@@ -417,14 +411,14 @@ class VisualServoEnv(MjManipEnv):
 
     def _error(self) -> float:
         """‖y − y_f‖ of the latest frame's coordinates, px."""
-        (y1, y2, y3, _), (g1, g2, g3) = self._c, self._g
+        (y1, y2, y3, _), (g1, g2, g3) = self._seen.values, self._g
         return math.sqrt((y1 - g1) ** 2 + (y2 - g2) ** 2 + (y3 - g3) ** 2)
 
     def _evaluate(self) -> tuple[float, bool, dict]:
         err = self._err
         t = self.data.time
         both = self._both
-        event = self.goals.update(t, self.loop.frame_time, self._c[:3], both, error=err)
+        event = self.goals.update(t, self.loop.frame_time, self._seen.values[:3], both, error=err)
         termination = None
         if event == "reached" and self.terminate_on_goal:
             termination = "goal_reached"
@@ -457,7 +451,7 @@ class VisualServoEnv(MjManipEnv):
 
         mujoco.mj_camlight(self.model, self.data)  # the step refreshed positions only
         frames = self._sensor.render(self.data)
-        desired = [self.goal[:2], (self._c[3], self.goal[2])]
+        desired = [self.goal[:2], (self._seen.values[3], self.goal[2])]
         img = compose(frames, scale=self.render_scale, measurements=self._measurements if self.measurement == "rendered"
                       else None, desired=desired, trails=[np.array(t) if t else None for t in self._trail],
                       labels=["camera one (y1, y2)", "camera two (y'1, y3)"])

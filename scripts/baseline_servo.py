@@ -2,7 +2,7 @@
 """The thesis controller as a baseline policy over ``mjmanip/VisualServo-v0``: success rate and
 time to goal over seeded random goals, for the sampling configurations that converge.
 
-    python scripts/baseline_servo.py [--episodes 100] [--measurement projection|rendered] [--markdown FILE]
+    python scripts/baseline_servo.py [--episodes 100] [--measurement closed-form|rendered] [--markdown FILE]
 
 A goal counts as reached when the environment terminates with ``goal_reached`` (within 5 px for
 0.5 s); the time to goal is that moment minus the 0.5 s hold. Episodes last at most 30 s.
@@ -21,6 +21,7 @@ import numpy as np
 import mjmanip  # noqa: F401  (registers the environments)
 from mjmanip.envs.policies import ThesisServo, env_kwargs
 from mjmanip.util.jsonio import write_json
+from mjmanip.vision.sensors import MEASUREMENTS
 
 
 def run(sampling: str, episodes: int, measurement: str) -> dict:
@@ -55,7 +56,7 @@ def run(sampling: str, episodes: int, measurement: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--measurement", choices=["projection", "rendered"], default="projection")
+    ap.add_argument("--measurement", choices=MEASUREMENTS, default="closed-form")
     ap.add_argument("--samplings", nargs="+", default=["continuous", "multirate"])
     ap.add_argument("--json", type=Path, help="write the full results (per episode) here")
     ap.add_argument("--markdown", type=Path, help="write the summary table here")

@@ -1,7 +1,8 @@
 """Robustness of the visual servo loop (test one's goal, torque reading) to the set-up.
 
     python scripts/robustness.py --out DIR [--studies angle,roll2,position,noise,drops,view]
-                                 [--samplings continuous,multirate] [--seconds S] [--rendered]
+                                 [--samplings continuous,multirate] [--seconds S]
+                                 [--measurement closed-form|rendered]
 
 Studies (each writes DIR/<study>.md, a table, and DIR/<study>.png, final ‖ỹ‖ against the
 parameter; everything also goes to DIR/robustness.json):
@@ -17,7 +18,7 @@ parameter; everything also goes to DIR/robustness.json):
                  with a 2 s loss tolerance) and a goal outside camera two's image (y3 = 1100 px).
                  The loop must hold or stop safely and say so.
 
-Fast mode (closed-form projection) by default; ``--rendered`` uses the segmented frames.
+The closed-form projection by default; ``--measurement rendered`` uses the segmented frames.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ from pathlib import Path
 import mjmanip  # noqa: F401
 from mjmanip.servo.experiments import ServoConfig, run_servo
 from mjmanip.util.jsonio import write_json
+from mjmanip.vision.sensors import MEASUREMENTS
 
 STUDIES = ("angle", "roll2", "position", "noise", "drops", "view")
 
@@ -127,14 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--studies", default=",".join(STUDIES))
     ap.add_argument("--samplings", default="continuous,multirate")
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--rendered", action="store_true")
+    ap.add_argument("--measurement", choices=MEASUREMENTS, default="closed-form")
     args = ap.parse_args(argv)
     studies = [s for s in args.studies.split(",") if s]
     for s in studies:
         if s not in STUDIES:
             ap.error(f"unknown study {s!r}; choose from {','.join(STUDIES)}")
     args.out.mkdir(parents=True, exist_ok=True)
-    base = ServoConfig(test="one", mode="rendered" if args.rendered else "fast", seconds=args.seconds, log_every=20)
+    base = ServoConfig(test="one", measurement=args.measurement, seconds=args.seconds, log_every=20)
     results = {}
     for study in studies:
         rows, xs = [], {}

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """The thesis' servo experiments: ``scripts/servo.py --test one|two [--sampling continuous|thesis|multirate]
-[--output torque|volts] [--fast] [--seconds S] --out DIR`` — the same as ``mjmanip servo`` (see
-``mjmanip servo --help``): DIR/summary.json, the figure set, log.npz and (rendered) cameras.mp4.
+[--output torque|volts] [--measurement rendered|closed-form] [--seconds S] --out DIR`` — the same as
+``mjmanip servo`` (see ``mjmanip servo --help``): DIR/summary.json, the figure set, log.npz and (rendered) cameras.mp4.
 """
 from __future__ import annotations
 

@@ -42,9 +42,9 @@ from mjmanip.util.jsonio import from_jsonable, write_json  # noqa: E402 (after t
 ENVS = {
     "reach": ("mjmanip/Reach-v0", {"action": "position", "normalize_action": True}, "distance", "m"),
     "reach-torque": ("mjmanip/Reach-v0", {"normalize_action": True}, "distance", "m"),
-    "visual-servo": ("mjmanip/VisualServo-v0", {"measurement": "projection", "normalize_action": True,
+    "visual-servo": ("mjmanip/VisualServo-v0", {"measurement": "closed-form", "normalize_action": True,
                                                 "time_limit": 15.0}, "pixel_error", "px"),
-    "visual-servo-physical": ("mjmanip/VisualServo-v0", {"robot": "crs_a465_physical", "measurement": "projection",
+    "visual-servo-physical": ("mjmanip/VisualServo-v0", {"robot": "crs_a465_physical", "measurement": "closed-form",
                                                          "normalize_action": True, "time_limit": 15.0},
                               "pixel_error", "px"),
 }

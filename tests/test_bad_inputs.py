@@ -90,3 +90,26 @@ def test_a_robot_read_from_a_file_remembers_it(tmp_path):
     assert r.source == str(path) and r.replace(name="other").source == str(path)
     assert r.link_field(0, "mass") == f"{path}: link[1].mass"
     assert math.isclose(r.links[0].a, 0.5)
+
+
+def test_one_measurement_spelling_everywhere_and_a_bad_one_names_the_allowed_values():
+    import gymnasium as gym
+
+    from mjmanip.model import robots
+    from mjmanip.model.crs_a465 import Q_HOME
+    from mjmanip.pipeline import PipelineConfig
+    from mjmanip.plant import crs_experiment, prepare, servo_waypoints
+    from mjmanip.servo.experiments import ServoConfig
+    from mjmanip.servobench import episodes_for
+    from mjmanip.vision.sensors import MEASUREMENTS
+
+    assert MEASUREMENTS == ("rendered", "closed-form")
+    refused = "measurement must be one of 'rendered', 'closed-form', got 'fast'"
+    setup = crs_experiment(Q_HOME, (1850.0, 100.0, 200.0))
+    for make in (lambda: ServoConfig(measurement="fast"), lambda: PipelineConfig(measurement="fast"),
+                 lambda: prepare("a", "a", "predefined", robots.angular3(), np.zeros((2, 3)), measurement="fast"),
+                 lambda: servo_waypoints(setup, measurement="fast"),
+                 lambda: gym.make("mjmanip/VisualServo-v0", measurement="fast"),
+                 lambda: episodes_for(["calibrated-reference"], ["latency"], 1, measurement="fast")):
+        with pytest.raises(ValueError, match=refused):
+            make()

@@ -239,15 +239,16 @@ def test_matrices_where_and_error():
 # choice, flag
 # --------------------------------------------------------------------------------------------
 def test_choice():
-    assert choice("fast", "mode", ("rendered", "fast")) == "fast"
+    assert choice("closed-form", "measurement", ("rendered", "closed-form")) == "closed-form"
     assert choice(None, "render_mode", (None, "human")) is None
     assert choice("Deg", "", ("rad", "deg"), where="f: angles", ignore_case=True) == "deg"
-    assert refused(choice, "film", "mode", ("rendered", "fast"), where="ServoConfig") == \
-        "ServoConfig: mode must be one of 'rendered', 'fast', got 'film'"
+    assert refused(choice, "film", "measurement", ("rendered", "closed-form"), where="ServoConfig") == \
+        "ServoConfig: measurement must be one of 'rendered', 'closed-form', got 'film'"
     msg = refused(choice, "grad", "", ("rad", "deg"), where="f: angles", ignore_case=True, error=FileError,
                   raises=FileError)
     assert msg == "f: angles: must be one of 'rad', 'deg', got 'grad'"
-    assert refused(choice, "Fast", "mode", ("fast",)) == "mode must be one of 'fast', got 'Fast'"  # case counts
+    assert refused(choice, "Rendered", "measurement", ("rendered",)) == \
+        "measurement must be one of 'rendered', got 'Rendered'"  # case counts
     assert refused(choice, 1, "", ("r",), where="t", ignore_case=True) == "t: must be one of 'r', got 1"
     assert refused(choice, np.array(["a", "b"]), "x", ("a",)).startswith("x must be one of 'a', got")
     assert refused(choice, [1], "x", ("a",)) == "x must be one of 'a', got [1]"

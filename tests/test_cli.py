@@ -15,7 +15,7 @@ from mjmanip.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A small, fast pipeline for the demo test: two robots, a tiny design budget, closed-form cameras.
-FAST = ["--mode", "fast", "--robots", "designed,crs_a465", "--population", "12", "--generations", "3",
+FAST = ["--measurement", "closed-form", "--robots", "designed,crs_a465", "--population", "12", "--generations", "3",
         "--time-limit", "3", "--no-video", "--no-progress"]
 
 
@@ -65,7 +65,8 @@ def test_model_from_a_robot_file(tmp_path, capsys):
         (["demo", "--seconds", "nan"], "--seconds: must be a finite number > 0"),
         (["demo", "--seconds", "two"], "expected a number"),
         (["model", "crs_a465", "--variant", "heavy"], "invalid choice: 'heavy'"),
-        (["pipeline", "--out", "x", "--mode", "slow"], "invalid choice: 'slow'"),
+        (["pipeline", "--out", "x", "--measurement", "slow"], "invalid choice: 'slow'"),
+        (["servo", "--out", "x", "--measurement", "fast"], "invalid choice: 'fast'"),
         (["pipeline", "--out", "x", "--seed", "-3"], "--seed: must be >= 0"),
         (["pipeline", "--out", "x", "--time-limit", "0"], "--time-limit: must be a finite number > 0"),
         (["servo", "--out", "x", "--start", "0", "1"], "--start: expected 3 arguments"),
@@ -132,13 +133,14 @@ def test_variant_only_for_the_crs(capsys):
 
 
 def test_servo_subcommand_thesis_test_and_custom_start(tmp_path, capsys):
-    assert main(["servo", "--test", "one", "--fast", "--seconds", "0.5", "--no-progress", "--out", str(tmp_path / "a"),
-                 "--json"]) == 0
+    assert main(["servo", "--test", "one", "--measurement", "closed-form", "--seconds", "0.5", "--no-progress",
+                 "--out", str(tmp_path / "a"), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["test"] == "one" and doc["sim_time_s"] == pytest.approx(0.5, abs=0.01)
     assert (tmp_path / "a" / "summary.json").is_file()
-    assert main(["servo", "--start", "0", "1.5708", "-1.5708", "--goal", "1400", "400", "450", "--fast",
-                 "--sampling", "multirate", "--seconds", "3", "--no-progress", "--out", str(tmp_path / "b")]) == 0
+    assert main(["servo", "--start", "0", "1.5708", "-1.5708", "--goal", "1400", "400", "450",
+                 "--measurement", "closed-form", "--sampling", "multirate", "--seconds", "3", "--no-progress",
+                 "--out", str(tmp_path / "b")]) == 0
     doc = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert doc["goal_px"] == [1400.0, 400.0, 450.0] and doc["start_px"] == pytest.approx([1226, 513, 513], abs=0.01)
     assert doc["final_error_px"] < 0.25 * 217.0  # ‖y(0) − y_f‖ = 217 px

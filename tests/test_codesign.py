@@ -57,8 +57,8 @@ def test_a_candidate_is_scored_by_the_pipelines_own_closed_loop(problem, seed_sc
 
     x0, short, full = seed_scores
     assert short.feasible and full.feasible and full.all_reached and short.goals == 2 and full.goals == 3
-    s = prepare("a", "a", "predefined", space_robot(problem, x0), WELD_LINE[:4], mode="fast", n_starts=4)
-    run = servo_waypoints(s, mode="fast", time_limit_s=6.0)
+    s = prepare("a", "a", "predefined", space_robot(problem, x0), WELD_LINE[:4], measurement="closed-form", n_starts=4)
+    run = servo_waypoints(s, measurement="closed-form", time_limit_s=6.0)
     assert full.time_per_waypoint_s == pytest.approx(run.summary["time_per_waypoint_s"], abs=1e-12)
     assert short.time_per_waypoint_s == pytest.approx(np.mean([w.time_s for w in run.waypoints[:2]]), abs=1e-12)
     again = evaluate_candidate(problem, x0, "short")
@@ -84,9 +84,9 @@ def test_the_rendered_horizon_is_the_pipelines_rendered_run(problem, seed_scores
     prob = dataclasses.replace(problem, validation_starts=4)
     rend = evaluate_candidate(prob, x0, "rendered")
     assert rend.horizon == "rendered" and rend.feasible and rend.all_reached and rend.goals == 3
-    s = prepare("a", "a", "predefined", space_robot(prob, x0), WELD_LINE[:4], mode="rendered", n_starts=4)
-    run = servo_waypoints(s, mode="rendered", time_limit_s=6.0)
-    assert run.summary["mode"] == "rendered"
+    s = prepare("a", "a", "predefined", space_robot(prob, x0), WELD_LINE[:4], measurement="rendered", n_starts=4)
+    run = servo_waypoints(s, measurement="rendered", time_limit_s=6.0)
+    assert run.summary["measurement"] == "rendered"
     assert rend.time_per_waypoint_s == pytest.approx(run.summary["time_per_waypoint_s"], abs=1e-12)
     assert rend.time_per_waypoint_s == pytest.approx(full.time_per_waypoint_s, abs=0.15)
     assert rend.qep == full.qep and rend.indices == full.indices
@@ -238,7 +238,7 @@ def test_pipeline_compares_a_co_designed_robot(tmp_path):
     from mjmanip.pipeline import PipelineConfig, run_pipeline
 
     cfg = PipelineConfig(task="weld-line", quick=True, population=8, generations=2, robots=("designed", "angular3"),
-                         mode="fast", time_limit_s=6.0, video=False, progress=False, co_design=True,
+                         measurement="closed-form", time_limit_s=6.0, video=False, progress=False, co_design=True,
                          co_population=4, co_generations=2)
     report = run_pipeline(cfg, tmp_path, say=lambda s: None)
     roles = [r["role"] for r in report["robots"]]

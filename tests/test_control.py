@@ -12,7 +12,7 @@ from mjmanip.control import (SAMPLINGS, THESIS_GAINS, FramePredictor, Gains, Obs
 from mjmanip.model.crs_a465 import Q_HOME, VOLT_TO_TORQUE, position_jacobian
 from mjmanip.kinematics.site import SiteKinematics
 from mjmanip.model.robots import crs_a465
-from mjmanip.servo.experiments import ServoConfig, run_servo
+from mjmanip.servo.experiments import ServoConfig, make_servo, run_servo
 from mjmanip.servo.stability import linearised_stability
 
 Y0 = np.array([1226.0, 513.0, 513.0])
@@ -203,8 +203,8 @@ def test_bad_constructor_and_reset_inputs():
         make_sampling("fastest")
     with pytest.raises(ValueError, match="sampling"):
         ServoConfig(sampling="fastest")
-    with pytest.raises(ValueError, match="mode"):
-        ServoConfig(mode="film")
+    with pytest.raises(ValueError, match="ServoConfig: measurement must be one of 'rendered', 'closed-form', got 'fast'"):
+        ServoConfig(measurement="fast")
     with pytest.raises(ValueError, match="unknown sampling field"):
         make_sampling("multirate", camera_rate=22)
 
@@ -262,7 +262,7 @@ def test_invisible_frames_are_held_and_counted():
 
 
 # --------------------------------------------------------------------------------------------
-# closed loop (fast mode unless said otherwise)
+# closed loop (closed-form measurement unless said otherwise)
 # --------------------------------------------------------------------------------------------
 def test_test_one_continuous_converges():
     s = run_servo(ServoConfig(test="one", sampling="continuous", seconds=12.0)).summary
@@ -304,8 +304,8 @@ def test_marker_out_of_view_stops_safely():
 
 
 @pytest.mark.slow
-def test_rendered_roi_mode_agrees_with_fast_mode():
-    """2 s of test one in rendered (segmented ROI) mode: the loop sees the same image points as the
+def test_rendered_roi_measurement_agrees_with_closed_form():
+    """2 s of test one with rendered (segmented ROI) measurement: the loop sees the same image points as the
     closed-form projection to well under a pixel, so the runs agree."""
     pytest.importorskip("cv2")
     from mjmanip.vision import gl
@@ -316,19 +316,19 @@ def test_rendered_roi_mode_agrees_with_fast_mode():
         pytest.skip(str(exc))
     for sampling, seconds in (("continuous", 1.5), ("multirate", 2.0)):
         cfg = ServoConfig(test="one", sampling=sampling, seconds=seconds)
-        rend = run_servo(replace_mode(cfg, "rendered"))
-        fast = run_servo(cfg)
+        rend = run_servo(replace_measurement(cfg, "rendered"))
+        closed = run_servo(cfg)
         assert not rend.summary["diverged"], rend.summary.get("message")
         assert rend.summary["roi_fallbacks"] <= 2
-        assert np.abs(rend.log["y"] - fast.log["y"]).max() < 0.5
+        assert np.abs(rend.log["y"] - closed.log["y"]).max() < 0.5
         # ‖ỹ‖ falls from 811 px to below 200 px in 1.5 s (the thesis' "fast first second")
         assert rend.summary["final_error_px"] < 200.0
 
 
-def replace_mode(cfg: ServoConfig, mode: str) -> ServoConfig:
+def replace_measurement(cfg: ServoConfig, measurement: str) -> ServoConfig:
     from dataclasses import replace
 
-    return replace(cfg, mode=mode)
+    return replace(cfg, measurement=measurement)
 
 
 def test_linearised_stability_thesis_unstable_multirate_stable():
@@ -360,6 +360,31 @@ def test_external_control_holds_each_coordinate_from_its_last_sighting():
     assert ec.lost_time == pytest.approx(0.15) and ec.frames == 3
     ec.step(1.25, np.zeros(3), (np.array([13.0, 23.0, 33.0]), True))  # one flag for every coordinate
     assert ec.y_held.tolist() == [13.0, 23.0, 33.0] and ec.lost_time == 0.0
+
+
+def test_one_latest_frame_holder_for_the_sampled_servo_and_the_external_control():
+    """SampledServo and ExternalControl hold the frame in one LatestFrame (no copy of the rule)."""
+    from mjmanip.control import THESIS_Y_INITIAL
+    from mjmanip.control.frames import LatestFrame
+    from mjmanip.servo.loop import ExternalControl
+
+    cfg = ServoConfig(test="one", sampling="multirate")
+    servo = make_servo(cfg)
+    servo.reset(np.array(THESIS_Y_INITIAL), np.array(cfg.y_goal), np.zeros(3))
+    ec = ExternalControl(3, 0.05, 0.001)
+    ec.reset([1.0, 2.0, 3.0], None, np.zeros(3))
+    assert isinstance(servo.frame, LatestFrame) and isinstance(ec.frame, LatestFrame)
+    f = LatestFrame(3)
+    f.reset([1.0, np.nan, 3.0], 0.5)
+    assert f.held.tolist() == [1.0, 0.0, 3.0] and f.frames == 1 and f.lost_time(0.75) == 0.25
+    f.update(1.0, [4.0, 5.0, np.inf], [True, False, True])  # an infinite coordinate is not taken
+    assert f.held.tolist() == [4.0, 0.0, 3.0] and f.last_seen.tolist() == [1.0, 0.5, 0.5] and f.frames == 2
+    f.last_seen = [2.0, 1.5, 3.0]  # a restored state: the lost time follows
+    assert f.lost_time(2.0) == 0.5
+    with pytest.raises(ValueError, match="y must have 3"):
+        f.update(1.0, [1.0, 2.0], True)
+    with pytest.raises(ValueError, match="m must be an integer >= 1"):
+        LatestFrame(0)
 
 
 def test_external_control_takes_flags_as_a_list_too():

@@ -27,9 +27,10 @@ def checker_warnings(env, **kwargs) -> list[str]:
     return sorted({str(w.message) for w in caught})
 
 
-@pytest.mark.parametrize("kwargs", [dict(measurement="projection"), dict(), dict(obs_mode="both", measurement="projection"),
-                                    dict(normalize_action=True, measurement="projection")],
-                         ids=["projection", "rendered", "pixels", "normalized"])
+@pytest.mark.parametrize("kwargs", [dict(measurement="closed-form"), dict(),
+                                    dict(obs_mode="both", measurement="closed-form"),
+                                    dict(normalize_action=True, measurement="closed-form")],
+                         ids=["closed-form", "rendered", "pixels", "normalized"])
 def test_check_env(kwargs):
     """No warning but the advice to normalise the action space — and not that with normalize_action."""
     env = gym.make("mjmanip/VisualServo-v0", image_width=96, **kwargs)
@@ -41,7 +42,7 @@ def test_check_env(kwargs):
 
 
 def test_pixel_observations_one_image_per_camera_named_after_it():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", obs_mode="pixels", image_width=96)
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", obs_mode="pixels", image_width=96)
     obs, _ = env.reset(seed=0, options={"preset": "test-one"})
     h = round(96 * 1026 / 2452)
     for name in ("cam1", "cam2"):
@@ -57,7 +58,7 @@ def test_calibration_from_the_environment_follows_the_rig():
     projects the marker where the environment's own closed-form projection does (− 0.5 px)."""
     import cv2
 
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form").unwrapped
     for preset, roll in (("test-one", 0.0), ("test-two", math.radians(22.5))):
         obs, _ = env.reset(seed=0, options={"preset": preset})
         cal = env.calibration()
@@ -72,7 +73,7 @@ def test_calibration_from_the_environment_follows_the_rig():
 
 
 def test_a_goal_outside_the_images_is_refused():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection")
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form")
     with pytest.raises(ValueError, match=r"must lie inside the images: 0 <= y1 <= 2452"):
         env.reset(seed=0, options={"goal": (3000.0, 100.0, 200.0)})
     env.close()
@@ -86,7 +87,7 @@ def test_stable_baselines3_check_env_is_silent(kwargs):
 
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", image_width=96, **kwargs).unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", image_width=96, **kwargs).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env, warn=True)
@@ -95,7 +96,7 @@ def test_stable_baselines3_check_env_is_silent(kwargs):
 
 
 def test_check_env_with_rendering():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", render_mode="rgb_array")
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", render_mode="rgb_array")
     check_env(env.unwrapped)
     env.reset(seed=0)
     img = env.render()
@@ -113,7 +114,7 @@ def _rollout(env, seed, steps=12):
     return np.concatenate(rows)
 
 
-@pytest.mark.parametrize("measurement", ["projection", "rendered"])
+@pytest.mark.parametrize("measurement", ["closed-form", "rendered"])
 def test_seeded_episodes_are_bit_identical(measurement):
     env = gym.make("mjmanip/VisualServo-v0", measurement=measurement)
     a, b = _rollout(env, 7), _rollout(env, 7)
@@ -123,7 +124,7 @@ def test_seeded_episodes_are_bit_identical(measurement):
 
 
 def test_frames_arrive_at_the_camera_rate_and_coordinates_only_change_then():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", control_period=0.01).unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", control_period=0.01).unwrapped
     env.reset(seed=0)
     last, changes, ages = env._observe()["image_coords"], 0, []
     for _ in range(50):  # 0.5 s of the zero-voltage droop: the marker moves, and stays in view
@@ -184,7 +185,7 @@ def test_marker_lost_terminates_and_says_why():
 
 
 def test_frames_without_the_marker_pay_the_fixed_penalty():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection")
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form")
     env.reset(options={"preset": "test-one"})
     kinds = set()
     for _ in range(200):
@@ -199,7 +200,7 @@ def test_frames_without_the_marker_pay_the_fixed_penalty():
 
 
 def test_reward_is_the_pixel_error_while_both_cameras_see_the_marker():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", lost_penalty_px=1e4)
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", lost_penalty_px=1e4)
     obs, info = env.reset(options={"preset": "test-one"})
     obs, r, *_, info = env.step(np.zeros(3))
     assert obs["visible"].all() and info["reward_kind"] == "pixel_error" and r == -info["pixel_error"]
@@ -210,7 +211,7 @@ def test_reward_is_the_pixel_error_while_both_cameras_see_the_marker():
 
 def test_time_limit_is_in_simulated_seconds():
     for period in (0.05, 0.01):
-        env = gym.make("mjmanip/VisualServo-v0", measurement="projection", control_period=period, time_limit=0.2)
+        env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", control_period=period, time_limit=0.2)
         env.reset(options={"preset": "test-one"})
         flags = [env.step(np.full(3, 2.0))[3] for _ in range(int(round(0.2 / period)))]
         assert flags[-1] and not any(flags[:-1])
@@ -224,7 +225,7 @@ def test_custom_rig_and_robot():
     robot = robots.angular3()
     robot = robot.replace(links=[l.with_(ctrlrange=(-500.0, 500.0)) for l in robot.links])
     rig = thesis_placement(robot, [0.3, -0.6, 1.2])
-    env = gym.make("mjmanip/VisualServo-v0", robot=robot, rig=rig, measurement="projection")
+    env = gym.make("mjmanip/VisualServo-v0", robot=robot, rig=rig, measurement="closed-form")
     obs, _ = env.reset(seed=0, options={"qpos": [0.3, -0.6, 1.2]})
     np.testing.assert_allclose(obs["image_coords"][:2], [1226, 513], atol=1e-6)  # camera one centred on the start
     env.close()
@@ -270,14 +271,14 @@ def test_sync_and_async_vector_envs_with_rendering():
 
 
 def test_make_vec():
-    envs = gym.make_vec("mjmanip/VisualServo-v0", num_envs=2, vectorization_mode="sync", measurement="projection")
+    envs = gym.make_vec("mjmanip/VisualServo-v0", num_envs=2, vectorization_mode="sync", measurement="closed-form")
     obs, _ = envs.reset(seed=0)
     assert obs["qpos"].shape == (2, 3)
     envs.close()
 
 
 def test_record_video(tmp_path):
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", render_mode="rgb_array", time_limit=0.5)
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", render_mode="rgb_array", time_limit=0.5)
     env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda k: True, disable_logger=True)
     env.reset(seed=0)
     done = False
@@ -292,7 +293,7 @@ def test_record_video(tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(measurement="stereo"), "measurement must be one of"),
+        (dict(measurement="stereo"), "measurement must be one of 'rendered', 'closed-form', got 'stereo'"),
         (dict(obs_mode="rgb"), "obs_mode must be one of"),
         (dict(control_period=0.0015), "control_period must be a multiple of the physics timestep"),
         (dict(camera_fps=0), "camera_fps must be a positive"),
@@ -307,7 +308,7 @@ def test_bad_construction(kwargs, match):
 
 
 def test_bad_reset_options_and_actions():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form").unwrapped
     with pytest.raises(ValueError, match=r"options\['preset'\] must be one of"):
         env.reset(options={"preset": "test-three"})
     with pytest.raises(ValueError, match=r"options\['goal'\] must be \(y1, y2, y3\)"):
@@ -327,4 +328,4 @@ def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
 
     monkeypatch.setattr(vs, "_HAS_DISPLAY", False)
     with pytest.raises(ValueError, match="render_mode='human' needs a display"):
-        vs.VisualServoEnv(render_mode="human", measurement="projection")
+        vs.VisualServoEnv(render_mode="human", measurement="closed-form")

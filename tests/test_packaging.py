@@ -110,7 +110,7 @@ def test_every_module_imports_from_the_wheel(venv):
 def test_import_mjmanip_registers_the_environments_from_the_wheel(venv):
     code = ("import gymnasium as gym, mjmanip\n"
             "gym.register_envs(mjmanip)\n"
-            "env = gym.make('mjmanip/VisualServo-v0', measurement='projection')\n"
+            "env = gym.make('mjmanip/VisualServo-v0', measurement='closed-form')\n"
             "obs, info = env.reset(seed=0)\n"
             "env.step(env.action_space.sample())\n"
             "env.close()\n"
@@ -141,12 +141,13 @@ def test_the_smallest_run_of_every_cli_command_completes_from_the_wheel(venv):
         "model": ["mjmanip", "model", "crs_a465", "--out", "crs.xml"],
         "render": ["mjmanip", "render", "crs_a465", "--out", "render", "--no-video", "--resolution", "320x240",
                    "--no-progress"],
-        "servo": ["mjmanip", "servo", "--test", "one", "--fast", "--seconds", "0.5", "--no-progress", "--out", "servo"],
+        "servo": ["mjmanip", "servo", "--test", "one", "--measurement", "closed-form", "--seconds", "0.5",
+                  "--no-progress", "--out", "servo"],
         "design": ["mjmanip", "design", "--task", str(task), "--quick", "--fitness", "weighted", "--workers", "1",
                    "--no-render", "--no-progress", "--out", "design"],
         "pipeline": ["mjmanip", "pipeline", "--co-design", "--quick", "--population", "8", "--generations", "1",
-                     "--co-population", "4", "--co-generations", "1", "--robots", "designed", "--mode", "fast",
-                     "--time-limit", "4", "--no-video", "--no-progress", "--out", "co"],
+                     "--co-population", "4", "--co-generations", "1", "--robots", "designed",
+                     "--measurement", "closed-form", "--time-limit", "4", "--no-video", "--no-progress", "--out", "co"],
         "servo-suite": ["mjmanip", "bench", "servo-suite", "--quick", "--extra", "--controllers", "thesis-multirate",
                         "--families", "pixel_noise", "--goals", "1", "--workers", "1", "--no-throughput",
                         "--no-progress", "--out", "suite"],

@@ -86,7 +86,7 @@ def test_env_raises_on_a_diverged_simulation():
 
 @pytest.mark.parametrize("env_id", ["mjmanip/Reach-v0", "mjmanip/VisualServo-v0"])
 def test_action_check(env_id):
-    kw = {"measurement": "projection"} if "Visual" in env_id else {}
+    kw = {"measurement": "closed-form"} if "Visual" in env_id else {}
     env = gym.make(env_id, **kw).unwrapped
     env.reset(seed=0)
     t = env.data.time
@@ -121,7 +121,7 @@ def test_one_check_covers_several_mj_step_calls(sim):
 
 
 def test_visual_servo_step_raises_on_a_reset_between_frames():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form").unwrapped
     env.reset(seed=0, options={"preset": "test-one"})
     env.data.qvel[:] = 1e12
     with pytest.raises(SimulationDiverged, match="velocity"):

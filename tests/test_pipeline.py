@@ -110,8 +110,8 @@ def test_three_joint_law_reproduces_the_thesis_experiment():
     """n = 3: the pipeline's loop (TransposeLaw) is the thesis law; from home to test one's goal
     it gives run_servo's result (the multirate predictor's Σ J Δq becomes the exact Δx)."""
     setup = plant.crs_experiment(crs.Q_HOME, (1850.0, 100.0, 200.0))
-    run = plant.servo_waypoints(setup, mode="fast", sampling="multirate", time_limit_s=8.0, hold_s=8.0)
-    ref = run_servo(ServoConfig(test="one", sampling="multirate", mode="fast", seconds=8.0))
+    run = plant.servo_waypoints(setup, measurement="closed-form", sampling="multirate", time_limit_s=8.0, hold_s=8.0)
+    ref = run_servo(ServoConfig(test="one", sampling="multirate", measurement="closed-form", seconds=8.0))
     w = run.waypoints[0]
     y_ref = np.array(ref.summary["final_y_px"])
     assert np.linalg.norm(run.log["y"][-1] - y_ref) < 0.2
@@ -123,21 +123,21 @@ def test_more_than_three_joints_position_rows_and_null_space_hold():
     """A 6-joint arm on a position task: the image loop reaches the waypoint and the null-space PD
     keeps the arm at the IK reference; without it the null space drifts."""
     robot = robots.angular6()
-    setup = plant.prepare("angular6", "angular6", "predefined", robot, tasks.WELD_LINE[:2], mode="fast")
+    setup = plant.prepare("angular6", "angular6", "predefined", robot, tasks.WELD_LINE[:2], measurement="closed-form")
     assert setup.refused is None and setup.robot.n == 6
-    run = plant.servo_waypoints(setup, mode="fast", time_limit_s=8.0)
+    run = plant.servo_waypoints(setup, measurement="closed-form", time_limit_s=8.0)
     assert run.summary["all_reached"] and run.summary["stop_reason"] is None
     q_end = run.log["q"][-1]
     held = float(np.linalg.norm(q_end - setup.Q[1]))
     loose = plant.RobotSetup(**{**setup.__dict__, "k_null": np.zeros(6), "d_null": np.zeros(6)})
-    run2 = plant.servo_waypoints(loose, mode="fast", time_limit_s=8.0)
+    run2 = plant.servo_waypoints(loose, measurement="closed-form", time_limit_s=8.0)
     drift = float(np.linalg.norm(run2.log["q"][-1] - setup.Q[1]))
     assert held < 0.05 and drift > 5 * held
 
 
 def test_fewer_than_three_joints_are_refused():
     planar = DHRobot([Link(a=0.5, mass=1.0), Link(a=0.4, mass=1.0)], name="planar2")
-    s = plant.prepare("planar2", "planar", "predefined", planar, np.array([[0.5, 0.3, 0.0], [0.6, 0.2, 0.0]]), mode="fast")
+    s = plant.prepare("planar2", "planar", "predefined", planar, np.array([[0.5, 0.3, 0.0], [0.6, 0.2, 0.0]]), measurement="closed-form")
     assert "needs at least 3 joints" in s.refused
     with pytest.raises(ValueError, match="refused"):
         plant.servo_waypoints(s)
@@ -145,7 +145,7 @@ def test_fewer_than_three_joints_are_refused():
 
 def test_pose_task_with_three_joints_is_servoed_on_positions_only():
     W, _ = plant.crs_task(tasks.TUBE_WELD, robots.fanuc_arc_mate_100())
-    s = plant.prepare("crs_a465", "crs", "reference", crs.crs_a465(), W, mode="fast", own_motors=True)
+    s = plant.prepare("crs_a465", "crs", "reference", crs.crs_a465(), W, measurement="closed-form", own_motors=True)
     assert s.refused is None and not s.orientation
     assert s.task_note["orientation"].startswith("not controlled")
     assert s.rows_label.startswith("position")
@@ -251,7 +251,7 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
         assert len(r["indices"]["per_pose"]["km"]) == 3
         ws = r["servo"]["waypoints"]
         assert [w["index"] for w in ws] == [2, 3] and all(isinstance(w["reached"], bool) for w in ws)
-        assert r["servo"]["summary"]["mode"] == "rendered" and r["servo"]["summary"]["renders"] > 0
+        assert r["servo"]["summary"]["measurement"] == "rendered" and r["servo"]["summary"]["renders"] > 0
         # the headline, from the logged trajectory: a waypoint the report calls reached was held within
         # the tolerance (true image point; the rule judges the latest 45 ms frame) for the hold time
         log = np.load(out / doc["logs"][r["name"]])
@@ -279,7 +279,7 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
 
 def test_a_robot_that_cannot_reach_the_task_is_refused_with_its_miss(capsys):
     far = np.array([[100.0, 100.0, 100.0], [101.0, 100.0, 100.0]])
-    s = prepare("angular3", "3-DOF", "predefined", robots.angular3(), far, mode="fast", n_starts=4)
+    s = prepare("angular3", "3-DOF", "predefined", robots.angular3(), far, measurement="closed-form", n_starts=4)
     assert s.reached is False and not s.reached_per_pose.any() and s.Q is None
     assert np.all(s.miss_m > 160.0)  # ~ 173 m to the waypoints less the arm's reach
     assert s.refused.startswith("out of reach: the IK misses waypoint 1 by 1") and "waypoint 2 by" in s.refused

@@ -12,7 +12,7 @@ from mjmanip.envs.policies import ThesisServo, env_kwargs
 
 @pytest.mark.parametrize("sampling", ["continuous", "multirate"])
 def test_thesis_servo_reaches_the_test_one_goal(sampling):
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", time_limit=10.0, **env_kwargs(sampling))
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", time_limit=10.0, **env_kwargs(sampling))
     base = env.unwrapped
     policy = ThesisServo(base.robot, base.dt, sampling=sampling)
     obs, info = env.reset(options={"preset": "test-one"})

@@ -200,7 +200,7 @@ def test_predictor_learns_the_visible_rows_while_others_are_hidden():
 def fanuc_pose():
     task = load_task("tube-weld")
     return prepare("fanuc_arc_mate_100", "FANUC", "predefined", robots.get("fanuc_arc_mate_100"), task.waypoints[:3],
-                   mode="rendered")
+                   measurement="rendered")
 
 
 def test_three_marker_rendered_features_match_the_closed_form(fanuc_pose):
@@ -232,7 +232,7 @@ def test_six_joints_reach_a_pose_from_the_images_alone(fanuc_pose, monkeypatch):
     monkeypatch.setattr(SiteKinematics, "mass_matrix", no_mass_matrix)
     servo = PS.make_servo(s, "multirate")
     assert isinstance(servo.law, ObserverPID) and servo.law.image_map.shape == (12, 9)
-    run = PS.servo_waypoints(s, mode="rendered", time_limit_s=8.0)
+    run = PS.servo_waypoints(s, measurement="rendered", time_limit_s=8.0)
     assert run.summary["stop_reason"] is None and run.summary["all_reached"], run.summary
     for w in run.waypoints:
         assert w.feature_error_px < 5.0 and math.degrees(w.orientation_error_rad) < 2.0
@@ -257,7 +257,7 @@ def test_tube_weld_through_the_pipeline(tmp_path):
     assert r["control"] == "visual servoing (pose)" and r["markers"]["k"] == 3 and r["refused"] is None
     assert r["task"].get("cameras") is None or "closed-form" not in r["task"]["cameras"]
     sm = r["servo"]["summary"]
-    assert sm["mode"] == "rendered" and sm["all_reached"] and sm["stop_reason"] is None
+    assert sm["measurement"] == "rendered" and sm["all_reached"] and sm["stop_reason"] is None
     assert sm["features"]["m"] == 12 and r["gains"]["k_null"] == [0.0] * 6  # no joint-space term
     for w in r["servo"]["waypoints"]:
         assert w["reached"] and w["feature_error_px"] < 5.0 and math.degrees(w["orientation_error_rad"]) < 2.0
@@ -276,8 +276,8 @@ def test_a_marker_the_robot_hides_is_reported_per_waypoint_and_the_cameras_stay_
     monkeypatch.setattr(P, "marker_visibility", green_hidden_at_waypoint_2)
     task = load_task("tube-weld")
     s = prepare("fanuc_arc_mate_100", "FANUC", "predefined", robots.get("fanuc_arc_mate_100"), task.waypoints[:3],
-                mode="rendered")
-    assert s.refused is None and not s.occluded and s.servo_mode == "rendered"
+                measurement="rendered")
+    assert s.refused is None and not s.occluded and s.measurement == "rendered"
     assert s.hidden == [{"waypoint": 2, "hidden": ["marker 3 (green) from camera two"], "pose_determined": True}]
     assert "at waypoint 2 the robot hides marker 3 (green) from camera two (the law runs on the other features)" \
         in s.task_note["cameras"]

@@ -76,7 +76,7 @@ def test_image_channel_noise_drops_latency_are_seeded():
 
 
 def test_environment_exposes_the_truth_the_benchmark_judges_by():
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection", control_period=0.001,
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", control_period=0.001,
                    pixel_noise_px=3.0, terminate_on_goal=False).unwrapped
     obs, _ = env.reset(seed=2, options={"theta1": math.radians(10)})
     assert env.rig[0].roll == pytest.approx(math.radians(10)) and env.goal_point is not None
@@ -135,6 +135,11 @@ def test_suite_rows_and_not_applicable_families():
     eps = episodes_for(["thesis-continuous", "calibrated-reference"], ["latency", "pixel_noise"], 2)
     assert not [e for e in eps if (e.controller, e.family) in NOT_APPLICABLE]
     assert len(eps) == 2 * (2 + 2 * 3 * 2) - 3 * 2  # 2 goals: none + 2 families × 3 levels; continuous: no latency
+    assert {e.measurement for e in eps} == {"closed-form"}
+    assert {e.measurement for e in episodes_for(["calibrated-reference"], ["latency"], 1, measurement="rendered")} == \
+        {"rendered"}
+    with pytest.raises(ValueError, match="measurement must be one of 'rendered', 'closed-form', got 'fast'"):
+        episodes_for(["calibrated-reference"], ["latency"], 1, measurement="fast")
     fake = [{"controller": e.controller, "family": e.family, "level": e.level, "seed": e.seed, "success": True,
              "time_s": 2.0, "final_px": 1.0, "final_mm": 0.5, "overshoot_px": 0.0, "peak_v": 1.0, "stop": None}
             for e in eps]
@@ -220,8 +225,8 @@ def test_throughput_reports_the_run_and_its_floors():
 
 
 def test_a_channel_does_not_change_the_seeded_goal():
-    plain = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
-    noisy = gym.make("mjmanip/VisualServo-v0", measurement="projection", pixel_noise_px=2.0, drop_prob=0.3,
+    plain = gym.make("mjmanip/VisualServo-v0", measurement="closed-form").unwrapped
+    noisy = gym.make("mjmanip/VisualServo-v0", measurement="closed-form", pixel_noise_px=2.0, drop_prob=0.3,
                      latency_frames=1).unwrapped
     for seed in range(3):
         g_plain, g_noisy = plain.reset(seed=seed)[0]["goal"], noisy.reset(seed=seed)[0]["goal"]
@@ -233,8 +238,9 @@ def test_a_channel_does_not_change_the_seeded_goal():
 def test_rendered_suites_leave_out_the_millisecond_camera_unless_asked():
     from mjmanip.benchmarks.servo_suite import default_controllers
 
-    assert default_controllers(False) == list(CONTROLLERS)
-    assert "thesis-continuous" not in default_controllers(True) and len(default_controllers(True)) == len(CONTROLLERS) - 1
+    assert default_controllers() == default_controllers("closed-form") == list(CONTROLLERS)
+    rendered = default_controllers("rendered")
+    assert "thesis-continuous" not in rendered and len(rendered) == len(CONTROLLERS) - 1
 
 
 def test_a_moved_camera_that_cannot_see_the_start_is_drawn_again():

@@ -123,7 +123,7 @@ def reach_row(n: int = 3000, *, wrapped: bool = False) -> dict:
     return _row(name, what, sec, raw, dt, "raw mj_step(nstep=20), same model and actions")
 
 
-def visual_servo_row(measurement: str = "projection", n: int = 600, *, roi: bool = True) -> dict:
+def visual_servo_row(measurement: str = "closed-form", n: int = 600, *, roi: bool = True) -> dict:
     """VisualServo-v0 (thesis CRS A465 and rig, 0.05 s per step) replaying PD actions, against raw
     ``mj_step(nstep=50)`` on the same actions."""
     env = gym.make("mjmanip/VisualServo-v0", measurement=measurement, roi=roi).unwrapped
@@ -134,8 +134,8 @@ def visual_servo_row(measurement: str = "projection", n: int = 600, *, roi: bool
     sec, raw = paired(lambda k: env.step(actions[k]), lambda k: raw_step(actions[k]), n)
     dt = env.dt
     env.close()
-    label = {"projection": "projection"}.get(measurement, "ROI rendering" if roi else "full-frame rendering")
-    name = {"projection": "env_step_visual_servo_projection"}.get(
+    label = {"closed-form": "projection"}.get(measurement, "ROI rendering" if roi else "full-frame rendering")
+    name = {"closed-form": "env_step_visual_servo_projection"}.get(
         measurement, "env_step_visual_servo_roi" if roi else "env_step_visual_servo_full_frame")
     return _row(name, f"VisualServo-v0 step, {label}", sec, raw, dt, "raw mj_step(nstep=50), same model and actions")
 
@@ -148,7 +148,7 @@ def visual_servo_floor_row(n: int = 600) -> dict:
     is its Python."""
     from mjmanip.control.sampling import Clock
 
-    env = gym.make("mjmanip/VisualServo-v0", measurement="projection").unwrapped
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form").unwrapped
     actions = servo_actions(env, n)
     env.reset(seed=0, options={"preset": "test-one"})
     model, data, sensor = env.model, env.data, env.loop.sensor
@@ -194,7 +194,7 @@ def reacher_row(n: int = 3000) -> dict:
 def rows(quick: bool = False) -> list[dict]:
     """Every row of this benchmark (``quick``: fewer steps)."""
     n = 1000 if quick else 3000
-    out = [reach_row(n), reach_row(n, wrapped=True), visual_servo_row("projection", n // 3),
+    out = [reach_row(n), reach_row(n, wrapped=True), visual_servo_row("closed-form", n // 3),
            visual_servo_floor_row(n // 3)]
     out.append(visual_servo_row("rendered", n // 30 if quick else n // 15))
     if not quick:

@@ -1,7 +1,8 @@
 """The eye-to-hand visual-servoing benchmark (``mjmanip bench servo-suite``; docs/benchmark.md).
 
     mjmanip bench servo-suite [--quick] [--controllers A,B,…] [--families F,G,…] [--goals N]
-                              [--rendered] [--workers N | --scheduler ADDRESS] --out DIR
+                              [--measurement {closed-form,rendered}] [--workers N | --scheduler ADDRESS]
+                              --out DIR
     python -m mjmanip.benchmarks.servo_suite …   (the same)
 
 Writes ``DIR/results.json`` (``rows``: one per controller × family × level with ``controller``,
@@ -26,6 +27,7 @@ from mjmanip.servobench.runner import (episodes_for, plot_success, results_markd
 from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.progress import advance, progress_bar
+from mjmanip.vision.sensors import MEASUREMENTS
 
 __all__ = ["main", "throughput", "one_core_throughput", "throughput_rows", "default_controllers"]
 
@@ -115,10 +117,10 @@ def throughput_rows(seconds: float = 3.0) -> list[dict]:
     return rows
 
 
-def default_controllers(rendered: bool) -> list[str]:
-    """Every registered controller; with rendered frames all but ``thesis-continuous`` (a frame
-    every millisecond: 1000 renders per simulated second)."""
-    return [c for c in CONTROLLERS if not (rendered and c == "thesis-continuous")]
+def default_controllers(measurement: str = "closed-form") -> list[str]:
+    """Every registered controller; with ``measurement="rendered"`` all but ``thesis-continuous`` (a
+    frame every millisecond: 1000 renders per simulated second)."""
+    return [c for c in CONTROLLERS if not (measurement == "rendered" and c == "thesis-continuous")]
 
 
 def _executor(args):
@@ -144,28 +146,29 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
     ap.add_argument("--quick", action="store_true", help="closed-form cameras, 3 goals (< 10 min on 2 cores)")
     ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} (default all; "
-                    "with --rendered all but thesis-continuous, whose camera takes a frame every millisecond: "
-                    "1000 rendered frames per simulated second; docs/benchmark.md)")
+                    "with --measurement rendered all but thesis-continuous, whose camera takes a frame every "
+                    "millisecond: 1000 rendered frames per simulated second; docs/benchmark.md)")
     ap.add_argument("--families", default=",".join(FAMILIES), help=f"comma-separated, of {', '.join(FAMILIES)}")
     ap.add_argument("--goals", type=int, default=None, help="seeded goals per scenario (quick 3, else 20)")
     ap.add_argument("--robot", default="crs_a465", help="the plant: crs_a465 (the thesis' case, default), another "
                     "predefined robot or a robot file (CRS motors scaled, placement-rule cameras, gains transferred)")
-    ap.add_argument("--rendered", action="store_true", help="rendered, segmented frames instead of the projection")
+    ap.add_argument("--measurement", choices=MEASUREMENTS, default="closed-form",
+                    help="closed-form: the closed-form projection of the marker (default); rendered: rendered, "
+                         "segmented frames (not with --quick)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1: serial)")
     ap.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://10.0.0.5:8786")
     ap.add_argument("--no-throughput", action="store_true", help="skip the rendered throughput measurement")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    rendered = args.rendered and not args.quick
+    measurement = "closed-form" if args.quick else args.measurement
     if args.controllers is None:
-        controllers = default_controllers(rendered)
+        controllers = default_controllers(measurement)
     else:
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     goals = args.goals or (3 if args.quick else 20)
     try:
-        episodes = episodes_for(controllers, families, goals, rendered=rendered,
-                                robot=args.robot)
+        episodes = episodes_for(controllers, families, goals, measurement=measurement, robot=args.robot)
     except ValueError as exc:
         ap.error(str(exc))
     args.out.mkdir(parents=True, exist_ok=True)
@@ -177,7 +180,7 @@ def main(argv=None) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     rows = summarize(results, families)
-    meta = {"title": ("quick (closed-form cameras)" if args.quick or not args.rendered else "rendered cameras")
+    meta = {"title": ("quick (closed-form cameras)" if args.quick or measurement != "rendered" else "rendered cameras")
                      + f", {goals} goals per scenario",
             "description": (f"{plant(args.robot).note}, 1 kHz control; success = the true image point "
                             f"held within 5 px for 0.5 s within 30 s. {len(episodes)} episodes in {wall:.0f} s wall "

@@ -7,8 +7,10 @@ import sys
 import numpy as np
 
 from ..util.jsonio import dumps
+from ..vision.sensors import MEASUREMENTS
 
-__all__ = ["CliError", "say_for", "emit", "add_json", "positive_float", "nonneg_int", "finite_float", "robot_arg"]
+__all__ = ["CliError", "say_for", "emit", "add_json", "add_measurement", "positive_float", "nonneg_int", "finite_float",
+           "robot_arg"]
 
 
 class CliError(Exception):
@@ -33,6 +35,13 @@ def emit(args: argparse.Namespace, result: dict) -> None:
 
 def add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON on standard output")
+
+
+def add_measurement(p: argparse.ArgumentParser, *, default: str) -> None:
+    """``--measurement {rendered,closed-form}`` (:data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
+    p.add_argument("--measurement", choices=MEASUREMENTS, default=default,
+                   help="rendered: rendered, segmented camera frames; closed-form: the closed-form projection of "
+                        f"the marker (default {default})")
 
 
 def positive_float(text: str) -> float:

@@ -65,8 +65,8 @@ def cmd_demo(args: argparse.Namespace) -> dict:
         report["renderer"] = str(gl.renderer_info())
     except gl.RenderingUnavailableError as exc:
         report["renderer"] = f"unavailable: {exc}"
-        if args.mode == "rendered":
-            raise CliError(f"rendering is unavailable ({exc}); run with --mode fast") from None
+        if args.measurement == "rendered":
+            raise CliError(f"rendering is unavailable ({exc}); run with --measurement closed-form") from None
     say(f"MuJoCo {report['mujoco']}; {report['renderer']}")
     say("CRS A465 models (both variants): MJCF, M and g against the thesis, drop test")
     report["variants"] = _crs_model_check(out, args.seconds)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..pipeline import PipelineConfig, run_pipeline
-from .common import CliError, add_json, nonneg_int, positive_float, say_for
+from .common import CliError, add_json, add_measurement, nonneg_int, positive_float, say_for
 
 __all__ = ["add_parser", "add_pipeline_options", "pipeline_config", "cmd_pipeline"]
 
@@ -21,8 +21,7 @@ def add_pipeline_options(p: argparse.ArgumentParser, *, task_default: str | None
                    help="design fitness (default: the task file's, else weighted)")
     p.add_argument("--robots", default=None,
                    help="comma-separated subset of: designed, crs_a465 and the task kind's predefined robots")
-    p.add_argument("--mode", choices=("rendered", "fast"), default="rendered",
-                   help="rendered, segmented camera frames (default) or the closed-form projection")
+    add_measurement(p, default="rendered")
     p.add_argument("--time-limit", type=positive_float, default=None,
                    help="simulated seconds allowed per waypoint (quick 10, else 20)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4 of the designed robot's camera views")
@@ -36,7 +35,7 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
     try:
         return PipelineConfig(task=args.task, quick=quick, seed=args.seed, population=args.population,
                               generations=args.generations, fitness=args.fitness, robots=robots_sel,
-                              mode=args.mode, time_limit_s=args.time_limit, video=not args.no_video,
+                              measurement=args.measurement, time_limit_s=args.time_limit, video=not args.no_video,
                               progress=not args.no_progress, co_design=getattr(args, "co_design", False),
                               optimizer=getattr(args, "optimizer", "evonorm"),
                               scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1),
@@ -46,8 +45,8 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
         msg = str(exc)
         if msg.startswith("co-design"):
             raise CliError(f"--co-design: {msg}") from None
-        for opt in ("robots", "fitness", "mode", "co_population", "co_generations", "population", "generations", "seed",
-                    "optimizer", "workers"):
+        for opt in ("robots", "fitness", "measurement", "co_population", "co_generations", "population", "generations",
+                    "seed", "optimizer", "workers"):
             if msg.startswith(opt):
                 raise CliError(f"--{opt.replace('_', '-')}: {msg}") from None
         if msg.startswith("time_limit_s"):

@@ -15,7 +15,7 @@ from ..servo.experiments import ServoConfig, run_servo
 from ..servo.figures import write_outputs
 from ..util.jsonio import dumps, write_json
 from ..util.progress import advance, progress_bar
-from .common import CliError, add_json, finite_float, positive_float, say_for
+from .common import CliError, add_json, add_measurement, finite_float, positive_float, say_for
 
 __all__ = ["add_parser", "cmd_servo"]
 
@@ -35,12 +35,12 @@ def cmd_servo(args: argparse.Namespace) -> dict:
     kw = {} if args.goal is None else {"y_goal": tuple(args.goal)}
     try:
         cfg = ServoConfig(test=test, sampling=args.sampling, output=args.output,
-                          mode="fast" if args.fast else "rendered", seconds=args.seconds,
+                          measurement=args.measurement, seconds=args.seconds,
                           control_period=args.control_period, boundary_layer=args.boundary_layer,
                           theta1=theta1, noise_px=args.noise, **kw)
     except ValueError as exc:
         raise CliError(str(exc).replace("ServoConfig: ", "--").replace("y_goal", "goal")) from None
-    video = None if (args.fast or args.no_video) else out / "cameras.mp4"
+    video = None if (args.measurement != "rendered" or args.no_video) else out / "cameras.mp4"
     bar = progress_bar(args.seconds, f"servo test {test}", unit="sim s", enabled=not args.no_progress)
     result = run_servo(cfg, video=video, video_fps=args.video_fps, progress=lambda t: advance(bar, t))
     bar.close()
@@ -66,11 +66,10 @@ def _servo_from_start(args, test: str, theta1: float | None, say) -> dict:
         setup = crs_experiment(args.start, goal, theta1=theta1 if theta1 is not None else (0.0 if test == "one" else math.radians(22.5)))
     except ValueError as exc:
         raise CliError(f"--start/--goal: {exc}") from None
-    mode = "fast" if args.fast else "rendered"
+    video = None if (args.measurement != "rendered" or args.no_video) else Path(args.out) / "cameras.mp4"
     bar = progress_bar(args.seconds, "servo", unit="sim s", enabled=not args.no_progress)
-    run = servo_waypoints(setup, mode=mode, sampling=args.sampling, time_limit_s=args.seconds, hold_s=args.seconds,
-                          video=None if (args.fast or args.no_video) else Path(args.out) / "cameras.mp4",
-                          video_fps=args.video_fps, progress=bar)
+    run = servo_waypoints(setup, measurement=args.measurement, sampling=args.sampling, time_limit_s=args.seconds,
+                          hold_s=args.seconds, video=video, video_fps=args.video_fps, progress=bar)
     bar.close()
     w = run.waypoints[0].__dict__ if run.waypoints else {}
     result = {"start_rad": list(args.start), "goal_px": list(goal), "start_px": setup.goals_px[0].tolist(),
@@ -91,7 +90,7 @@ def add_parser(sub) -> None:
     s.add_argument("--sampling", choices=tuple(SAMPLINGS), default="continuous")
     s.add_argument("--output", choices=("torque", "volts"), default="torque",
                    help="read the law's output as torque (÷16.95 → volts, default) or as volts")
-    s.add_argument("--fast", action="store_true", help="closed-form projection instead of rendered frames")
+    add_measurement(s, default="rendered")
     s.add_argument("--seconds", type=positive_float, default=20.0, help="simulated time (s)")
     s.add_argument("--control-period", type=positive_float, default=None, help="controller period override (s)")
     s.add_argument("--boundary-layer", type=float, default=0.0, help="sgn boundary layer (px/s)")

@@ -162,9 +162,10 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     choice(horizon, "horizon", HORIZONS)
     t0 = time.perf_counter()
     cand = problem.space.decode(x)
-    mode = "rendered" if horizon == "rendered" else "fast"
-    s = prepare("candidate", "co-design candidate", "co-designed", cand.robot, problem.task, mode=mode,
-                n_starts=problem.validation_starts if mode == "rendered" else problem.n_starts, cameras=cand.cameras)
+    measurement = "rendered" if horizon == "rendered" else "closed-form"
+    s = prepare("candidate", "co-design candidate", "co-designed", cand.robot, problem.task, measurement=measurement,
+                n_starts=problem.validation_starts if measurement == "rendered" else problem.n_starts,
+                cameras=cand.cameras)
     if s.refused is not None or s.Q is None:
         return ServoScore(False, horizon, reason=s.refused or "no IK", wall_s=time.perf_counter() - t0)
     qep = float(np.sum(np.asarray(s.ik_error) ** 2))
@@ -172,7 +173,8 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     steps = min(problem.short_steps, len(problem.task) - 1)
     run_setup, limit = ((_truncate(s, steps), problem.short_time_limit_s) if horizon == "short"
                         else (s, problem.time_limit_s))
-    run = servo_waypoints(run_setup, mode=mode, sampling=problem.sampling, time_limit_s=limit, log_every=10)
+    run = servo_waypoints(run_setup, measurement=measurement, sampling=problem.sampling, time_limit_s=limit,
+                          log_every=10)
     ws = run.waypoints
     goals = run.summary["goals"]
     times = [w.time_s if w.reached else limit for w in ws] + [limit] * (goals - len(ws))

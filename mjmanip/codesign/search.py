@@ -8,7 +8,7 @@
 2. The best ``finalists`` distinct candidates, and a sample of the archive spread over its fitness
    range, are re-run over the whole task (``horizon="full"``); the surrogate's Spearman rank
    correlation with the full metric (time per waypoint) over that set is reported.
-3. With ``render_finalists`` (the pipeline's rendered mode) the finalists are run over the whole
+3. With ``render_finalists`` (the pipeline's rendered measurement) the finalists are run over the whole
    task once more with rendered, segmented camera frames (``horizon="rendered"``, set up as the
    pipeline's comparison sets them up), and the chosen design is the finalist with the best
    rendered fitness among those that reach every waypoint; otherwise the best closed-form full

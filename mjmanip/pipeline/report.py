@@ -47,8 +47,8 @@ def comparison_table(report: dict) -> str:
         task = "as given" if r["task"].get("transform", "none").startswith("none") else f"scaled ×{r['task']['scale']:.3g}"
         if r["task"].get("orientation", "").startswith("not controlled"):
             task += ", positions only"
-        if "servo" in r and r["servo"]["summary"]["mode"] != report["config"]["mode"]:
-            task += f", {r['servo']['summary']['mode']} cameras (occluded)"
+        if "servo" in r and r["servo"]["summary"]["measurement"] != report["config"]["measurement"]:
+            task += f", {r['servo']['summary']['measurement']} cameras (occluded)"
         idx = [_fmt(r["indices"]["mean"][n], ".4g") if "indices" in r else "—" for n in names]
         control = r.get("control", "—")
         if "servo" not in r:
@@ -138,7 +138,7 @@ def report_markdown(report: dict) -> str:
     c = report["config"]
     lines = [f"# Design-then-servo: {t['name']} ({t['kind']} task, {len(t['waypoints'])} waypoints)", "",
              f"Quick: {c['quick']}; EvoNorm {c['population']} × {c['generations']}, {c['fitness']} fitness, seed "
-             f"{c['seed']}; servo: {c['mode']} cameras, {c['sampling']} sampling, switch at {c['tolerance_px']:g} px "
+             f"{c['seed']}; servo: {c['measurement']} cameras, {c['sampling']} sampling, switch at {c['tolerance_px']:g} px "
              f"held {c['hold_s']:g} s or after {c['time_limit_s']:g} s per waypoint. Wall time "
              f"{report['wall_time_s']:.0f} s.", ""]
     if "design" in report:

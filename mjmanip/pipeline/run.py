@@ -45,8 +45,10 @@ from ..design.task_file import Task, load_task
 from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from ..model import robots
 from ..model.dh import DHRobot
+from ..util.checks import choice
 from ..util.jsonio import to_builtin, write_json
 from ..util.progress import progress_bar
+from ..vision.sensors import MEASUREMENTS
 from .report import report_markdown, write_outputs
 from ..plant.servo import ServoRun, servo_waypoints
 from ..control.gains import THESIS_GAINS
@@ -67,10 +69,11 @@ class PipelineConfig:
     fitness : ``"weighted"`` / ``"discriminant"`` (default: the task's design table, else weighted).
     robots : which robots to compare: any of ``"designed"``, ``"crs_a465"`` and the predefined
         robots' names (default: all of them for the task kind).
-    mode : ``"rendered"`` (segmented camera frames) or ``"fast"`` (closed-form projection).
+    measurement : ``"rendered"`` (segmented camera frames) or ``"closed-form"`` (closed-form
+        projection); :data:`mjmanip.vision.sensors.MEASUREMENTS`.
     sampling : :data:`mjmanip.control.SAMPLINGS` name (``"multirate"``: 22 frames/s cameras).
     time_limit_s : per waypoint (quick 10 s, else 20 s).   tolerance_px, hold_s : the switching rule.
-    video : write the MP4 of the designed robot's run (rendered mode).   video_fps : (quick 5, else 10).
+    video : write the MP4 of the designed robot's run (rendered measurement).   video_fps : (quick 5, else 10).
     progress : progress bars on standard error.
     co_design : also co-design a robot with the servo loop and cameras in the fitness
         (:mod:`mjmanip.codesign`; position tasks), compared as the ``"co-designed"`` robot.
@@ -87,7 +90,7 @@ class PipelineConfig:
     generations: int | None = None
     fitness: str | None = None
     robots: tuple[str, ...] | None = None
-    mode: str = "rendered"
+    measurement: str = "rendered"
     sampling: str = "multirate"
     time_limit_s: float | None = None
     tolerance_px: float = TOLERANCE_PX
@@ -105,8 +108,7 @@ class PipelineConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.task, Task):
             object.__setattr__(self, "task", load_task(self.task))
-        if self.mode not in ("rendered", "fast"):
-            raise ValueError(f"mode must be 'rendered' or 'fast', got {self.mode!r}")
+        choice(self.measurement, "measurement", MEASUREMENTS)
         if self.sampling not in SAMPLINGS:
             raise ValueError(f"sampling must be one of {', '.join(SAMPLINGS)}, got {self.sampling!r}")
         if self.fitness is not None and self.fitness not in ("weighted", "discriminant"):
@@ -184,7 +186,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     report: dict = {"task": {"name": task.name, "kind": task.kind, "source": task.source,
                              "waypoints": task.waypoints.tolist()},
                     "config": {"quick": config.quick, "seed": config.seed, "population": pop, "generations": gens,
-                               "fitness": config.fitness or spec.fitness, "mode": config.mode,
+                               "fitness": config.fitness or spec.fitness, "measurement": config.measurement,
                                "sampling": config.sampling, "time_limit_s": config.limit,
                                "tolerance_px": config.tolerance_px, "hold_s": config.hold_s,
                                "reference_loop_gain": reference_loop_gain()},
@@ -209,24 +211,25 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
         cpop, cgens = co_design_budget(config.quick)
         cpop, cgens = config.co_population or cpop, config.co_generations or cgens
         say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
-            "then the finalists over the whole task" + (", closed-form and rendered" if config.mode == "rendered" else ""))
+            "then the finalists over the whole task"
+            + (", closed-form and rendered" if config.measurement == "rendered" else ""))
         with executor_for(config.scheduler, config.workers) as executor:
             co = run_co_design(spec, task.waypoints, designed=designed, optimizer=config.optimizer, seed=config.seed,
                                quick=config.quick, time_limit_s=config.limit, executor=executor,
                                population=config.co_population, generations=config.co_generations,
-                               render_finalists=config.mode == "rendered", progress=config.progress)
+                               render_finalists=config.measurement == "rendered", progress=config.progress)
         report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
     runs: dict[str, ServoRun] = {}
     for name, label, role, robot, W, note, own, cams in _contenders(config, designed, spec.template,
                                                                     None if co is None else co.candidate):
         say(f"{name}: IK, motors, cameras, gains")
-        s = prepare(name, label, role, robot, W, task_note=note, mode=config.mode, own_motors=own,
+        s = prepare(name, label, role, robot, W, task_note=note, measurement=config.measurement, own_motors=own,
                     n_starts=16 if config.quick else 32, cameras=cams)
         if s.occluded:  # still compared, through the closed-form projection, and labelled so
             say(f"  {name}: {s.refused}; servoed with the closed-form projection instead")
             why = s.refused
-            s = prepare(name, label, role, robot, W, task_note=note, mode="fast", own_motors=own,
+            s = prepare(name, label, role, robot, W, task_note=note, measurement="closed-form", own_motors=own,
                         n_starts=16 if config.quick else 32, cameras=cams)
             s.task_note["cameras"] = f"closed-form projection, occlusion ignored: in the rendered views {why}"
         setups.append(s)
@@ -236,7 +239,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
         video = out / f"{role.replace('-', '_')}_cameras.mp4" if (role in ("designed", "co-designed")
                                                                      and config.video) else None
         bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
-        run = servo_waypoints(s, mode=s.servo_mode, sampling=config.sampling, time_limit_s=config.limit,
+        run = servo_waypoints(s, measurement=s.measurement, sampling=config.sampling, time_limit_s=config.limit,
                               tolerance_px=config.tolerance_px, hold_s=config.hold_s, video=video,
                               video_fps=config.fps, progress=bar)
         bar.set_postfix_str(f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"

@@ -15,8 +15,9 @@ from ..kinematics.markers import MarkerKinematics
 from ..kinematics.site import SiteKinematics
 from ..model.transforms import rpy_to_matrix
 from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
+from ..util.checks import choice
 from ..util.progress import advance, tqdm
-from ..vision.sensors import ClosedFormSensor, RenderedSensor
+from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor
 from .setup import TOLERANCE_PX, TOLERANCE_RAD, RobotSetup
 
 __all__ = ["ServoRun", "make_servo", "servo_waypoints", "MASK_AFTER_S"]
@@ -58,7 +59,7 @@ def make_servo(setup: RobotSetup, sampling: str) -> SampledServo:
     return SampledServo(law, sampling, dt)
 
 
-def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str = "multirate",
+def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", sampling: str = "multirate",
                     time_limit_s: float = 10.0, tolerance_px: float = TOLERANCE_PX, tolerance_rad: float = TOLERANCE_RAD,
                     hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
                     max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
@@ -68,7 +69,10 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
     ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
     ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
     ``error_bound_px`` — default 1.5 × the largest step + 100 px: a pose task's image steps are
-    small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite)."""
+    small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite).
+    ``measurement``: ``"rendered"`` (segmented frames) or ``"closed-form"`` (the projection of the
+    marker centres; :data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
+    choice(measurement, "measurement", MEASUREMENTS, where="servo_waypoints")
     if setup.refused is not None or setup.Q is None:
         raise ValueError(f"servo_waypoints: {setup.name} was refused: {setup.refused}")
     model = mujoco.MjModel.from_xml_string(setup.xml)
@@ -77,7 +81,7 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
     mujoco.mj_forward(model, data)
     names = list(setup.markers.names) if setup.markers is not None else ["ee_marker"]
     truth = ClosedFormSensor(model, setup.rig, names, features=setup.features)
-    sensor = (RenderedSensor(model, setup.rig, marker_geom=names, features=setup.features) if mode == "rendered"
+    sensor = (RenderedSensor(model, setup.rig, marker_geom=names, features=setup.features) if measurement == "rendered"
               else ClosedFormSensor(model, setup.rig, names, features=setup.features))
     servo = make_servo(setup, sampling)
     redundant = setup.robot_m.n > 3 and setup.markers is None
@@ -89,7 +93,7 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
                             time_limit_s=time_limit_s, tolerance_rad=tolerance_rad,
                             groups=setup.features.groups if stacked else None)
     writer = None
-    if video is not None and mode == "rendered":
+    if video is not None and measurement == "rendered":
         from ..vision.video import SideBySideVideo
 
         writer = SideBySideVideo(video, fps=video_fps, labels=["camera one", "camera two"])
@@ -116,7 +120,7 @@ def servo_waypoints(setup: RobotSetup, *, mode: str = "rendered", sampling: str 
     P = len(setup.goals_px)
     results = res.goals
     summary = {
-        "mode": mode, "sampling": sampling, "tolerance_px": tolerance_px, "hold_s": hold_s,
+        "measurement": measurement, "sampling": sampling, "tolerance_px": tolerance_px, "hold_s": hold_s,
         "tolerance_rad": tolerance_rad if setup.orientation else None, "time_limit_s": time_limit_s,
         "waypoints_reached": int(sum(r.reached for r in results)), "goals": P - 1,
         "all_reached": res.stop_reason is None and len(results) == P - 1 and all(r.reached for r in results),

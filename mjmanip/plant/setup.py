@@ -21,10 +21,11 @@ from ..model import crs_a465 as crs
 from ..model.dh import DHRobot
 from ..model.markers import ToolMarkers
 from ..model.mjcf import MARKER_RADIUS
-from ..util.checks import number
+from ..util.checks import choice, number
 from ..servo.metrics import SETTLING_BAND_PX
 from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
 from ..vision.features import ImageFeatures, image_point
+from ..vision.sensors import MEASUREMENTS
 from ..vision.thesis_model import reach, thesis_placement
 from .pose import (loop_map, marker_goals, marker_visibility, mounting_extent, pose_chain, pose_markers, relative_weight,
                    transfer_joint_gains)
@@ -331,7 +332,9 @@ class RobotSetup:
     ``markers`` / ``features``: the tool's markers and the law's features — one marker and the
     thesis' y, or for a pose task the triad and its 12 stacked features (:mod:`mjmanip.plant.pose`);
     ``hidden`` then says, per waypoint, which markers the cameras do not see (the law runs on the
-    rest) and whether the rest still determine the pose.
+    rest) and whether the rest still determine the pose. ``measurement``: the measurement it was
+    prepared for (:data:`mjmanip.vision.sensors.MEASUREMENTS`; ``"rendered"`` checked that the
+    cameras see the marker(s) at every waypoint).
     """
 
     name: str
@@ -366,7 +369,7 @@ class RobotSetup:
     mixed_units: bool = False
     visibility: list = field(default_factory=list)
     occluded: bool = False
-    servo_mode: str = ""
+    measurement: str = ""
     markers: ToolMarkers | None = None
     features: ImageFeatures = field(default_factory=ImageFeatures)
     hidden: list = field(default_factory=list)
@@ -407,11 +410,14 @@ def image_goals(rig: CameraRig, points: np.ndarray) -> np.ndarray:
 
 
 def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndarray, *, task_note: dict | None = None,
-            mode: str = "rendered", own_motors: bool = False, n_starts: int = 16,
+            measurement: str = "rendered", own_motors: bool = False, n_starts: int = 16,
             cameras: dict | None = None) -> RobotSetup:
     """Steps 3 of the pipeline for one robot (see the module docstring); never raises for a robot
     that cannot do the task — ``refused`` says why. ``cameras``: keywords of :func:`fit_rig` beyond
-    the placement rule's defaults (``clearance``, ``lens_fraction``), e.g. a co-design's."""
+    the placement rule's defaults (``clearance``, ``lens_fraction``), e.g. a co-design's.
+    ``measurement``: ``"rendered"`` (the cameras must see the marker(s) at every waypoint: other IK
+    branches are tried) or ``"closed-form"`` (:data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
+    choice(measurement, "measurement", MEASUREMENTS, where="prepare")
     W = np.asarray(waypoints, float)
     pose_task = W.shape[1] == 6
     s = RobotSetup(name, label, role, robot, W, dict(task_note or {}))
@@ -443,7 +449,7 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
         s.markers, s.camera["marker_mounting"] = pose_markers(s.marker_r)[0]
         s.features = ImageFeatures(s.markers.k, 2)
     chosen = None
-    if mode == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
+    if measurement == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
         others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
                   if not np.allclose(sol.q, chains[0][1][0][0], atol=1e-4)]
         why = ("the (mounting, branch) pairs ranked by occlusion and marker separation" if s.markers is not None
@@ -461,7 +467,7 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     else:
         chosen = (chains[0][0], *chains[0][1])
     s.branch, s.Q, s.ik_error = chosen
-    s.servo_mode = mode
+    s.measurement = measurement
     if own_motors:
         s.robot_m, s.motors = robot, crs_motors(robot)
     else:
@@ -527,6 +533,6 @@ def crs_experiment(q0, y_goal, *, theta1: float = 0.0, variant: str = "thesis") 
     s.gains, s.gain_factor = THESIS_GAINS, 1.0
     s.k_null = s.d_null = np.zeros(3)
     s.goals_px = np.array([image_goals(rig, s.waypoints[0])[0], yf])
-    s.servo_mode = "rendered"
+    s.measurement = "rendered"
     return s
 

@@ -3,8 +3,8 @@ observer / sliding-PID law, watched by the thesis rig — on the one servo loop
 (:class:`mjmanip.servo.loop.ServoLoop`).
 
 One physics step per loop iteration (1 ms, ``implicitfast``); the image point comes from rendered,
-segmented frames (``mode="rendered"``, region-of-interest rendering) or from the closed-form
-projection of the marker centre (``mode="fast"``); the voltages go to ``data.ctrl``. The cameras see
+segmented frames (``measurement="rendered"``, region-of-interest rendering) or from the closed-form
+projection of the marker centre (``measurement="closed-form"``); the voltages go to ``data.ctrl``. The cameras see
 the scene of the previous physics step (the loop's ``latency_steps=1``).
 
 Safety (the loop's stop rules): the run stops (voltages zeroed, ``stop_reason`` set, ``diverged``
@@ -31,7 +31,7 @@ from ..model.crs_a465 import Q_HOME, crs_a465
 from ..util.checks import choice, number, vector
 from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
-from ..vision.sensors import ClosedFormSensor, PerturbedSensor, RenderedSensor
+from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, PerturbedSensor, RenderedSensor
 from .loop import Goal, GoalSchedule, ServoLoop, StopRules
 from .metrics import SETTLING_BAND_PX, condition_346, overshoot, settling_time
 
@@ -50,7 +50,8 @@ class ServoConfig:
     test : ``"one"`` (θ1 = 0) or ``"two"`` (θ1 = 22.5°, controller assumes 0) [V §4].
     sampling : a name of :data:`mjmanip.control.SAMPLINGS` or a :class:`Sampling`.
     output : ``"torque"`` (τ/16.95 → volts) or ``"volts"`` (the law's number read as volts).
-    mode : ``"rendered"`` (segmented camera frames) or ``"fast"`` (closed-form projection).
+    measurement : ``"rendered"`` (segmented camera frames) or ``"closed-form"`` (closed-form
+        projection); :data:`mjmanip.vision.sensors.MEASUREMENTS`.
     seconds : simulated time, s.
     y_goal : y_f, px.   theta1 : physical camera-one angle, rad (None → from ``test``).
     theta1_assumed : θ'1, rad.   theta2 : physical roll of camera two, rad.
@@ -71,7 +72,7 @@ class ServoConfig:
     test: str = "one"
     sampling: str | Sampling = "continuous"
     output: str = "torque"
-    mode: str = "fast"
+    measurement: str = "closed-form"
     seconds: float = 20.0
     y_goal: tuple = THESIS_Y_GOAL
     theta1: float | None = None
@@ -97,7 +98,7 @@ class ServoConfig:
     def __post_init__(self) -> None:
         where = "ServoConfig"
         choice(self.test, "test", TESTS, where=where)
-        choice(self.mode, "mode", ("rendered", "fast"), where=where)
+        choice(self.measurement, "measurement", MEASUREMENTS, where=where)
         choice(self.output, "output", ("torque", "volts"), where=where)
         make_sampling(self.sampling)  # raises for an unknown name
         for key in ("seconds", "timestep", "max_lost_s", "max_saturated_s"):
@@ -156,17 +157,17 @@ def run_servo(config: ServoConfig, *, video: str | Path | None = None, video_fps
               progress: Callable[[float], None] | None = None) -> ServoResult:
     """Run one closed-loop experiment; never raises for a diverging or lost loop (module docstring).
 
-    ``video``: MP4 path for both camera views with overlays (rendered mode only).
+    ``video``: MP4 path for both camera views with overlays (rendered measurement only).
     """
     model, data, rig = build_scene(config)
     truth = ClosedFormSensor(model, rig)
-    inner = RenderedSensor(model, rig) if config.mode == "rendered" else ClosedFormSensor(model, rig)
+    inner = RenderedSensor(model, rig) if config.measurement == "rendered" else ClosedFormSensor(model, rig)
     sensor = inner
     if config.noise_px or config.drop_prob or config.blackout:
         sensor = PerturbedSensor(inner, noise_px=config.noise_px, drop_prob=config.drop_prob,
                                  blackout=config.blackout, seed=config.seed)
     writer = None
-    if video is not None and config.mode == "rendered":
+    if video is not None and config.measurement == "rendered":
         from ..vision.video import SideBySideVideo
 
         writer = SideBySideVideo(video, fps=video_fps, labels=["camera one", "camera two"])
@@ -218,7 +219,7 @@ def summarize(config: ServoConfig, log: dict, y_goal: np.ndarray, extra: dict) -
         sampling=s.name,
         sampling_detail=dict(camera_period_s=s.camera_period, control_period_s=s.control_period, predict=s.predict),
         output=config.output,
-        mode=config.mode,
+        measurement=config.measurement,
         robot_variant=config.variant,
         theta1_deg=math.degrees(config.theta1_physical),
         theta1_assumed_deg=math.degrees(config.theta1_assumed),

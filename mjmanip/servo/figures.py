@@ -26,7 +26,7 @@ def plot_figures(result: "ServoResult", outdir: str | Path, *, dpi: int = 80) ->
     L = result.log
     t = L["t"]
     yg = np.asarray(result.config.y_goal, dtype=float)
-    title = f"test {result.config.test}, {result.summary['sampling']}, {result.config.output}, {result.config.mode}"
+    title = f"test {result.config.test}, {result.summary['sampling']}, {result.config.output}, {result.config.measurement}"
     paths = []
 
     def save(fig, name):

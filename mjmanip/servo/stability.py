@@ -57,7 +57,7 @@ def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float 
     across samplings), ``growth_per_s`` = ln(rho)/period and the dominant eigenvalues (and with
     ``return_matrix`` the monodromy matrix ``Phi`` and its ``state_labels``).
     """
-    cfg = replace(config, mode="fast", noise_px=0.0, drop_prob=0.0, blackout=None)
+    cfg = replace(config, measurement="closed-form", noise_px=0.0, drop_prob=0.0, blackout=None)
     q_f = goal_configuration(cfg)
     model, data, rig = build_scene(cfg)
     model.dof_frictionloss[:] = 0.0

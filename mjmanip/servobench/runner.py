@@ -1,6 +1,6 @@
 """Running the benchmark: one episode per (controller, family, level, goal), the table, the figure.
 
-An episode is ``VisualServo-v0`` (closed-form cameras, or rendered with ``rendered=True``) built
+An episode is ``VisualServo-v0`` (closed-form cameras, or rendered with ``measurement="rendered"``) built
 for the scenario, its goal seeded, driven by the controller at 1 kHz. It ends with success when
 the *true* image point (the marker through the true cameras, whatever the frames went through)
 has stayed within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s); at the time limit
@@ -21,6 +21,7 @@ import numpy as np
 
 from ..util.checks import choice, number
 from ..util.parallel import map_in_order
+from ..vision.sensors import MEASUREMENTS
 from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, make_controller
 from .plant import DEFAULT_ROBOT, plant
 from .scenarios import FAMILIES, LEVELS, perturbed_kinematics, perturbed_rig, scenario
@@ -37,13 +38,14 @@ NOT_APPLICABLE = {("thesis-continuous", "frame_rate"), ("thesis-continuous", "la
 
 @dataclass(frozen=True)
 class Episode:
-    """One episode to run (picklable)."""
+    """One episode to run (picklable); ``measurement``: ``"closed-form"`` or ``"rendered"`` cameras
+    (:data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
 
     controller: str
     family: str
     level: str
     seed: int
-    rendered: bool = False
+    measurement: str = "closed-form"
     time_limit_s: float = 30.0
     tolerance_px: float = 5.0
     hold_s: float = 0.5
@@ -68,7 +70,7 @@ def run_episode(ep: Episode) -> dict:
     # drawn again (the same draws for every controller: the generator is the episode's).
     for draws in range(1, MAX_RIG_DRAWS + 1):
         true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
-        env = VisualServoEnv(robot, rig=true_rig, measurement="rendered" if ep.rendered else "projection",
+        env = VisualServoEnv(robot, rig=true_rig, measurement=ep.measurement,
                              control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0,
                              terminate_on_goal=False, **env_kwargs)
         obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
@@ -121,14 +123,15 @@ def run_episode(ep: Episode) -> dict:
     return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
             "success": success_t is not None, "time_s": success_t, "final_px": err, "final_mm": mm,
             "overshoot_px": overshoot, "peak_v": peak, "stop": stop, "error": error, "rig_draws": draws,
-            "rendered": ep.rendered,
+            "measurement": ep.measurement,
             "wall_s": time.perf_counter() - t0}
 
 
-def episodes_for(controllers, families, goals: int, *, levels=LEVELS, rendered: bool = False,
+def episodes_for(controllers, families, goals: int, *, levels=LEVELS, measurement: str = "closed-form",
                  time_limit_s: float = 30.0, robot: str = DEFAULT_ROBOT) -> list[Episode]:
     """Every episode of the suite; the "none" level once per controller (family ``"none"``)."""
     number(goals, "goals", integer=True, minimum=1)
+    choice(measurement, "measurement", MEASUREMENTS)
     n = plant(robot).robot.n  # validates the robot
     for c in controllers:
         if c not in CONTROLLERS:
@@ -142,7 +145,7 @@ def episodes_for(controllers, families, goals: int, *, levels=LEVELS, rendered: 
     eps = []
     for c in controllers:
         for seed in range(goals):
-            eps.append(Episode(c, "none", "none", seed, rendered, time_limit_s, robot=robot))
+            eps.append(Episode(c, "none", "none", seed, measurement, time_limit_s, robot=robot))
         for f in families:
             if (c, f) in NOT_APPLICABLE:
                 continue
@@ -150,7 +153,7 @@ def episodes_for(controllers, families, goals: int, *, levels=LEVELS, rendered: 
                 if lev == "none":
                     continue
                 for seed in range(goals):
-                    eps.append(Episode(c, f, lev, seed, rendered, time_limit_s, robot=robot))
+                    eps.append(Episode(c, f, lev, seed, measurement, time_limit_s, robot=robot))
     return eps
 
 

@@ -7,7 +7,7 @@ segmentation of the end-effector marker, the sensors the servo loop reads, video
 * :mod:`~mjmanip.vision.thesis_model` — the thesis' analytic camera model and placement rule;
 * :mod:`~mjmanip.vision.segmentation` — the marker in an image, :class:`Measurement`;
 * :mod:`~mjmanip.vision.features` — the image point y and the one visibility rule;
-* :mod:`~mjmanip.vision.sensors` — rendered and closed-form sensors;
+* :mod:`~mjmanip.vision.sensors` — rendered and closed-form sensors (:data:`MEASUREMENTS`);
 * :mod:`~mjmanip.vision.roi` — several cameras' region-of-interest windows in one render pass;
 * :mod:`~mjmanip.vision.video` — side-by-side views with overlays, MP4 and PNG;
 * :mod:`~mjmanip.vision.views` — snapshots and motion videos of a robot's two views;
@@ -19,8 +19,8 @@ from .cameras import Camera, CameraRig
 from .features import image_point
 from .segmentation import Measurement, find_marker
 from .camera_sensor import CameraSensor, RigSensor
-from .sensors import ClosedFormSensor, PerturbedSensor, RenderedSensor
+from .sensors import MEASUREMENTS, ClosedFormSensor, PerturbedSensor, RenderedSensor
 from .thesis_model import thesis_placement
 
 __all__ = ["gl", "Camera", "CameraRig", "CameraCalibration", "image_point", "Measurement", "find_marker", "CameraSensor",
-           "ClosedFormSensor", "PerturbedSensor", "RenderedSensor", "RigSensor", "thesis_placement"]
+           "ClosedFormSensor", "MEASUREMENTS", "PerturbedSensor", "RenderedSensor", "RigSensor", "thesis_placement"]

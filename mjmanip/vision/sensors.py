@@ -11,6 +11,10 @@ frames, a camera blackout on top of either).
 After each ``measure``: ``frame_uv`` / ``frame_visible`` hold the first marker's centroid and flag
 per camera (cams, 2) / (cams,), ``marker_uv`` / ``marker_visible`` every marker's (cams, k, 2) /
 (cams, k).
+
+:data:`MEASUREMENTS` names the two ways of measuring — ``"rendered"`` (:class:`RenderedSensor`)
+and ``"closed-form"`` (:class:`ClosedFormSensor`) — for every ``measurement`` parameter and
+``--measurement`` option above this layer.
 """
 from __future__ import annotations
 
@@ -25,7 +29,12 @@ from .cameras import CameraRig
 from .features import ImageFeatures, image_point, marker_in_frame
 from .segmentation import Measurement
 
-__all__ = ["CameraSensor", "RigSensor", "ClosedFormSensor", "RenderedSensor", "PerturbedSensor"]
+__all__ = ["MEASUREMENTS", "CameraSensor", "RigSensor", "ClosedFormSensor", "RenderedSensor", "PerturbedSensor"]
+
+#: Where the camera measurement comes from: ``"rendered"`` — rendered, segmented frames
+#: (:class:`RenderedSensor`); ``"closed-form"`` — the closed-form pinhole projection of the marker
+#: centres (:class:`ClosedFormSensor`). Every ``measurement=`` parameter and ``--measurement`` option.
+MEASUREMENTS = ("rendered", "closed-form")
 
 
 def _marker_ids(model: mujoco.MjModel, marker_geom: "str | Sequence[str]", where: str) -> list[int]:

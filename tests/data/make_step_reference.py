@@ -24,7 +24,7 @@ from mjmanip.envs.policies import ThesisServo, env_kwargs
 from mjmanip.model import robots
 
 #: (measurement, steps) of the thesis-policy runs
-RUNS = (("projection", 3000), ("rendered", 1000))
+RUNS = (("closed-form", 3000), ("rendered", 1000))
 REACH_STEPS = 300
 
 
