@@ -394,3 +394,31 @@ def test_external_control_takes_flags_as_a_list_too():
     ec.reset([1.0, 2.0, 3.0], None, np.zeros(3))
     ec.step(0.05, np.zeros(3), ([4.0, 5.0, 6.0], [True, False, True]))
     assert ec.y_held.tolist() == [4.0, 2.0, 6.0] and ec.last_seen.tolist() == [0.05, 0.0, 0.05]
+
+
+def test_the_loop_checks_its_parts_and_names_what_is_missing():
+    """ServoLoop takes a LoopServo, a LoopSensor and LoopObservers (mjmanip.servo.protocols); a part
+    without a member fails when the loop is built, naming it, instead of being guessed around."""
+    from mjmanip.servo.experiments import build_scene
+    from mjmanip.servo.loop import ExternalControl, ServoLoop
+    from mjmanip.servo.observers import VideoObserver
+    from mjmanip.vision.sensors import ClosedFormSensor
+
+    model, data, rig = build_scene(ServoConfig(test="one"))
+    sensor = ClosedFormSensor(model, rig)
+    control = ExternalControl(model.nu, 0.05, model.opt.timestep)
+    loop = ServoLoop(model, data, control, sensor)
+    assert loop.truth is sensor and not control.determined and control.law is None
+
+    class Blind:
+        features = sensor.features
+
+    with pytest.raises(TypeError, match="the sensor \\(Blind\\) is not a LoopSensor: it has no measure, measurement"):
+        ServoLoop(model, data, control, Blind())
+    with pytest.raises(TypeError, match="the servo \\(object\\) is not a LoopServo: it has no determined, frame_due"):
+        ServoLoop(model, data, object(), sensor)
+    with pytest.raises(TypeError, match="the observer \\(int\\) is not a LoopObserver"):
+        ServoLoop(model, data, control, sensor, observers=[3])
+    assert VideoObserver(None, 5.0).renders
+    with pytest.raises(ValueError, match="fps must be a finite number > 0"):
+        VideoObserver(None, 0.0)

@@ -77,6 +77,10 @@ class SampledServo:
                 raise ValueError(f"SampledServo: mask_lost_after needs a law with set_visible, map_for and jacobian "
                                  f"(an ObserverPID), got {type(law).__name__}")
         self._t: float | None = None
+        # what reset() starts: the held frame, the held output, the counters
+        self.frame: LatestFrame | None = None
+        self.v = np.zeros(0)
+        self.updates, self.lost_time, self.determined = 0, 0.0, False
 
     @property
     def controller(self):
@@ -132,7 +136,7 @@ class SampledServo:
     @property
     def frames(self) -> int:
         """Frames taken since :meth:`reset` (the first frame included)."""
-        return self.frame.frames
+        return 0 if self.frame is None else self.frame.frames
 
     @frames.setter
     def frames(self, n: int) -> None:

@@ -15,6 +15,7 @@ from ..kinematics.markers import MarkerKinematics
 from ..kinematics.site import SiteKinematics
 from ..model.transforms import rpy_to_matrix
 from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
+from ..servo.observers import VideoObserver
 from ..util.checks import choice
 from ..util.progress import advance, tqdm
 from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor
@@ -105,7 +106,8 @@ def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", samplin
     loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
                      stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
                                      error_bound_px=error_bound_px, bound_margin_px=100.0),
-                     log_every=log_every, latency_steps=1, video=writer, video_fps=video_fps,
+                     log_every=log_every, latency_steps=1,
+                     observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
                      progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
     try:
         loop.start()

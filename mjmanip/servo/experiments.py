@@ -33,6 +33,7 @@ from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
 from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, PerturbedSensor, RenderedSensor
 from .loop import Goal, GoalSchedule, ServoLoop, StopRules
+from .observers import VideoObserver
 from .metrics import SETTLING_BAND_PX, condition_346, overshoot, settling_time
 
 __all__ = ["TESTS", "ServoConfig", "ServoResult", "build_scene", "make_servo", "run_servo", "summarize"]
@@ -176,7 +177,8 @@ def run_servo(config: ServoConfig, *, video: str | Path | None = None, video_fps
     stops = StopRules(max_lost_s=config.max_lost_s, max_saturated_s=config.max_saturated_s,
                       error_bound_px=config.error_bound_px)
     loop = ServoLoop(model, data, servo, sensor, goals, truth=truth, stops=stops, log_every=config.log_every,
-                     latency_steps=1, video=writer, video_fps=video_fps, progress=progress)
+                     latency_steps=1, observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
+                     progress=progress)
     try:
         loop.start()
         res = loop.run(until=config.seconds)

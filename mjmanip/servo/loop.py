@@ -27,15 +27,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import mujoco
 import numpy as np
 
 from ..control.frames import LatestFrame
 from ..control.sampling import Clock
-from ..vision.features import ImageFeatures
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
+from .protocols import LoopObserver, LoopSensor, LoopServo, check_part
 
 __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
            "SimulationDiverged", "PhysicsStepper", "step_physics"]
@@ -164,6 +164,7 @@ class ExternalControl:
         self.predictor = None
         self.law = None
         self.frame: LatestFrame | None = None
+        self.determined = False  # no law to degrade: a frame counts only when complete
         self.updates = 0
         self.lost_time = 0.0
         self._t: float | None = None
@@ -245,36 +246,42 @@ class ServoLoop:
     Parameters
     ----------
     model, data : the scene (robot with its motors, cameras, marker) and its state.
-    servo : a :class:`~mjmanip.control.sampled.SampledServo` or an :class:`ExternalControl`.
-    sensor : a loop sensor, ``measure(data) -> (y, visible)`` (:mod:`mjmanip.vision.sensors`).
+    servo : a :class:`~mjmanip.servo.protocols.LoopServo`: a
+        :class:`~mjmanip.control.sampled.SampledServo` or an :class:`ExternalControl`.
+    sensor : a :class:`~mjmanip.servo.protocols.LoopSensor`, ``measure(data) -> (y, visible)``
+        (:mod:`mjmanip.vision.sensors`).
     goals : a :class:`GoalSchedule` (or None: no goal logic, e.g. an environment).
     truth : a :class:`~mjmanip.vision.sensors.ClosedFormSensor` for the true image point of the logs
-        and metrics (default: the sensor itself when it is closed-form).
+        and metrics (default: the sensor itself when its measurement is closed-form).
     stops : :class:`StopRules`.
     log_every : physics steps between log rows (0: no log).
     latency_steps : 0 or 1, how old the scene the cameras see is (module docstring).
-    video : a :class:`~mjmanip.vision.video.SideBySideVideo` (rendered sensors only), or None.
-    video_fps : video frames per simulated second.
+    observers : :class:`~mjmanip.servo.protocols.LoopObserver` s, e.g. a
+        :class:`~mjmanip.servo.observers.VideoObserver` (rendered sensors only).
     progress : called with the simulated time every 500 steps.
     on_frame : called with ``(loop, y, visible)`` after every camera frame.
     on_goal : called with ``(loop, GoalResult)`` when a goal is reached or times out.
     rendering : whether anything renders the scene (cameras then need their poses refreshed at
-        latency 0); default: a rendered sensor or a video.
+        latency 0); default: a rendered sensor or an observer that renders.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, servo, sensor, goals: GoalSchedule | None = None,
                  *, truth=None, stops: StopRules = StopRules(), log_every: int = 5, latency_steps: int = 1,
-                 video=None, video_fps: float = 10.0, progress: Callable[[float], None] | None = None,
+                 observers: Sequence = (), progress: Callable[[float], None] | None = None,
                  on_frame: Callable | None = None, on_goal: Callable | None = None,
                  rendering: bool | None = None) -> None:
         if latency_steps not in (0, 1):
             raise ValueError(f"ServoLoop: latency_steps must be 0 or 1 (physics steps), got {latency_steps!r}")
         if not (isinstance(log_every, int) and log_every >= 0):
             raise ValueError(f"ServoLoop: log_every must be an integer >= 0, got {log_every!r}")
+        check_part(servo, LoopServo, "servo")
+        check_part(sensor, LoopSensor, "sensor")
+        for obs in observers:
+            check_part(obs, LoopObserver, "observer")
         self.model, self.data, self.servo, self.sensor, self.goals = model, data, servo, sensor, goals
-        self.truth = truth if truth is not None else (sensor if hasattr(sensor, "true_y") else None)
+        self.truth = truth if truth is not None else (sensor if sensor.measurement == "closed-form" else None)
         self.stops, self.log_every, self.latency_steps = stops, log_every, latency_steps
-        self.video, self.video_fps, self.progress = video, float(video_fps), progress
+        self.observers, self.progress = tuple(observers), progress
         self.on_frame, self.on_goal = on_frame, on_goal
         self.dt = float(model.opt.timestep)
         self.nu = model.nu
@@ -282,7 +289,9 @@ class ServoLoop:
         self._sat_level = np.where(limited, np.abs(model.actuator_ctrlrange).max(axis=1), np.inf) * (1 - 1e-9)
         self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._stepper = PhysicsStepper(model, data)
-        self._rendering = (hasattr(sensor, "render") or video is not None) if rendering is None else bool(rendering)
+        if rendering is None:
+            rendering = sensor.measurement == "rendered" or any(o.renders for o in self.observers)
+        self._rendering = bool(rendering)
         self.stop_reason: str | None = None
         self.started = False
 
@@ -356,15 +365,15 @@ class ServoLoop:
         self._sat_since = np.full(self.nu, np.nan)
         self.first_saturation: float | None = None
         self.max_error = 0.0
-        self._next_video = t0
+        for obs in self.observers:
+            obs.start(self, t0)
         self.goal_results: list[GoalResult] = []
         self._wall0 = time.perf_counter()
         self.started = True
         return visible
 
     def _law_signal(self, name: str, size: int) -> np.ndarray:
-        law = getattr(self.servo, "law", None)
-        v = getattr(law, name, None) if law is not None else None
+        v = getattr(self.servo.law, name, None)  # laws differ in the signals they keep
         return np.full(size, np.nan) if v is None or np.size(v) != size else np.asarray(v, dtype=float)
 
     def _log(self, t: float, q: np.ndarray, u: np.ndarray) -> float:
@@ -378,8 +387,7 @@ class ServoLoop:
         else:
             self.max_error = math.inf
         m = len(y_true)
-        law = getattr(self.servo, "law", None)
-        tau = np.asarray(getattr(law, "tau", np.full(self.nu, np.nan)), dtype=float)
+        tau = np.asarray(getattr(self.servo.law, "tau", np.full(self.nu, np.nan)), dtype=float)
         row = {"t": t, "goal": float(self.goals.index + self.goals.offset) if self.goals is not None else math.nan,
                "y": y_true, "y_in": np.asarray(self.servo.y_input, dtype=float), "y_hat": self._law_signal("y_hat", m),
                "y_d": self._law_signal("y_d", m), "u": np.array(u, dtype=float), "tau": tau if tau.size == self.nu
@@ -431,7 +439,7 @@ class ServoLoop:
             return None
         if self.stops.lost(self.servo.lost_time):
             lost = [i for i in range(len(self.servo.last_seen)) if t - self.servo.last_seen[i] > self.stops.max_lost_s]
-            feats = getattr(self.sensor, "features", None) or ImageFeatures()
+            feats = self.sensor.features
             if feats.k == 1:
                 self.stop_reason = (f"marker not seen by {feats.describe(lost)} for {self.servo.lost_time:.2f} s "
                                     f"(t = {t:.3f} s)")
@@ -452,8 +460,7 @@ class ServoLoop:
         au = np.abs(u)
         np.maximum(self._peak, au, out=self._peak)
         np.maximum(self._seg_peak_u, au, out=self._seg_peak_u)
-        law = getattr(self.servo, "law", None)
-        tau = getattr(law, "tau", None)
+        tau = getattr(self.servo.law, "tau", None)
         if tau is not None and np.size(tau) == self.nu:
             np.maximum(self._seg_peak_tau, np.abs(tau), out=self._seg_peak_tau)
         if self.log_every and (self._k % self.log_every == 0 or last):
@@ -464,14 +471,13 @@ class ServoLoop:
             if err > self.bound:
                 self.stop_reason = f"‖ỹ‖ = {err:.0f} px exceeded the bound {self.bound:.0f} px at t = {t:.3f} s"
                 return None
-        if self.video is not None and t >= self._next_video - 1e-9:
-            self._video_frame(t)
-            self._next_video += 1.0 / self.video_fps
+        for obs in self.observers:
+            obs.after_step(self, t)
         if self.goals is not None:
             rot = d.site_xmat[self._site].reshape(3, 3) if self.goals.current.rotation is not None else None
             # a frame is judged when complete — or, for a law that degrades to the visible features, when
             # those determine the pose (the schedule then bounds the visible features' errors)
-            usable = bool(np.all(self.frame_vis)) or getattr(self.servo, "determined", False)
+            usable = bool(np.all(self.frame_vis)) or self.servo.determined
             event = self.goals.update(t, self.frame_time, self.frame_y, usable, rot)
             if event is not None and self.goals.advance_goals:
                 self._close_goal(t, event == "reached")
@@ -486,29 +492,6 @@ class ServoLoop:
         if self.progress is not None and self._k % 500 == 0:
             self.progress(float(d.time))
         return u
-
-    def _video_frame(self, t: float) -> None:
-        frames = self.sensor.render(self.data)
-        law = getattr(self.servo, "law", None)
-        yd = getattr(law, "y_d", None)
-        feats = getattr(self.sensor, "features", None)
-        if feats is not None and feats.style == "stacked":
-            ms = getattr(self.sensor, "last_markers", None)
-            desired = None
-            if yd is not None and len(yd) == feats.m:  # y_d per camera and marker, (u, v)
-                desired = [np.full((feats.k, 2), np.nan) for _ in range(feats.c)]
-                for i, (c, j, a) in enumerate(feats.source):
-                    desired[c][j, a] = yd[i]
-            self.video.add(frames, t, measurements=ms, desired=desired)
-            return
-        ms = getattr(self.sensor, "last", None)
-        u2 = math.nan
-        if ms is not None and np.isfinite(ms[1].centroid[0]):
-            u2 = float(ms[1].centroid[0])
-        elif self.truth is not None:
-            u2 = self.truth.true_y(self.data)[1]
-        desired = None if yd is None or len(yd) < 3 else [(yd[0], yd[1]), (u2, yd[2])]
-        self.video.add(frames, t, measurements=ms, desired=desired)
 
     def run(self, until: float = math.inf) -> LoopResult:
         """Step until simulated time ``until`` (that instant logged, not simulated), the end of the
@@ -539,8 +522,8 @@ class ServoLoop:
         return LoopResult(log=log, goals=list(self.goal_results), stop_reason=self.stop_reason,
                           first_saturation_s=self.first_saturation, peak_control=self._peak.copy(),
                           max_error_px=self.max_error, error_bound_px=self.bound, sim_time_s=float(self.data.time),
-                          wall_time_s=time.perf_counter() - self._wall0, frames=getattr(self.servo, "frames", 0),
-                          updates=getattr(self.servo, "updates", 0))
+                          wall_time_s=time.perf_counter() - self._wall0, frames=self.servo.frames,
+                          updates=self.servo.updates)
 
     def advance(self, t_end: float) -> None:
         """Run the physics to ``t_end`` with the controls an :class:`ExternalControl` holds, taking

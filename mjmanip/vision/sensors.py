@@ -64,6 +64,8 @@ class ClosedFormSensor:
     features : the feature layout (default :class:`ImageFeatures` for the markers and cameras).
     """
 
+    measurement = "closed-form"  # which of MEASUREMENTS this sensor is
+
     def __init__(self, model: mujoco.MjModel, rig: CameraRig, marker_geom: "str | Sequence[str]" = "ee_marker",
                  *, features: ImageFeatures | None = None) -> None:
         self.rig = rig
@@ -206,6 +208,8 @@ class RenderedSensor:
     marker per camera (``last_markers``: ``[camera][marker]``); ``renders`` and ``fallbacks`` count
     renders (one per camera and marker) and ROI misses (full-frame re-renders).
     """
+
+    measurement = "rendered"  # which of MEASUREMENTS this sensor is
 
     def __init__(self, model: mujoco.MjModel, rig: CameraRig, *, roi_size: int = 96, roi_margin: int = 24,
                  predict: str = "track", rig_sensor: "RigSensor | None" = None,
