@@ -354,7 +354,7 @@ class VisualServoEnv(MjManipEnv):
             uv = self._marker_uv(d)
             if not self._in_view(uv, self.goal_margin_px).all():
                 continue
-            if self.measurement == "rendered" and not all(m.visible for m in self._sensor.measure(d, list(uv))):
+            if self.measurement == "rendered" and not all(m.visible for m in self._sensor.segment(d, list(uv))):
                 continue
             self.goal_point = d.geom_xpos[self._marker].copy()
             return image_point(uv)

@@ -144,7 +144,7 @@ def test_segmentation_matches_projection(thesis_scenes):
     for q in random_poses(s, N_POSES):
         x = s.pose(q)
         predicted = [c.project(x) + RNG.uniform(-6, 6, 2) for c in s.rig]
-        for cam, m in zip(s.rig, s.sensor.measure(s.data, predicted)):
+        for cam, m in zip(s.rig, s.sensor.segment(s.data, predicted)):
             assert m.visible and not m.partial and m.roi is not None and not m.fallback, m
             errors[cam.name].append(np.linalg.norm(m.centroid - cam.project(x)))
             to_outline[cam.name].append(np.linalg.norm(m.centroid - cam.project_sphere(x, MARKER_RADIUS)[0]))
@@ -167,7 +167,7 @@ def test_thesis_model_matches_rendering(thesis_scenes, theta1):
     for q in random_poses(s, 15):
         x = s.pose(q)
         y_model = thesis_image_coords(x, s.rig)
-        meas = s.sensor.measure(s.data, [c.project(x) for c in s.rig])
+        meas = s.sensor.segment(s.data, [c.project(x) for c in s.rig])
         y, ok = image_point([m.uv for m in meas]), all(m.visible for m in meas)
         assert ok
         err.append(np.abs(y - y_model))
@@ -186,7 +186,7 @@ def test_principal_point_convention(robot):
     data.qpos[:] = robot.qhome + [0.02, 0.03, -0.04]
     mujoco.mj_forward(model, data)
     with CameraSensor(model, cam) as sensor:
-        m = sensor.measure(data)
+        m = sensor.segment(data)
     assert m.visible
     assert np.linalg.norm(m.centroid - cam.project(data.site_xpos[0])) < 0.1
 
@@ -199,8 +199,8 @@ def test_roi_matches_full_frame(thesis_scenes):
     worst = 0.0
     for q in random_poses(s, 3):
         s.pose(q)
-        full = s.sensor.measure(s.data)
-        roi = s.sensor.measure(s.data, [m.centroid + RNG.uniform(-8, 8, 2) for m in full])
+        full = s.sensor.segment(s.data)
+        roi = s.sensor.segment(s.data, [m.centroid + RNG.uniform(-8, 8, 2) for m in full])
         for a, b in zip(full, roi):
             assert a.visible and b.visible and a.roi is None and b.roi is not None and not b.fallback
             worst = max(worst, float(np.abs(a.centroid - b.centroid).max()))
@@ -222,7 +222,7 @@ def test_culled_window_pixels_equal_unculled(thesis_scenes):
             x = s.pose(q)
             if k == 3:  # an occluder across camera one's view of the marker
                 s.place_occluder([x[0] + 0.03, 1.0, x[2]], [0.02, 0.005, 0.02])
-            ms = s.sensor.measure(s.data)
+            ms = s.sensor.segment(s.data)
             windows = []
             for sensor, m in zip(s.sensor.sensors, ms):
                 side = sensor.roi_side(sensor.expected_area(s.data))
@@ -244,9 +244,9 @@ def test_batched_windows_match_one_render_per_camera(thesis_scenes):
     worst = 0.0
     for q in random_poses(s, 6):
         s.pose(q)
-        predicted = [m.centroid + RNG.uniform(-8, 8, 2) for m in s.sensor.measure(s.data)]
-        both = s.sensor.measure(s.data, predicted)
-        one = [sensor.measure(s.data, p) for sensor, p in zip(s.sensor.sensors, predicted)]
+        predicted = [m.centroid + RNG.uniform(-8, 8, 2) for m in s.sensor.segment(s.data)]
+        both = s.sensor.segment(s.data, predicted)
+        one = [sensor.segment(s.data, p) for sensor, p in zip(s.sensor.sensors, predicted)]
         for a, b in zip(both, one):
             assert a.visible and b.visible and a.roi == b.roi and not a.fallback and not b.fallback
             worst = max(worst, float(np.abs(a.centroid - b.centroid).max()))
@@ -257,14 +257,14 @@ def test_roi_fallback(small):
     s = small
     x = s.pose(s.robot.qhome + [0.05, -0.05, 0.08])
     sensor = s.sensor[0]
-    full = sensor.measure(s.data)
+    full = sensor.segment(s.data)
     true_uv = sensor.camera.project(x)
     for predicted in ([600.0, 40.0],                       # far off: nothing in the window
                       true_uv + [sensor.roi_side(full.expected_area) / 2, 0]):  # marker across the window edge
-        m = sensor.measure(s.data, predicted)
+        m = sensor.segment(s.data, predicted)
         assert m.fallback and m.roi is None and m.visible
         np.testing.assert_allclose(m.centroid, full.centroid, atol=1e-9)
-    m = sensor.measure(s.data, [np.nan, np.nan])  # no usable prediction: full frame, not a fallback
+    m = sensor.segment(s.data, [np.nan, np.nan])  # no usable prediction: full frame, not a fallback
     assert m.roi is None and not m.fallback and m.visible
 
 
@@ -273,7 +273,7 @@ def test_roi_is_20x_faster(thesis_scenes):
     s = thesis_scenes[0.0]
     sensor = s.sensor[0]
     s.pose(s.robot.qhome)
-    uv = sensor.measure(s.data).centroid
+    uv = sensor.segment(s.data).centroid
 
     def best(fn, n):
         ts = []
@@ -283,8 +283,8 @@ def test_roi_is_20x_faster(thesis_scenes):
             ts.append(time.perf_counter() - t0)
         return min(ts)
 
-    t_full = best(lambda: sensor.measure(s.data), 3)
-    t_roi = best(lambda: sensor.measure(s.data, uv), 30)
+    t_full = best(lambda: sensor.segment(s.data), 3)
+    t_roi = best(lambda: sensor.segment(s.data, uv), 30)
     print(f"\nfull frame {1e3 * t_full:.1f} ms, ROI {1e3 * t_roi:.2f} ms: {t_full / t_roi:.0f}×")
     assert t_full / t_roi >= 20
 
@@ -304,10 +304,10 @@ def test_out_of_view(small):
     assert not s.rig[0].in_image(s.rig[0].project(x))
     sensor = s.sensor[0]
     before = sensor.frame
-    m = sensor.measure(s.data)
+    m = sensor.segment(s.data)
     _assert_not_visible(m, partial=False, reason="out of view")
     assert m.area == 0.0 and np.all(np.isnan(m.centroid)) and m.frame == before
-    m = sensor.measure(s.data, [320.0, 240.0])  # a stale prediction changes nothing: no render at all
+    m = sensor.segment(s.data, [320.0, 240.0])  # a stale prediction changes nothing: no render at all
     _assert_not_visible(m, partial=False, reason="out of view")
     assert not m.fallback and m.roi is None and m.frame == before + 1
     # the shortcut is right: the full frame really has no marker pixel
@@ -321,18 +321,18 @@ def test_occluded(small):
     depth_ratio = (s.rig[0].position[1] - 1.0) / (s.rig[0].position[1] - x[1])
     try:
         s.place_occluder([x[0], 1.0, x[2]], [0.05, 0.005, 0.05])  # fully in front
-        _assert_not_visible(sensor.measure(s.data), partial=False, reason="not found")
+        _assert_not_visible(sensor.segment(s.data), partial=False, reason="not found")
         s.place_occluder([x[0] + 0.05, 1.0, x[2]], [0.05, 0.005, 0.05])  # covers half
-        _assert_not_visible(sensor.measure(s.data), partial=True, reason="occluded")
+        _assert_not_visible(sensor.segment(s.data), partial=True, reason="occluded")
         edge = x[0] + 0.5 * MARKER_RADIUS * depth_ratio  # cuts a 20 % segment off the disc
         s.place_occluder([edge + 0.05, 1.0, x[2]], [0.05, 0.005, 0.05])
-        m = sensor.measure(s.data, sensor.camera.project(x))
+        m = sensor.segment(s.data, sensor.camera.project(x))
         _assert_not_visible(m, partial=True, reason="occluded")
         assert 0.7 < m.area / m.expected_area < 0.9
         s.place_occluder([x[0], 1.0, x[2]], [0.05, 0.005, 0.0008])  # thin bar across: two pieces
-        _assert_not_visible(sensor.measure(s.data), partial=True, reason="split")
+        _assert_not_visible(sensor.segment(s.data), partial=True, reason="split")
         s.place_occluder([x[0] + 0.2, 1.0, x[2]], [0.05, 0.005, 0.05])  # beside the line of sight
-        assert sensor.measure(s.data).visible
+        assert sensor.segment(s.data).visible
     finally:
         s.place_occluder([0, -5, -5], [0.01, 0.01, 0.01])
 
@@ -376,7 +376,7 @@ def test_small_unoccluded_markers_are_visible(small):
             with CameraSensor(s.model, cam) as sensor:
                 for _ in range(12):
                     x = s.pose(s.robot.qhome + rng.uniform(-0.15, 0.15, 3))
-                    m = sensor.measure(s.data, cam.project(x))
+                    m = sensor.segment(s.data, cam.project(x))
                     if m.reason == "cut by the image border":
                         continue
                     seen += 1
@@ -395,7 +395,7 @@ def test_self_occlusion_by_the_forearm(thesis_scenes):
     sensor = s.sensor[1]
     for dq3, visible in ((-0.8, True), (-0.87, False), (-1.0, False)):
         x = s.pose(s.robot.qhome + [0, 0, dq3])
-        m = sensor.measure(s.data, sensor.camera.project(x))
+        m = sensor.segment(s.data, sensor.camera.project(x))
         assert m.visible == visible, m
         if visible:
             assert np.linalg.norm(m.centroid - sensor.camera.project_sphere(x, MARKER_RADIUS)[0]) < 0.05
@@ -413,7 +413,7 @@ def test_cut_by_border(small):
         dv = (cam.project(s.robot.fk(q + [0, 0, 1e-6])[:3, 3])[1] - v) / 1e-6
         q[2] -= (v - 5.0) / dv
     s.pose(q)
-    m = s.sensor[0].measure(s.data)
+    m = s.sensor[0].segment(s.data)
     _assert_not_visible(m, partial=True, reason="border")
     assert m.area < 0.7 * m.expected_area
 
@@ -430,15 +430,15 @@ def test_sensor_lifecycle(robot):
     info = gl.renderer_info()
     with CameraSensor(model, rig[0]) as sensor:  # warm-up (driver state, allocator pools)
         assert sensor.info == info and sensor.info.renderer
-        assert sensor.measure(data).visible
+        assert sensor.segment(data).visible
     assert sensor.closed
     sensor.close()  # idempotent
     with pytest.raises(RuntimeError, match="closed"):
-        sensor.measure(data)
+        sensor.segment(data)
     rss0 = _rss_mb()
     for _ in range(8):
         s = CameraSensor(model, rig[0])
-        s.measure(data)
+        s.segment(data)
         s.close()
         s.close()
     grown = _rss_mb() - rss0
@@ -499,7 +499,7 @@ def test_snapshot_and_video(tmp_path, small):
     s = small
     s.pose(s.robot.qhome)
     frames = s.sensor.render(s.data)
-    meas = s.sensor.measure(s.data)
+    meas = s.sensor.segment(s.data)
     desired = [c.principal_point for c in s.rig]
     img = compose(frames, scale=0.25, measurements=meas, desired=desired, labels=["one", "two"])
     assert img.shape == (120, 2 * 160 + 8, 3)
@@ -540,7 +540,7 @@ def test_closed_form_and_rendered_visibility_agree_across_the_image_border(small
     seen = {True: 0, False: 0}
     for q1 in np.linspace(-1.2, 1.2, 241):
         s.pose(s.robot.qhome + [q1, 0.0, 0.0])
-        ms = s.sensor.measure(s.data)
+        ms = s.sensor.segment(s.data)
         uv, vis = closed.project(s.data.geom_xpos[closed.gid])
         for k, cam in enumerate(s.rig):
             d = cam.depth(s.data.geom_xpos[closed.gid])

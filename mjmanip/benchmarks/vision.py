@@ -39,27 +39,27 @@ def bench(resolution: tuple[int, int], n_full: int, n_roi: int) -> dict:
     with RigSensor(model, rig) as sensor:
         data.qpos[:] = robot.qhome
         mujoco.mj_forward(model, data)
-        sensor.measure(data)  # warm-up
+        sensor.segment(data)  # warm-up
         full_t, roi_t, diffs, sides = [], [], [], []
         for q in _poses(robot, n_full):
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
             for s in sensor.sensors:
                 t0 = time.perf_counter()
-                m_full = s.measure(data)
+                m_full = s.segment(data)
                 full_t.append(time.perf_counter() - t0)
-                m_roi = s.measure(data, m_full.centroid)
+                m_roi = s.segment(data, m_full.centroid)
                 diffs.append(np.abs(m_roi.centroid - m_full.centroid).max())
         poses = _poses(robot, n_roi)
         data.qpos[:] = poses[0]
         mujoco.mj_forward(model, data)
-        predicted = [m.centroid for m in sensor.measure(data)]
+        predicted = [m.centroid for m in sensor.segment(data)]
         for q in poses:
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
             for i, s in enumerate(sensor.sensors):
                 t0 = time.perf_counter()
-                m = s.measure(data, predicted[i])
+                m = s.segment(data, predicted[i])
                 roi_t.append(time.perf_counter() - t0)
                 assert m.visible and m.roi is not None and not m.fallback, m
                 predicted[i] = m.centroid
@@ -87,7 +87,7 @@ def bench(resolution: tuple[int, int], n_full: int, n_roi: int) -> dict:
 
 def roi_rows(n_roi: int = 300, n_full: int = 6) -> list[dict]:
     """``roi_measurement_ms``: one frame of both thesis cameras at the thesis resolution measured in
-    ROI mode (:meth:`RigSensor.measure`: both windows in one render pass, then segmentation), ms
+    ROI mode (:meth:`RigSensor.segment`: both windows in one render pass, then segmentation), ms
     per camera, against a full-frame render + segmentation per camera in the same run; and
     ``roi_measurement_one_window_ms``: the same windows rendered one camera at a time (the
     per-camera path). Medians over a slow motion about home; the centroids of the three paths are
@@ -101,16 +101,16 @@ def roi_rows(n_roi: int = 300, n_full: int = 6) -> list[dict]:
         poses = _poses(robot, n_roi)
         data.qpos[:] = poses[0]
         mujoco.mj_forward(model, data)
-        predicted = [m.centroid for m in sensor.measure(data)]
+        predicted = [m.centroid for m in sensor.segment(data)]
         both, one, full, diff = [], [], [], 0.0
         for k, q in enumerate(poses):
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
             t0 = clock()
-            ms = sensor.measure(data, predicted)
+            ms = sensor.segment(data, predicted)
             t1 = clock()
-            singles = [s.measure(data, p) for s, p in zip(sensor.sensors, predicted)]
+            singles = [s.segment(data, p) for s, p in zip(sensor.sensors, predicted)]
             t2 = clock()
             both.append((t1 - t0) / len(ms))
             one.append((t2 - t1) / len(ms))
@@ -121,7 +121,7 @@ def roi_rows(n_roi: int = 300, n_full: int = 6) -> list[dict]:
             if k < n_full:
                 for s, a in zip(sensor.sensors, ms):
                     t3 = clock()
-                    m = s.measure(data)
+                    m = s.segment(data)
                     full.append(clock() - t3)
                     diff = max(diff, float(np.abs(a.centroid - m.centroid).max()))
             predicted = [m.centroid for m in ms]

@@ -168,7 +168,7 @@ def marker_visibility(model: mujoco.MjModel, rig: CameraRig, names, Q: np.ndarra
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
             uv, _ = truth.project_markers(data.geom_xpos[truth.gids])
-            ms = rs.measure_markers(data, [list(uv[i]) for i in range(len(rig))])
+            ms = rs.segment_markers(data, [list(uv[i]) for i in range(len(rig))])
             out.append([[m.visible for m in row] for row in ms])
     return np.array(out, dtype=bool)
 

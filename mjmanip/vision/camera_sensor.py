@@ -44,7 +44,7 @@ class CameraSensor:
     camera : the camera's physical description.
     marker_geom : name of the marker geom (its pose and radius give the expected blob area), or the
         names of several (a multi-marker tool, :class:`mjmanip.model.markers.ToolMarkers`): each is
-        segmented by its own colour; ``measure(..., marker=j)`` measures the j-th.
+        segmented by its own colour; ``segment(..., marker=j)`` segments the j-th.
     roi_size : minimum side of the (square) region-of-interest window, px. The window grows to the
         expected marker diameter + 2 × ``roi_margin`` when the marker appears larger.
     roi_margin : how far (px) the prediction may be off and the marker still fit in the window.
@@ -242,7 +242,7 @@ class CameraSensor:
         W, H = self.camera.resolution  # the disc's far edge more than the rule's margin beyond a border
         return frame_margin(float(u), float(v), -math.sqrt(area / math.pi), W, H) < -FRAME_MARGIN_PX
 
-    def measure(self, data: mujoco.MjData, predicted=None, *, frame: int | None = None,
+    def segment(self, data: mujoco.MjData, predicted=None, *, frame: int | None = None,
                 marker: int = 0) -> Measurement:
         """Measure one marker (default the first) in the current state of ``data``.
 
@@ -259,7 +259,7 @@ class CameraSensor:
         rendering (a full-frame search would cost ~70 ms at 2452 × 1026 on a CPU rasteriser).
         """
         if not (isinstance(marker, int) and 0 <= marker < len(self._markers)):
-            raise ValueError(f"CameraSensor({self.camera.name}).measure: marker must be an index in "
+            raise ValueError(f"CameraSensor({self.camera.name}).segment: marker must be an index in "
                              f"[0, {len(self._markers)}), got {marker!r}")
         done, window, kw = self._plan(data, predicted, self._next_frame(frame), marker)
         if done is not None:
@@ -274,7 +274,7 @@ class CameraSensor:
         return fid
 
     def _plan(self, data: mujoco.MjData, predicted, fid: int, marker: int = 0):
-        """The first half of :meth:`measure`: (a finished "out of view" measurement or None, the
+        """The first half of :meth:`segment`: (a finished "out of view" measurement or None, the
         ROI window to render (:data:`mjmanip.vision.roi.Window`) or None for a full frame, the
         keywords of :func:`~mjmanip.vision.segmentation.assess`)."""
         t = float(data.time)
@@ -293,7 +293,7 @@ class CameraSensor:
 
     def _finish(self, data: mujoco.MjData, img: np.ndarray | None, window, kw: dict, marker: int = 0,
                 full: dict | None = None) -> Measurement:
-        """The second half of :meth:`measure`: segment the window's pixels ``img`` (or, with no
+        """The second half of :meth:`segment`: segment the window's pixels ``img`` (or, with no
         window or a marker not complete in it, the full frame — rendered once per state when
         ``full``, a cache the caller keeps for one frame, is given)."""
         rgba = self._markers[marker][2]
@@ -351,7 +351,7 @@ class RigSensor:
     def n_markers(self) -> int:
         return self.sensors[0].n_markers
 
-    def measure(self, data: mujoco.MjData, predicted: Sequence | None = None) -> list[Measurement]:
+    def segment(self, data: mujoco.MjData, predicted: Sequence | None = None) -> list[Measurement]:
         """Measure the first marker with every camera; ``predicted`` is None or one (u, v)/None per
         camera. The ROI windows of all cameras are rendered in one pass
         (:func:`mjmanip.vision.roi.render_windows`; the same pixels as one render per camera, at
@@ -359,11 +359,11 @@ class RigSensor:
         if predicted is None:
             predicted = [None] * len(self.sensors)
         if len(predicted) != len(self.sensors):
-            raise ValueError(f"RigSensor.measure: predicted must have one entry per camera "
+            raise ValueError(f"RigSensor.segment: predicted must have one entry per camera "
                              f"({len(self.sensors)}), got {len(predicted)}")
-        return [ms[0] for ms in self._measure(data, [[p] for p in predicted], 1)]
+        return [ms[0] for ms in self._segment(data, [[p] for p in predicted], 1)]
 
-    def measure_markers(self, data: mujoco.MjData, predicted: Sequence | None = None) -> list[list[Measurement]]:
+    def segment_markers(self, data: mujoco.MjData, predicted: Sequence | None = None) -> list[list[Measurement]]:
         """Measure every marker with every camera: ``[camera][marker]``; ``predicted`` is None or, per
         camera, one (u, v)/None per marker. Every window of every camera is rendered in one pass
         when they fit the offscreen buffer side by side (else one render per window); a full frame,
@@ -372,11 +372,11 @@ class RigSensor:
         if predicted is None:
             predicted = [[None] * k for _ in self.sensors]
         if len(predicted) != len(self.sensors) or any(len(p) != k for p in predicted):
-            raise ValueError(f"RigSensor.measure_markers: predicted must hold, per camera ({len(self.sensors)}), one "
+            raise ValueError(f"RigSensor.segment_markers: predicted must hold, per camera ({len(self.sensors)}), one "
                              f"(u, v) or None per marker ({k})")
-        return self._measure(data, predicted, k)
+        return self._segment(data, predicted, k)
 
-    def _measure(self, data: mujoco.MjData, predicted, k: int) -> list[list[Measurement]]:
+    def _segment(self, data: mujoco.MjData, predicted, k: int) -> list[list[Measurement]]:
         plans = []
         for s, preds in zip(self.sensors, predicted):
             fid = s._next_frame(None)

@@ -259,7 +259,7 @@ class RenderedSensor:
             predicted = [list(uv[i]) for i in cams]
         else:
             predicted = None
-        ms = self.rig_sensor.measure_markers(data, predicted)
+        ms = self.rig_sensor.segment_markers(data, predicted)
         self.renders += len(ms) * self.k
         for i, row in enumerate(ms):
             for j, m in enumerate(row):

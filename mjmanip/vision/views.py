@@ -42,7 +42,7 @@ def render_snapshot(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjDat
     data.qpos[:] = q
     mujoco.mj_forward(model, data)
     frames = sensor.render(data)
-    meas = sensor.measure(data) if sensor.n_markers == 1 else sensor.measure_markers(data)
+    meas = sensor.segment(data) if sensor.n_markers == 1 else sensor.segment_markers(data)
     if desired is None:
         desired = [c.project(data.site_xpos[model.site("ee").id]) for c in rig]
     png = snapshot(path, frames, scale=scale, measurements=meas, desired=desired, labels=LABELS)
@@ -61,7 +61,7 @@ def render_motion(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjData,
     amp[:3], freq[:3] = np.array([0.15, 0.12, 0.2])[: min(3, nj)], np.array([0.25, 0.4, 0.5])[: min(3, nj)]
     data.qpos[:] = q0
     mujoco.mj_forward(model, data)
-    predicted = [m.uv for m in sensor.measure(data)]
+    predicted = [m.uv for m in sensor.segment(data)]
     bar = progress_bar(seconds, "render", unit="s", enabled=progress)
     with SideBySideVideo(path, fps=fps, scale=scale, labels=LABELS) as video:
         for k in range(n + 1):
@@ -69,7 +69,7 @@ def render_motion(sensor: RigSensor, model: mujoco.MjModel, data: mujoco.MjData,
             data.time = t
             data.qpos[:] = q0 + amp * np.sin(2 * np.pi * freq * t)
             mujoco.mj_forward(model, data)
-            meas = sensor.measure(data, predicted)
+            meas = sensor.segment(data, predicted)
             predicted = [m.uv if m.visible else p for m, p in zip(meas, predicted)]
             video.add(sensor.render(data), t, measurements=meas, desired=desired)
             advance(bar, t)
