@@ -117,7 +117,8 @@ def test_bad_files_and_parameters_exit_2_naming_the_field(tmp_path, capsys):
         (["render", "--out", str(tmp_path / "o"), "--seconds", "-2"], "--seconds must be a positive number"),
         (["servo", "--out", str(tmp_path / "o")], "--test: give --test one|two"),
         (["servo", "--out", str(tmp_path / "o"), "--start", "0", "4", "0"], "outside the joint limits"),
-        (["servo", "--out", str(tmp_path / "o"), "--start", "0", "1.5", "-1.5", "--sampling", "thesis"], "--start: "),
+        (["servo", "--out", str(tmp_path / "o"), "--start", "1.5", "1.5708", "-1.5708"],
+         "--start [1.5, 1.5708, -1.5708] puts the marker outside the image of camera two"),
         (["servo", "--out", str(tmp_path / "o"), "--test", "one", "--noise", "-1"], "--noise_px must be"),
         (["bench", "no_such_bench"], "bench: unknown benchmark 'no_such_bench'"),
     ]
@@ -142,8 +143,14 @@ def test_servo_subcommand_thesis_test_and_custom_start(tmp_path, capsys):
                  "--measurement", "closed-form", "--sampling", "multirate", "--seconds", "3", "--no-progress",
                  "--out", str(tmp_path / "b")]) == 0
     doc = json.loads((tmp_path / "b" / "summary.json").read_text())
-    assert doc["goal_px"] == [1400.0, 400.0, 450.0] and doc["start_px"] == pytest.approx([1226, 513, 513], abs=0.01)
+    assert doc["y_goal_px"] == [1400.0, 400.0, 450.0] and doc["y_initial_px"] == pytest.approx([1226, 513, 513], abs=0.01)
     assert doc["final_error_px"] < 0.25 * 217.0  # ‖y(0) − y_f‖ = 217 px
+    # every option for every start: the thesis sampling, a controller period, noise
+    assert main(["servo", "--start", "0", "1.5708", "-1.5708", "--sampling", "thesis", "--control-period", "0.01",
+                 "--noise", "1", "--measurement", "closed-form", "--seconds", "0.3", "--no-progress",
+                 "--out", str(tmp_path / "c")]) == 0
+    doc = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert doc["y_initial_px"] == pytest.approx([1226, 513, 513], abs=0.01)
 
 
 def test_design_subcommand_on_a_task_file(tmp_path, capsys):

@@ -1,19 +1,15 @@
 """``mjmanip servo``: the vision thesis' experiments on the CRS A465 (:mod:`mjmanip.servo.experiments`),
-or a custom goal or start (the pipeline's loop, :func:`mjmanip.plant.servo_waypoints`)."""
+from the thesis' start or a custom one, to its goal or a custom one — every option for every start."""
 from __future__ import annotations
 
 import argparse
 import math
 from pathlib import Path
 
-import numpy as np
-
-from ..control.gains import THESIS_Y_GOAL
 from ..control.sampling import SAMPLINGS
-from ..plant import crs_experiment, servo_waypoints
 from ..servo.experiments import ServoConfig, run_servo
 from ..servo.figures import write_outputs
-from ..util.jsonio import dumps, write_json
+from ..util.jsonio import dumps
 from ..util.progress import advance, progress_bar
 from .common import CliError, add_json, add_measurement, finite_float, positive_float, say_for
 
@@ -30,16 +26,16 @@ def cmd_servo(args: argparse.Namespace) -> dict:
     theta1 = None if args.theta1 is None else math.radians(args.theta1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.start is not None:
-        return _servo_from_start(args, test, theta1, say)
     kw = {} if args.goal is None else {"y_goal": tuple(args.goal)}
+    if args.start is not None:
+        kw["q_start"] = tuple(args.start)
     try:
         cfg = ServoConfig(test=test, sampling=args.sampling, output=args.output,
                           measurement=args.measurement, seconds=args.seconds,
                           control_period=args.control_period, boundary_layer=args.boundary_layer,
                           theta1=theta1, noise_px=args.noise, **kw)
     except ValueError as exc:
-        raise CliError(str(exc).replace("ServoConfig: ", "--").replace("y_goal", "goal")) from None
+        raise CliError(str(exc).replace("ServoConfig: ", "--").replace("y_goal", "goal").replace("q_start", "start")) from None
     video = None if (args.measurement != "rendered" or args.no_video) else out / "cameras.mp4"
     bar = progress_bar(args.seconds, f"servo test {test}", unit="sim s", enabled=not args.no_progress)
     result = run_servo(cfg, video=video, video_fps=args.video_fps, progress=lambda t: advance(bar, t))
@@ -53,33 +49,6 @@ def cmd_servo(args: argparse.Namespace) -> dict:
         say(s["message"])
     say(f"wrote {path}" + (f" and {video}" if video else ""))
     return s
-
-
-def _servo_from_start(args, test: str, theta1: float | None, say) -> dict:
-    """A custom start (and goal) on the CRS A465: the pipeline's loop with the thesis law (n = 3:
-    exactly [V 3.1]), the thesis gains and the Table 4.3 cameras."""
-    if args.sampling == "thesis" or args.output != "torque" or args.control_period or args.boundary_layer or args.noise:
-        raise CliError("--start: a custom start runs the pipeline's loop, which supports --sampling continuous|multirate "
-                       "with the torque reading only (no --control-period, --boundary-layer, --noise)")
-    goal = tuple(args.goal) if args.goal is not None else THESIS_Y_GOAL
-    try:
-        setup = crs_experiment(args.start, goal, theta1=theta1 if theta1 is not None else (0.0 if test == "one" else math.radians(22.5)))
-    except ValueError as exc:
-        raise CliError(f"--start/--goal: {exc}") from None
-    video = None if (args.measurement != "rendered" or args.no_video) else Path(args.out) / "cameras.mp4"
-    bar = progress_bar(args.seconds, "servo", unit="sim s", enabled=not args.no_progress)
-    run = servo_waypoints(setup, measurement=args.measurement, sampling=args.sampling, time_limit_s=args.seconds,
-                          hold_s=args.seconds, video=video, video_fps=args.video_fps, progress=bar)
-    bar.close()
-    w = run.waypoints[0].__dict__ if run.waypoints else {}
-    result = {"start_rad": list(args.start), "goal_px": list(goal), "start_px": setup.goals_px[0].tolist(),
-              "goal_point_m": setup.waypoints[1].tolist(), **w, "summary": run.summary}
-    path = write_json(Path(args.out) / "summary.json", result, indent=2)
-    np.savez_compressed(Path(args.out) / "log.npz", **run.log)
-    say(dumps({k: result.get(k) for k in ("final_error_px", "cartesian_error_m", "overshoot_px", "peak_control")},
-              indent=None))
-    say(f"wrote {path}")
-    return result
 
 
 def add_parser(sub) -> None:

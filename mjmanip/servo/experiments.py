@@ -27,7 +27,7 @@ from ..control.laws import thesis_law
 from ..control.sampled import SampledServo
 from ..control.sampling import Sampling, make_sampling
 from ..kinematics.site import SiteKinematics
-from ..model.crs_a465 import Q_HOME, crs_a465
+from ..model.crs_a465 import Q_HOME, Q_LIMITS, crs_a465
 from ..util.checks import choice, number, vector
 from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
@@ -68,6 +68,8 @@ class ServoConfig:
     variant : CRS A465 variant (``"thesis"`` reproduces [V ch. 4]).
     timestep : physics step, s (≤ 1 ms).   log_every : physics steps between log rows.
     control_period : overrides the sampling's controller period (s), e.g. 0.005 for 200 Hz.
+    q_start : the joints at the start, rad (None: the thesis' home [V §4.1]); the marker must be
+        inside both images there.
     """
 
     test: str = "one"
@@ -95,6 +97,7 @@ class ServoConfig:
     timestep: float = 0.001
     log_every: int = 5
     control_period: float | None = None
+    q_start: tuple | None = None
 
     def __post_init__(self) -> None:
         where = "ServoConfig"
@@ -111,6 +114,18 @@ class ServoConfig:
         number(self.drop_prob, "drop_prob", where=where, nonneg=True, below=1)
         vector(self.y_goal, "y_goal", 3, where=where, what="3 finite pixel coordinates")
         number(self.log_every, "log_every", where=where, integer=True, positive=True)
+        if self.q_start is not None:
+            q = vector(self.q_start, "q_start", 3, where=where, what="3 finite joint angles (rad)")
+            lo, hi = Q_LIMITS.T
+            if np.any(q < lo) or np.any(q > hi):
+                raise ValueError(f"ServoConfig: q_start {q.tolist()} is outside the joint limits of the CRS A465, "
+                                 f"{np.round(Q_LIMITS, 4).tolist()} rad")
+            model, data, rig = build_scene(self)
+            sensor = ClosedFormSensor(model, rig)
+            _, seen = sensor.project(data.geom_xpos[sensor.gid])
+            if not seen.all():
+                raise ValueError(f"ServoConfig: q_start {q.tolist()} puts the marker outside the image of camera "
+                                 f"{' and '.join(('one', 'two')[i] for i in np.flatnonzero(~seen))}")
 
     @property
     def theta1_physical(self) -> float:
@@ -129,7 +144,7 @@ def build_scene(config: ServoConfig) -> tuple[mujoco.MjModel, mujoco.MjData, Cam
     rig = CameraRig.thesis(config.theta1_physical, config.theta2, tuple(config.resolution), oc1=oc1, oc2=oc2)
     model = rig.to_model(crs_a465(config.variant), timestep=config.timestep)
     data = mujoco.MjData(model)
-    data.qpos[:] = Q_HOME
+    data.qpos[:] = Q_HOME if config.q_start is None else config.q_start
     mujoco.mj_forward(model, data)
     return model, data, rig
 
@@ -226,6 +241,7 @@ def summarize(config: ServoConfig, log: dict, y_goal: np.ndarray, extra: dict) -
         theta1_deg=math.degrees(config.theta1_physical),
         theta1_assumed_deg=math.degrees(config.theta1_assumed),
         theta2_deg=math.degrees(config.theta2),
+        q_start_rad=list(Q_HOME if config.q_start is None else config.q_start),
         y_initial_px=y0,
         y_goal_px=y_goal,
         final_error_px=float(norm[-1]) if ok else None,
