@@ -606,3 +606,22 @@ def test_one_visibility_rule_for_points_discs_and_the_far_edge():
     cam = Camera("c", (0.0, -2.0, 0.5), (0.0, 1.0, 0.0), resolution=(W, H))
     pts = np.array([[3.0, 4.0], [2.9, 240.0], [np.nan, 100.0], [320.0, H - 3.0]])
     np.testing.assert_array_equal(cam.in_image(pts, margin=3.0), [True, False, False, True])
+
+
+def test_the_closed_form_sensor_projects_as_its_cameras_do(small):
+    """One projection: the sensor's scalar path is Camera.project (and the visibility rule) to
+    float64 round-off in another order of operations (1e-9 px)."""
+    from mjmanip.vision.features import marker_in_frame
+    from mjmanip.vision.sensors import ClosedFormSensor
+
+    s = small
+    closed = ClosedFormSensor(s.model, s.rig)
+    for q1 in np.linspace(-1.2, 1.2, 25):
+        s.pose(s.robot.qhome + [q1, 0.3 * q1, 0.0])
+        p = s.data.geom_xpos[closed.gid].copy()
+        uv, seen = closed.project(p)
+        for i, cam in enumerate(s.rig):
+            expect = cam.project(p)
+            np.testing.assert_allclose(uv[i], expect, rtol=0, atol=1e-9)
+            r = cam.focal_pixels * closed.radius / cam.depth(p)
+            assert seen[i] == marker_in_frame(*expect, r, *cam.resolution)
