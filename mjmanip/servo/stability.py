@@ -40,35 +40,18 @@ def goal_configuration(config: ServoConfig, *, tol: float = 1e-9) -> np.ndarray:
     return q
 
 
-def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float = 1e-6,
-                         return_matrix: bool = False) -> dict:
-    """Spectral radius of the sampled-data loop linearised at the goal.
-
-    The whole loop as implemented — MuJoCo step (Coulomb friction removed: it is not
-    differentiable at rest), closed-form camera, the law under its sampling with its holds and
-    timers, the switching term dropped (sgn has zero derivative off s1 = 0) — is differentiated by
-    central finite differences, one loop step at a time, at the equilibrium (y = y_f, q̇ = 0, σ
-    holding gravity), and the step Jacobians are multiplied over one period of the sampling
-    pattern (LCM of the camera and controller periods). For ``multirate`` the predictor's M̂ is
-    frozen at ``M_scale`` × the true image Jacobian at the goal. The autonomous s_d states
-    (e^{−k t}, identically 0 with s(0) = 0) are left out of the spectrum.
-
-    Returns ``rho`` (per period), ``period_s``, ``rho_per_50ms`` = rho^(0.05/period) (comparable
-    across samplings), ``growth_per_s`` = ln(rho)/period and the dominant eigenvalues (and with
-    ``return_matrix`` the monodromy matrix ``Phi`` and its ``state_labels``).
-    """
-    cfg = replace(config, measurement="closed-form", noise_px=0.0, drop_prob=0.0, blackout=None)
+def _loop_at_equilibrium(cfg: ServoConfig, M_scale: float):
+    """(loop, servo, M_true, q_f) of ``cfg``'s closed loop at rest at the goal q_f: y = y_f, q̇ = 0, σ
+    holding gravity (Coulomb friction removed: it is not differentiable at rest)."""
     q_f = goal_configuration(cfg)
     model, data, rig = build_scene(cfg)
     model.dof_frictionloss[:] = 0.0
     sensor = ClosedFormSensor(model, rig)
     y_goal = np.asarray(cfg.y_goal, dtype=float)
-    dt = cfg.timestep
-    # equilibrium voltages and σ
     data.qpos[:] = q_f
     data.qvel[:] = 0.0
     mujoco.mj_forward(model, data)
-    v_eq = data.qfrc_bias.copy() / model.actuator_gear[:, 0]
+    v_eq = data.qfrc_bias.copy() / model.actuator_gear[:, 0]  # equilibrium voltages
     M_true = None
     if cfg.sampling_config.predict:
         x0 = data.geom_xpos[sensor.gid].copy()
@@ -89,9 +72,14 @@ def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float 
                      stops=StopRules(max_lost_s=None, max_saturated_s=None), log_every=0, latency_steps=1)
     data.time = 0.0
     loop.start(y0=y_goal, law_kwargs={"sigma0": sigma_eq})
-    s = cfg.sampling_config
-    periods = [int(round((p or dt) / dt)) for p in (s.camera_period, s.control_period)]
-    n_period = math.lcm(*periods)
+    return loop, servo, M_true, q_f
+
+
+def _monodromy(loop: ServoLoop, servo, n_period: int, h: float) -> tuple[np.ndarray, float]:
+    """(Phi, drift): the product of the loop's one-step Jacobians (central differences, step
+    h·max(1, |x_i|)) over one regular period from the equilibrium, and how far (max |Δq|, |Δq̇|)
+    the nominal run drifts from it meanwhile."""
+    model, data = loop.model, loop.data
 
     def full_state() -> np.ndarray:
         return np.concatenate([data.qpos, data.qvel, servo.get_state()])
@@ -135,12 +123,39 @@ def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float 
         loop.step()
         residual = max(residual, float(np.abs(full_state()[:6] - x_eq[:6]).max()))
         Phi = Jk @ Phi
+    return Phi, residual
+
+
+def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float = 1e-6,
+                         return_matrix: bool = False) -> dict:
+    """Spectral radius of the sampled-data loop linearised at the goal.
+
+    The whole loop as implemented — MuJoCo step (Coulomb friction removed: it is not
+    differentiable at rest), closed-form camera, the law under its sampling with its holds and
+    timers, the switching term dropped (sgn has zero derivative off s1 = 0) — is differentiated by
+    central finite differences, one loop step at a time, at the equilibrium (y = y_f, q̇ = 0, σ
+    holding gravity), and the step Jacobians are multiplied over one period of the sampling
+    pattern (LCM of the camera and controller periods). For ``multirate`` the predictor's M̂ is
+    frozen at ``M_scale`` × the true image Jacobian at the goal. The autonomous s_d states
+    (e^{−k t}, identically 0 with s(0) = 0) are left out of the spectrum.
+
+    Returns ``rho`` (per period), ``period_s``, ``rho_per_50ms`` = rho^(0.05/period) (comparable
+    across samplings), ``growth_per_s`` = ln(rho)/period and the dominant eigenvalues (and with
+    ``return_matrix`` the monodromy matrix ``Phi`` and its ``state_labels``).
+    """
+    cfg = replace(config, measurement="closed-form", noise_px=0.0, drop_prob=0.0, blackout=None)
+    loop, servo, M_true, q_f = _loop_at_equilibrium(cfg, M_scale)
+    s = cfg.sampling_config
+    periods = [int(round((p or cfg.timestep) / cfg.timestep)) for p in (s.camera_period, s.control_period)]
+    n_period = math.lcm(*periods)
+    Phi, residual = _monodromy(loop, servo, n_period, h)
+    n = len(Phi)
     # s_d = s(0) e^{−kt} is autonomous (block-triangular Phi): its e^{−kT} is not a loop mode
     keep = [i for i in range(n) if not (12 + 6 <= i < 15 + 6)]
     eig = np.linalg.eigvals(Phi[np.ix_(keep, keep)])
     order = np.argsort(-np.abs(eig))
     rho = float(np.abs(eig[order[0]]))
-    period = n_period * dt
+    period = n_period * cfg.timestep
     extra = {}
     if return_matrix:
         labels = ([f"q{i}" for i in (1, 2, 3)] + [f"qd{i}" for i in (1, 2, 3)]
