@@ -59,12 +59,12 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.servo.loop import ExternalControl, Goal, GoalSchedule, ServoLoop, StopRules
 from mjmanip.util.checks import choice, number
 from mjmanip.vision.cameras import CameraRig, write_pose
+from mjmanip.vision.channel import FrameChannel
 from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
 from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
-from .channel import ImageChannel
 
 __all__ = ["VisualServoEnv", "PRESETS"]
 
@@ -99,7 +99,7 @@ class VisualServoEnv(MjManipEnv):
     obs_mode, image_width : add the camera images to the observation.
     time_limit : episode length, simulated s.
     pixel_noise_px, drop_prob, latency_frames : what stands between the cameras and the agent
-        (:class:`envs.channel.ImageChannel`): Gaussian noise σ on each seen coordinate (clipped
+        (:class:`mjmanip.vision.channel.FrameChannel`): Gaussian noise σ on each seen coordinate (clipped
         to the image), frames lost with this probability, frames delivered this many frames late.
         The observation goes through it; the lost-marker stop judges the cameras themselves.
     terminate_on_goal : end the episode when the goal is held (the benchmark judges success on
@@ -170,7 +170,7 @@ class VisualServoEnv(MjManipEnv):
                                 else number(lost_penalty_px, "lost_penalty_px", nonneg=True))
         self.normalize_action = bool(normalize_action)
         self.terminate_on_goal = bool(terminate_on_goal)
-        self._channel = ImageChannel(pixel_noise_px=pixel_noise_px, drop_prob=drop_prob, latency_frames=latency_frames)
+        self._channel = FrameChannel(pixel_noise_px=pixel_noise_px, drop_prob=drop_prob, latency_frames=latency_frames)
         self._image_size = np.array([c.resolution for c in rig], float)  # (W, H) per camera; a roll keeps it
         self.goal_point: np.ndarray | None = None
         self._marker = model.geom("ee_marker").id

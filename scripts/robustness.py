@@ -12,7 +12,7 @@ parameter; everything also goes to DIR/robustness.json):
                  mixes x into y3.
 * ``position`` — each camera moved ±5 cm along x, y, z from Table 4.3 (uncalibrated: the
                  controller does not know where the cameras are anyway).
-* ``noise``    — Gaussian pixel noise, σ = 0 … 5 px, on every measured coordinate.
+* ``noise``    — Gaussian pixel noise, σ = 0 … 5 px, on each seen coordinate (the frame channel).
 * ``drops``    — each frame lost with probability p = 0 … 0.5.
 * ``view``     — the marker leaves one camera's view: camera two occluded for 1 s (t = 1…2 s,
                  with a 2 s loss tolerance) and a goal outside camera two's image (y3 = 1100 px).
@@ -53,7 +53,7 @@ def _cases(study: str) -> list[tuple[str, float, dict]]:
                     out.append((f"camera {cam} {name} {s * 100:+.0f} cm", len(out), {key: tuple(off)}))
         return out
     if study == "noise":
-        return [(f"σ = {s:g} px", s, dict(noise_px=s)) for s in (0, 0.5, 1, 2, 5)]
+        return [(f"σ = {s:g} px", s, dict(pixel_noise_px=s)) for s in (0, 0.5, 1, 2, 5)]
     if study == "drops":
         return [(f"p = {p:g}", p, dict(drop_prob=p)) for p in (0, 0.1, 0.3, 0.5)]
     if study == "view":

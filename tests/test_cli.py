@@ -2,7 +2,9 @@
 a message naming the field or option)."""
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -11,7 +13,8 @@ from pathlib import Path
 import mujoco
 import pytest
 
-from mjmanip.cli import main
+from mjmanip.cli import build_parser, main
+from mjmanip.cli.common import EXIT_BROKEN_PIPE, EXIT_INCOMPLETE, EXIT_INTERRUPTED
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A small, fast pipeline for the demo test: two robots, a tiny design budget, closed-form cameras.
@@ -119,7 +122,7 @@ def test_bad_files_and_parameters_exit_2_naming_the_field(tmp_path, capsys):
         (["servo", "--out", str(tmp_path / "o"), "--start", "0", "4", "0"], "outside the joint limits"),
         (["servo", "--out", str(tmp_path / "o"), "--start", "1.5", "1.5708", "-1.5708"],
          "--start [1.5, 1.5708, -1.5708] puts the marker outside the image of camera two"),
-        (["servo", "--out", str(tmp_path / "o"), "--test", "one", "--noise", "-1"], "--noise_px must be"),
+        (["servo", "--out", str(tmp_path / "o"), "--test", "one", "--pixel-noise", "-1"], "--pixel-noise must be"),
         (["bench", "no_such_bench"], "bench: unknown benchmark 'no_such_bench'"),
     ]
     for argv, message in cases:
@@ -147,7 +150,7 @@ def test_servo_subcommand_thesis_test_and_custom_start(tmp_path, capsys):
     assert doc["final_error_px"] < 0.25 * 217.0  # ‖y(0) − y_f‖ = 217 px
     # every option for every start: the thesis sampling, a controller period, noise
     assert main(["servo", "--start", "0", "1.5708", "-1.5708", "--sampling", "thesis", "--control-period", "0.01",
-                 "--noise", "1", "--measurement", "closed-form", "--seconds", "0.3", "--no-progress",
+                 "--pixel-noise", "1", "--measurement", "closed-form", "--seconds", "0.3", "--no-progress",
                  "--out", str(tmp_path / "c")]) == 0
     doc = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert doc["y_initial_px"] == pytest.approx([1226, 513, 513], abs=0.01)
@@ -176,6 +179,17 @@ def test_bench_lists_the_scripts(capsys):
     assert main(["bench", "--list", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert {"design", "evonorm", "ik", "model", "vision"} <= set(doc["benchmarks"])
+
+
+def test_a_bare_bench_lists_them_with_a_hint_and_runs_none(capsys, monkeypatch):
+    ran = []
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: ran.append(a))  # a benchmark run would show here
+    assert main(["bench"]) == 0
+    out = capsys.readouterr().out
+    assert "vision: python -m mjmanip.benchmarks.vision" in out and "none run" in out and "mjmanip bench all" in out
+    assert main(["bench", "--quick", "--json"]) == 0
+    assert {"design", "vision", "all"} <= set(json.loads(capsys.readouterr().out)["benchmarks"])
+    assert ran == []
 
 
 def test_bench_all_writes_rows_with_their_anchors(tmp_path, capfd):
@@ -226,12 +240,16 @@ def test_console_entry_point_runs_as_module():
     assert out.stdout.startswith("mjmanip ")
 
 
-def test_design_on_an_unreachable_task_warns_and_says_reached_false(tmp_path, capsys):
+def test_design_on_an_unreachable_task_warns_says_reached_false_and_exits_3(tmp_path, capsys):
     far = tmp_path / "far.toml"
     far.write_text("name = 'far'\nwaypoints = [[100, 100, 100], [101, 100, 100]]\n")
     assert main(["design", "--task", str(far), "--quick", "--workers", "1", "--no-render", "--no-progress",
-                 "--out", str(tmp_path / "d")]) == 0
+                 "--out", str(tmp_path / "d")]) == EXIT_INCOMPLETE
     err = capsys.readouterr().err
+    # a script can tell: exit 3, and the last line says why
+    assert re.fullmatch(r"mjmanip: incomplete: design: angular3 on far, EvoNorm \(discriminant\): waypoint 1 not "
+                        r"reached \(miss [0-9.e+]+ m\)"
+                        r" \(and 1 more waypoint\(s\)\)", err.strip().splitlines()[-1]), err
     assert "warning: no robot reaches waypoint 1" in err and "warning: no robot reaches waypoint 2" in err
     doc = json.loads((tmp_path / "d" / "results.json").read_text())
     assert doc["reached"] is False and doc["robots"]
@@ -250,3 +268,96 @@ def test_bench_name_help_shows_the_benchmarks_own_options(capfd):
     assert "mjmanip bench servo-suite" in out and "--controllers" in out and "--families" in out
     assert main(["bench", "--help"]) == 0 and "--list" in capfd.readouterr().out
     assert main(["bench", "no-such", "--help"]) == 2
+
+
+def _last_line(err: str) -> str:
+    return err.strip().splitlines()[-1]
+
+
+def test_pipeline_with_its_only_robot_refused_exits_3(tmp_path, capsys):
+    far = tmp_path / "far.toml"
+    far.write_text("name = 'far'\nwaypoints = [[100, 100, 100], [101, 100, 100]]\n")
+    assert main(["pipeline", "--task", str(far), "--robots", "crs_a465", "--measurement", "closed-form",
+                 "--time-limit", "1", "--no-video", "--no-progress", "--out", str(tmp_path / "p"), "--json"]) == 3
+    out, err = capsys.readouterr()
+    assert json.loads(out)["robots"][0]["refused"].startswith("out of reach")  # --json unchanged
+    assert _last_line(err).startswith("mjmanip: incomplete: pipeline: crs_a465 refused: out of reach: the IK misses "
+                                      "waypoint 1 by"), err
+
+
+def test_servo_stopped_before_its_goal_exits_3(tmp_path, capsys):
+    assert main(["servo", "--goal", "99999", "0", "0", "--measurement", "closed-form", "--seconds", "1",
+                 "--no-progress", "--out", str(tmp_path / "s")]) == EXIT_INCOMPLETE
+    err = capsys.readouterr()
+    assert "stopped safely: marker not seen" in err.out
+    assert _last_line(err.err).startswith("mjmanip: incomplete: servo: stopped before the goal: marker not seen by "
+                                          "camera one"), err.err
+    assert json.loads((tmp_path / "s" / "summary.json").read_text())["diverged"] is True
+
+
+def test_a_closed_stdout_ends_quietly_without_a_traceback():
+    """`mjmanip model crs_a465 --json | head -1`: the reader is gone before the write (a pipe whose
+    read end is closed: deterministic, whatever the pipe buffer's size)."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "mjmanip", "model", "crs_a465", "--json"], stdout=w,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr, proc.stderr
+    assert proc.returncode == EXIT_BROKEN_PIPE
+    head = subprocess.run(f"{sys.executable} -m mjmanip model crs_a465 | head -c 10", shell=True, capture_output=True,
+                          text=True, timeout=120)
+    assert head.stdout == "<mujoco mo" and "Traceback" not in head.stderr
+
+
+def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
+    import mjmanip.cli.model as model_cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(model_cli, "cmd_model", interrupted)
+    try:
+        status = main(["model", "scara"])
+    except KeyboardInterrupt:  # not let through to pytest, which would stop the whole run
+        pytest.fail("KeyboardInterrupt escaped main()")
+    assert status == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "mjmanip: interrupted\n"
+
+
+def _walk(parser: argparse.ArgumentParser, name: str = "mjmanip"):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub_name, sub in action.choices.items():
+                yield from _walk(sub, f"{name} {sub_name}")
+        else:
+            yield name, action
+
+
+def test_every_option_of_every_subcommand_has_help():
+    parser = build_parser()
+    seen = list(_walk(parser))
+    assert {n for n, _ in seen} >= {"mjmanip servo", "mjmanip design", "mjmanip bench", "mjmanip pipeline"}
+    missing = [(n, a.option_strings) for n, a in seen
+               if a.option_strings and "-h" not in a.option_strings and not (a.help or "").strip()]
+    assert missing == []
+    desc = parser.description
+    assert desc.endswith(".") and not desc.endswith(":") and len(desc) > 40  # a whole sentence
+    assert "exit status" in parser.format_help() and "3" in parser.epilog
+
+
+def test_progress_counts_simulated_seconds_with_one_decimal(capsys):
+    from mjmanip.util.progress import advance, progress_bar
+
+    bar = progress_bar(40.0, "servo", unit="sim s")
+    advance(bar, 6.500000000000505)
+    text = str(bar)
+    bar.close()
+    assert "6.5/40.0 sim s" in text and "6.500000000000505" not in text, text
+    gens = progress_bar(25, "design", unit="gen")
+    advance(gens, 3)
+    text = str(gens)
+    gens.close()
+    assert "3/25" in text, text  # whole counts stay whole

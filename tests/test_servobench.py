@@ -52,12 +52,12 @@ def test_perturbed_rig_and_kinematics():
 
 
 def test_image_channel_noise_drops_latency_are_seeded():
-    from mjmanip.envs.channel import ImageChannel
+    from mjmanip.vision.channel import FrameChannel
 
     uv, seen = np.array([[100.0, 200.0], [300.0, 400.0]]), np.array([True, True])
-    off = ImageChannel()
+    off = FrameChannel()
     np.testing.assert_array_equal(off(uv, seen)[0], uv)
-    ch = ImageChannel(pixel_noise_px=2.0, drop_prob=0.3, latency_frames=2)
+    ch = FrameChannel(pixel_noise_px=2.0, drop_prob=0.3, latency_frames=2)
     ch.reset(np.random.default_rng(5))
     a = [ch(uv + k, seen) for k in range(40)]
     ch.reset(np.random.default_rng(5))
@@ -72,7 +72,7 @@ def test_image_channel_noise_drops_latency_are_seeded():
     noise = np.concatenate([x[0] - (uv + j) for j, x in delivered])
     assert abs(np.mean(noise)) < 1.0 and 1.5 < np.std(noise) < 2.5  # σ = 2 px, centred on the delayed frame
     with pytest.raises(ValueError, match="drop_prob"):
-        ImageChannel(drop_prob=1.5)
+        FrameChannel(drop_prob=1.5)
 
 
 def test_environment_exposes_the_truth_the_benchmark_judges_by():
@@ -249,3 +249,42 @@ def test_a_moved_camera_that_cannot_see_the_start_is_drawn_again():
     r = run_episode(Episode("calibrated-reference", "camera_pose", "severe", 13))
     assert r["rig_draws"] == 2 and r["success"] and r["stop"] is None
     assert run_episode(Episode("calibrated-reference", "none", "none", 13, time_limit_s=1.0))["rig_draws"] == 1
+
+
+def test_one_frame_channel_for_the_loop_the_env_and_the_benchmark():
+    """FrameChannel's blackout and first-frame rule, and the loop's ChannelSensor forming the
+    features from what the channel passes."""
+    import mujoco
+
+    from mjmanip.servo.experiments import ServoConfig, build_scene
+    from mjmanip.vision.channel import FrameChannel
+    from mjmanip.vision.sensors import ChannelSensor, ClosedFormSensor
+
+    uv, seen = np.array([[10.0, 20.0], [30.0, 40.0]]), np.array([True, True])
+    ch = FrameChannel(blackout=(1, 0.5, 1.0))
+    assert ch.active
+    out, vis = ch(uv, seen, 0.2)
+    assert vis.tolist() == [True, True] and out.tolist() == uv.tolist()
+    out, vis = ch(uv, seen, 0.5)  # camera two blacked out in [0.5, 1.0)
+    assert vis.tolist() == [True, False] and np.isnan(out[1]).all() and out[0].tolist() == [10.0, 20.0]
+    assert ch(uv, seen, 1.0)[1].tolist() == [True, True]
+    with pytest.raises(ValueError, match="needs the frame's time"):
+        ch(uv, seen)
+    always = FrameChannel(drop_prob=1.0)
+    assert always(uv, seen)[1].all() and not always(uv, seen)[1].any()  # the first frame is never dropped
+    assert always.dropped == 1
+    for bad in ((2, 1.0, 0.5), (-1, 0.0, 1.0), (0, 0.0)):
+        with pytest.raises(ValueError, match="blackout must be"):
+            FrameChannel(blackout=bad)
+    # the loop's sensor through the channel: camera two's coordinate y3 is NaN in the blackout
+    model, data, rig = build_scene(ServoConfig(test="one"))
+    inner = ClosedFormSensor(model, rig)
+    sensor = ChannelSensor(inner, FrameChannel(blackout=(1, 0.0, 1.0)))
+    y, vis = sensor.measure(data)
+    y_inner, _ = inner.measure(data)
+    assert vis.tolist() == [True, True, False] and np.isnan(y[2]) and y[:2].tolist() == y_inner[:2].tolist()
+    data.time = 1.0
+    mujoco.mj_forward(model, data)
+    y, vis = sensor.measure(data)
+    assert vis.all() and y.tolist() == inner.measure(data)[0].tolist()
+    assert sensor.features is inner.features and sensor.measurement == "closed-form"

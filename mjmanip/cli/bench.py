@@ -2,7 +2,8 @@
 ``scripts/bench_*.py`` are thin wrappers of the same modules), each in its own process.
 
 ``mjmanip bench all [--quick] [--json FILE]`` runs :mod:`mjmanip.benchmarks.all`: every benchmark's
-headline rows in one process, each beside its anchor measured in the same run."""
+headline rows in one process, each beside its anchor measured in the same run. A bare
+``mjmanip bench`` runs nothing: it lists the benchmarks (as ``--list``) with a hint; name those to run."""
 from __future__ import annotations
 
 import argparse
@@ -19,8 +20,6 @@ __all__ = ["available", "add_parser", "cmd_bench"]
 
 #: Modules of :mod:`mjmanip.benchmarks` that are helpers, not benchmarks.
 _HELPERS = ("oracles", "common")
-#: Run only when named: ``all`` repeats the others' headline rows.
-_ON_REQUEST = ("all",)
 
 
 def available() -> dict[str, str]:
@@ -56,14 +55,18 @@ def cmd_bench(args: argparse.Namespace) -> dict:
         for name in args.names:
             subprocess.run([sys.executable, "-m", modules[name.replace("_", "-")], "--help"], check=False)
         return {}
-    if args.list:
+    if args.list or not args.names:  # a bare `mjmanip bench` lists (running every one takes long)
         for name, module in modules.items():
             say(f"{name}: python -m {module}")
+        if not args.list:
+            example = "vision" if "vision" in modules else next(iter(modules))
+            say(f"\nno benchmark named, none run: name those to run (e.g. `mjmanip bench {example} --quick`), "
+                "or `mjmanip bench all` for every headline row in one run")
         return {"benchmarks": dict(modules)}
     bad = [n for n in args.names if n.replace("_", "-") not in modules]  # servo_suite = servo-suite
     if bad:
         raise CliError(f"bench: unknown benchmark {bad[0]!r}; available: {', '.join(modules)}")
-    names = [n.replace("_", "-") for n in args.names] or [n for n in modules if n not in _ON_REQUEST]
+    names = [n.replace("_", "-") for n in args.names]
     results = {}
     for name in names:
         cmd = [sys.executable, "-m", modules[name], *args.extra]
@@ -87,9 +90,10 @@ def cmd_bench(args: argparse.Namespace) -> dict:
 
 
 def add_parser(sub) -> None:
-    b = sub.add_parser("bench", add_help=False, help="run the benchmarks that ship with the package (all, or those named)")
+    b = sub.add_parser("bench", add_help=False,
+                       help="run the benchmarks that ship with the package (those named; none: list them)")
     b.add_argument("-h", "--help", action="store_true", help="show this help; with NAME, that benchmark's own options")
-    b.add_argument("names", nargs="*", help="benchmarks to run, default every one but `all` (see --list); `all`: "
+    b.add_argument("names", nargs="*", help="benchmarks to run (none: list them, as --list); `all`: "
                    "every headline row in one run; options a benchmark takes (e.g. servo-suite --out DIR) are "
                    "passed to it")
     b.add_argument("--list", action="store_true", help="list them")

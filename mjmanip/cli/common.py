@@ -9,12 +9,35 @@ import numpy as np
 from ..util.jsonio import dumps
 from ..vision.sensors import MEASUREMENTS
 
-__all__ = ["CliError", "say_for", "emit", "add_json", "add_measurement", "positive_float", "nonneg_int", "finite_float",
+__all__ = ["EXIT_OK", "EXIT_BROKEN_PIPE", "EXIT_USAGE", "EXIT_INCOMPLETE", "EXIT_INTERRUPTED", "EXIT_CODES",
+           "CliError", "say_for", "emit", "add_json", "add_measurement", "positive_float", "nonneg_int", "finite_float",
            "robot_arg"]
 
 
+#: The exit statuses of ``mjmanip`` (the last line on standard error says why, for every status but 0).
+EXIT_OK = 0
+#: Standard output closed early (``mjmanip model crs_a465 --json | head -1``): 128 + SIGPIPE, as a shell reports it.
+EXIT_BROKEN_PIPE = 141
+#: A bad file, field, option or parameter (argparse's status too): ``mjmanip: error: …``.
+EXIT_USAGE = 2
+#: Ran, but an asked-for result was not produced: a waypoint unreachable, a robot refused, a servo
+#: stopped without reaching its goal: ``mjmanip: incomplete: COMMAND: …``.
+EXIT_INCOMPLETE = 3
+#: Interrupted (Ctrl-C, SIGINT): 128 + 2, as a shell reports it.
+EXIT_INTERRUPTED = 130
+#: Status → meaning (the help's epilog and the docs' table).
+EXIT_CODES = {
+    EXIT_OK: "success: every asked-for result was produced",
+    EXIT_USAGE: "bad input: a file, field, option or parameter (the message names it)",
+    EXIT_INCOMPLETE: "incomplete: it ran, but an asked-for result was not produced (a waypoint unreachable, "
+                     "a robot refused, a servo stopped without reaching its goal)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_BROKEN_PIPE: "standard output was closed early (e.g. piped into head); nothing more is printed",
+}
+
+
 class CliError(Exception):
-    """A user error: printed as one line, exit status 2."""
+    """A user error: printed as one line, exit status 2 (:data:`EXIT_USAGE`)."""
 
 
 def say_for(args: argparse.Namespace):

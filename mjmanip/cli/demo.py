@@ -16,7 +16,7 @@ from ..util.compat import full_inertia, warning_counts
 from ..util.jsonio import write_json
 from ..vision import gl
 from .common import CliError, add_json, positive_float, say_for
-from .pipeline import add_pipeline_options, pipeline_config
+from .pipeline import add_pipeline_options, pipeline_config, pipeline_outcome
 
 __all__ = ["add_parser", "cmd_demo"]
 
@@ -103,4 +103,4 @@ def add_parser(sub) -> None:
     d.add_argument("--seconds", type=positive_float, default=2.0, help="simulated seconds of the CRS drop test (default 2)")
     add_pipeline_options(d, task_default=None)
     add_json(d)
-    d.set_defaults(func=cmd_demo)
+    d.set_defaults(func=cmd_demo, outcome=lambda report: pipeline_outcome(report.get("pipeline") or {}))

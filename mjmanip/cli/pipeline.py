@@ -8,7 +8,7 @@ from pathlib import Path
 from ..pipeline import PipelineConfig, run_pipeline
 from .common import CliError, add_json, add_measurement, nonneg_int, positive_float, say_for
 
-__all__ = ["add_parser", "add_pipeline_options", "pipeline_config", "cmd_pipeline"]
+__all__ = ["add_parser", "add_pipeline_options", "pipeline_config", "cmd_pipeline", "pipeline_outcome"]
 
 
 def add_pipeline_options(p: argparse.ArgumentParser, *, task_default: str | None) -> None:
@@ -65,6 +65,24 @@ def cmd_pipeline(args: argparse.Namespace) -> dict:
     return report
 
 
+def pipeline_outcome(report: dict) -> str | None:
+    """Why a pipeline run is incomplete (for exit status 3), or None: a requested robot refused (out of
+    reach, occluded, too few joints…), or its servo stopped by a safety rule. A waypoint not reached
+    within ``--time-limit`` is a measured result (the comparison's "reached" column), not a failure."""
+    robots = report.get("robots") or []
+    problems = []
+    for r in robots:
+        if r.get("refused"):
+            problems.append(f"{r['name']} refused: {r['refused']}")
+            continue
+        sm = (r.get("servo") or {}).get("summary") or {}
+        if sm.get("stop_reason"):
+            problems.append(f"{r['name']} stopped after {sm.get('waypoints_reached')}/{sm.get('goals')} waypoints: "
+                            f"{sm['stop_reason']}")
+    if not problems:
+        return None
+    more = f" (and {len(problems) - 1} more robot(s); see the report)" if len(problems) > 1 else ""
+    return problems[0] + more
 
 
 def add_parser(sub) -> None:
@@ -85,4 +103,4 @@ def add_parser(sub) -> None:
                     help="the co-design's surrogate generations (quick 10, else 25; at least 1)")
     pp.add_argument("--workers", type=int, default=1, help="local worker processes for co-design candidates (default 1)")
     add_json(pp)
-    pp.set_defaults(func=cmd_pipeline)
+    pp.set_defaults(func=cmd_pipeline, outcome=pipeline_outcome)

@@ -38,7 +38,8 @@ def parse_resolution(text: str) -> tuple[int, int]:
 def add_arguments(ap: argparse.ArgumentParser, *, robot_choices: Sequence[str] | None = None) -> None:
     """The options of ``mjmanip render`` / ``scripts/render_views.py``."""
     if robot_choices is not None:
-        ap.add_argument("--robot", default="crs_a465", choices=sorted(robot_choices))
+        ap.add_argument("--robot", default="crs_a465", choices=sorted(robot_choices),
+                        help="a predefined robot (default crs_a465)")
     ap.add_argument("--out", required=True, type=Path, help="output folder")
     ap.add_argument("--theta1", type=float, default=0.0, help="camera one's roll θ1, degrees (thesis: 0 or 22.5)")
     ap.add_argument("--resolution", type=parse_resolution, default=THESIS_RESOLUTION, help="WxH (default 2452x1026)")

@@ -31,7 +31,8 @@ from ..model.crs_a465 import Q_HOME, Q_LIMITS, crs_a465
 from ..util.checks import choice, number, vector
 from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
-from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, PerturbedSensor, RenderedSensor
+from ..vision.channel import FrameChannel
+from ..vision.sensors import MEASUREMENTS, ChannelSensor, ClosedFormSensor, RenderedSensor
 from .loop import Goal, GoalSchedule, ServoLoop, StopRules
 from .observers import VideoObserver
 from .metrics import SETTLING_BAND_PX, condition_346, overshoot, settling_time
@@ -58,10 +59,10 @@ class ServoConfig:
     theta1_assumed : θ'1, rad.   theta2 : physical roll of camera two, rad.
     oc1_offset, oc2_offset : physical camera position errors (m) added to Table 4.3's o_c.
     resolution : camera resolution.   gains : :class:`Gains`.   boundary_layer : for sgn (px/s).
-    noise_px : std of Gaussian pixel noise on every measured coordinate.
-    drop_prob : probability that a frame is lost (both cameras).
-    blackout : ``(camera index, t_start, t_end)`` — that camera sees nothing in [t_start, t_end).
-    seed : random seed (noise, drops).
+    pixel_noise_px, drop_prob, blackout : the frame channel (:class:`~mjmanip.vision.channel.FrameChannel`):
+        Gaussian σ (px) on each seen coordinate, the probability that a frame is lost (every camera),
+        ``(camera index, t_start, t_end)`` — that camera sees nothing in [t_start, t_end).
+    seed : random seed of the channel.
     max_lost_s : stop when some coordinate has not been measured for this long.
     error_bound_px : stop (diverged) when ‖ỹ‖ exceeds this (None: 1.5 ‖ỹ(0)‖ + 50 px).
     max_saturated_s : stop (diverged) when a joint's voltage stays saturated this long.
@@ -86,7 +87,7 @@ class ServoConfig:
     resolution: tuple = THESIS_RESOLUTION
     gains: Gains = THESIS_GAINS
     boundary_layer: float = 0.0
-    noise_px: float = 0.0
+    pixel_noise_px: float = 0.0
     drop_prob: float = 0.0
     blackout: tuple | None = None
     seed: int = 0
@@ -110,8 +111,10 @@ class ServoConfig:
         number(self.error_bound_px, "error_bound_px", where=where, positive=True, allow=(None,))
         if self.timestep > 1e-3 + 1e-12:
             raise ValueError(f"ServoConfig: timestep must be ≤ 1 ms, got {self.timestep}")
-        number(self.noise_px, "noise_px", where=where, nonneg=True)
-        number(self.drop_prob, "drop_prob", where=where, nonneg=True, below=1)
+        try:  # the channel checks its settings
+            FrameChannel(pixel_noise_px=self.pixel_noise_px, drop_prob=self.drop_prob, blackout=self.blackout)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
         vector(self.y_goal, "y_goal", 3, where=where, what="3 finite pixel coordinates")
         number(self.log_every, "log_every", where=where, integer=True, positive=True)
         if self.q_start is not None:
@@ -178,10 +181,9 @@ def run_servo(config: ServoConfig, *, video: str | Path | None = None, video_fps
     model, data, rig = build_scene(config)
     truth = ClosedFormSensor(model, rig)
     inner = RenderedSensor(model, rig) if config.measurement == "rendered" else ClosedFormSensor(model, rig)
-    sensor = inner
-    if config.noise_px or config.drop_prob or config.blackout:
-        sensor = PerturbedSensor(inner, noise_px=config.noise_px, drop_prob=config.drop_prob,
-                                 blackout=config.blackout, seed=config.seed)
+    channel = FrameChannel(pixel_noise_px=config.pixel_noise_px, drop_prob=config.drop_prob,
+                           blackout=config.blackout, seed=config.seed)
+    sensor = ChannelSensor(inner, channel) if channel.active else inner
     writer = None
     if video is not None and config.measurement == "rendered":
         from ..vision.video import SideBySideVideo
@@ -214,8 +216,8 @@ def run_servo(config: ServoConfig, *, video: str | Path | None = None, video_fps
     if isinstance(inner, RenderedSensor):
         extra["renders"] = inner.renders
         extra["roi_fallbacks"] = inner.fallbacks
-    if isinstance(sensor, PerturbedSensor):
-        extra["dropped_frames"] = sensor.dropped
+    if channel.active:
+        extra["dropped_frames"] = channel.dropped
     return ServoResult(config, summarize(config, log, np.asarray(config.y_goal, dtype=float), extra), log)
 
 

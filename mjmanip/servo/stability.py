@@ -143,7 +143,7 @@ def linearised_stability(config: ServoConfig, *, M_scale: float = 1.0, h: float 
     across samplings), ``growth_per_s`` = ln(rho)/period and the dominant eigenvalues (and with
     ``return_matrix`` the monodromy matrix ``Phi`` and its ``state_labels``).
     """
-    cfg = replace(config, measurement="closed-form", noise_px=0.0, drop_prob=0.0, blackout=None)
+    cfg = replace(config, measurement="closed-form", pixel_noise_px=0.0, drop_prob=0.0, blackout=None)
     loop, servo, M_true, q_f = _loop_at_equilibrium(cfg, M_scale)
     s = cfg.sampling_config
     periods = [int(round((p or cfg.timestep) / cfg.timestep)) for p in (s.camera_period, s.control_period)]

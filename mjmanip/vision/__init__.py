@@ -19,8 +19,9 @@ from .cameras import Camera, CameraRig
 from .features import image_point
 from .segmentation import Measurement, find_marker
 from .camera_sensor import CameraSensor, RigSensor
-from .sensors import MEASUREMENTS, ClosedFormSensor, PerturbedSensor, RenderedSensor
+from .channel import FrameChannel
+from .sensors import MEASUREMENTS, ChannelSensor, ClosedFormSensor, RenderedSensor
 from .thesis_model import thesis_placement
 
 __all__ = ["gl", "Camera", "CameraRig", "CameraCalibration", "image_point", "Measurement", "find_marker", "CameraSensor",
-           "ClosedFormSensor", "MEASUREMENTS", "PerturbedSensor", "RenderedSensor", "RigSensor", "thesis_placement"]
+           "ChannelSensor", "ClosedFormSensor", "FrameChannel", "MEASUREMENTS", "RenderedSensor", "RigSensor", "thesis_placement"]

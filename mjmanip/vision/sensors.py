@@ -5,8 +5,8 @@ Loop sensors — ``measure(data) -> (y, visible)``: the features y of
 :func:`mjmanip.vision.features.image_point`; several: each marker's (u, v) in each camera) and
 their per-coordinate visibility, NaN where not visible — :class:`ClosedFormSensor` (closed-form
 projection of the marker centres), :class:`RenderedSensor` (rendered frames, ROI windows tracking
-each marker; :mod:`mjmanip.vision.camera_sensor`) and :class:`PerturbedSensor` (noise, dropped
-frames, a camera blackout on top of either).
+each marker; :mod:`mjmanip.vision.camera_sensor`) and :class:`ChannelSensor` (either through a
+:class:`~mjmanip.vision.channel.FrameChannel`: noise, dropped frames, latency, a blackout).
 
 After each ``measure``: ``frame_uv`` / ``frame_visible`` hold the first marker's centroid and flag
 per camera (cams, 2) / (cams,), ``marker_uv`` / ``marker_visible`` every marker's (cams, k, 2) /
@@ -26,10 +26,11 @@ import numpy as np
 
 from .camera_sensor import CameraSensor, RigSensor
 from .cameras import CameraRig
+from .channel import FrameChannel
 from .features import ImageFeatures, image_point, marker_in_frame
 from .segmentation import Measurement
 
-__all__ = ["MEASUREMENTS", "CameraSensor", "RigSensor", "ClosedFormSensor", "RenderedSensor", "PerturbedSensor"]
+__all__ = ["MEASUREMENTS", "CameraSensor", "RigSensor", "ClosedFormSensor", "RenderedSensor", "ChannelSensor"]
 
 #: Where the camera measurement comes from: ``"rendered"`` — rendered, segmented frames
 #: (:class:`RenderedSensor`); ``"closed-form"`` — the closed-form pinhole projection of the marker
@@ -292,30 +293,24 @@ class RenderedSensor:
             self.rig_sensor.close()
 
 
-class PerturbedSensor:
-    """A loop sensor with Gaussian pixel noise on every coordinate, randomly dropped frames (every
-    camera) and a camera blackout ``(camera index, t_start, t_end)``; seeded."""
+class ChannelSensor:
+    """A loop sensor seen through a :class:`~mjmanip.vision.channel.FrameChannel` (noise, dropped
+    frames, latency, a camera blackout): each frame's per-camera marker points go through the
+    channel, and the features are formed from what comes out."""
 
-    def __init__(self, inner, *, noise_px: float = 0.0, drop_prob: float = 0.0, blackout=None, seed: int = 0) -> None:
-        self.inner, self.noise_px, self.drop_prob, self.blackout = inner, noise_px, drop_prob, blackout
-        self.rng = np.random.default_rng(seed)
-        self.dropped = 0
-        feats = getattr(inner, "features", None) or ImageFeatures()
-        self._camera_of = np.array([feats.camera_of(i) for i in range(feats.m)])
+    def __init__(self, inner, channel: FrameChannel) -> None:
+        self.inner, self.channel = inner, channel
+
+    @property
+    def dropped(self) -> int:
+        return self.channel.dropped
 
     def measure(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        y, vis = self.inner.measure(data)
-        vis = vis.copy()
-        if self.drop_prob and self.rng.random() < self.drop_prob:
-            self.dropped += 1
-            vis[:] = False
-        if self.blackout is not None:
-            cam, t0, t1 = self.blackout
-            if t0 <= data.time < t1:
-                vis[self._camera_of == cam] = False
-        if self.noise_px:
-            y = y + self.rng.normal(0.0, self.noise_px, len(y))
-        return np.where(vis, y, np.nan), vis
+        self.inner.measure(data)
+        uv, seen = self.channel(self.inner.marker_uv, self.inner.marker_visible, float(data.time))
+        feats = self.inner.features
+        vis = feats.visibility(seen)
+        return np.where(vis, feats.from_uv(uv), np.nan), vis
 
-    def __getattr__(self, name):
+    def __getattr__(self, name):  # everything else is the inner sensor's (features, render, true_y, …)
         return getattr(self.inner, name)
