@@ -361,3 +361,43 @@ def test_progress_counts_simulated_seconds_with_one_decimal(capsys):
     text = str(gens)
     gens.close()
     assert "3/25" in text, text  # whole counts stay whole
+
+
+def test_design_on_a_task_file_takes_its_fitness_unless_told(tmp_path):
+    """design --task runs the task file's design.fitness (as the pipeline does); a case study both."""
+    from mjmanip.cli import build_parser
+    from mjmanip.design import case_studies
+
+    task = tmp_path / "task.toml"
+    task.write_text("name = 'short'\nwaypoints = [[1.0, 0.5, 0.5], [1.0, 0.0, 0.5], [1.0, -0.5, 0.5]]\n"
+                    "[design]\njoints = 'RRR'\nfitness = 'discriminant'\n[design.bounds]\n'a?' = [0.2, 1.5]\n")
+    seen = []
+    parser = build_parser()
+    for argv, expect in ((["design", "--task", str(task)], "discriminant"),
+                         (["design", "--task", str(task), "--fitness", "both"], "both"),
+                         (["design", "--case", "tube-weld"], "both")):
+        args = parser.parse_args([*argv, "--out", str(tmp_path / "o")])
+        original = case_studies.CASES.get("tube-weld"), case_studies.case_task
+        stop = RuntimeError("stop before designing")
+
+        def fake(a, _stop=stop):
+            seen.append(a.fitness)
+            raise _stop
+        case_studies.case_task = fake
+        case_studies.CASES["tube-weld"] = fake
+        try:
+            with pytest.raises(RuntimeError, match="stop before designing"):
+                case_studies.run(args)
+        finally:
+            case_studies.CASES["tube-weld"], case_studies.case_task = original
+        assert seen[-1] == expect, argv
+
+
+def test_servo_suite_titles_say_what_ran(tmp_path):
+    from mjmanip.benchmarks import servo_suite
+
+    argv = ["--controllers", "thesis-multirate", "--families", "pixel_noise", "--goals", "1", "--workers", "1",
+            "--no-throughput", "--no-progress"]
+    assert servo_suite.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    assert (tmp_path / "a" / "results.md").read_text().startswith(
+        "# Servo benchmark: closed-form cameras, 1 goal per scenario")

@@ -275,6 +275,7 @@ def test_short_pipeline_run_writes_the_report(tmp_path):
     assert (out / "designed_cameras.mp4").stat().st_size > 0 and (out / "servo_errors.png").is_file()
     md = (out / "report.md").read_text()
     assert "| robot | joints | task | control |" in md and "CRS A465 (thesis plant)" in md
+    assert "Task: as given." in md and "Task: none" not in md  # the designed robot's task, unscaled
 
 
 def test_a_robot_that_cannot_reach_the_task_is_refused_with_its_miss(capsys):

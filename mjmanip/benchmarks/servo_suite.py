@@ -9,7 +9,7 @@ Writes ``DIR/results.json`` (``rows``: one per controller × family × level wit
 ``family``, ``level``, ``episodes``, ``success_rate``, ``median_time_s``, ``median_final_px`` and
 the other metrics; ``episodes``: every episode; ``throughput``), ``DIR/results.md`` and
 ``DIR/success.png`` (success rate against level, per family, one line per controller).
-``--quick``: closed-form cameras, 3 goals, every family and built-in controller. ``throughput``:
+``--quick``: 3 goals per scenario (closed-form cameras unless ``--measurement rendered``), every family and built-in controller. ``throughput``:
 rendered ``VisualServo-v0`` at the thesis resolution (2452 × 1026, 22 frames/s, both cameras,
 ROI rendering) driven by the thesis policy at 1 kHz, simulated seconds per wall second, this
 process (one core).
@@ -144,7 +144,7 @@ def _executor(args):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
-    ap.add_argument("--quick", action="store_true", help="closed-form cameras, 3 goals (< 10 min on 2 cores)")
+    ap.add_argument("--quick", action="store_true", help="3 goals per scenario (closed-form: < 10 min on 2 cores)")
     ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} (default all; "
                     "with --measurement rendered all but thesis-continuous, whose camera takes a frame every "
                     "millisecond: 1000 rendered frames per simulated second; docs/benchmark.md)")
@@ -154,13 +154,13 @@ def main(argv=None) -> int:
                     "predefined robot or a robot file (CRS motors scaled, placement-rule cameras, gains transferred)")
     ap.add_argument("--measurement", choices=MEASUREMENTS, default="closed-form",
                     help="closed-form: the closed-form projection of the marker (default); rendered: rendered, "
-                         "segmented frames (not with --quick)")
+                         "segmented frames")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1: serial)")
     ap.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://10.0.0.5:8786")
     ap.add_argument("--no-throughput", action="store_true", help="skip the rendered throughput measurement")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    measurement = "closed-form" if args.quick else args.measurement
+    measurement = args.measurement
     if args.controllers is None:
         controllers = default_controllers(measurement)
     else:
@@ -180,8 +180,8 @@ def main(argv=None) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     rows = summarize(results, families)
-    meta = {"title": ("quick (closed-form cameras)" if args.quick or measurement != "rendered" else "rendered cameras")
-                     + f", {goals} goals per scenario",
+    meta = {"title": (f"quick ({measurement} cameras)" if args.quick else f"{measurement} cameras")
+                     + f", {goals} goal{'' if goals == 1 else 's'} per scenario",
             "description": (f"{plant(args.robot).note}, 1 kHz control; success = the true image point "
                             f"held within 5 px for 0.5 s within 30 s. {len(episodes)} episodes in {wall:.0f} s wall "
                             f"({'dask ' + args.scheduler if args.scheduler else str(args.workers) + ' worker process(es)'})."

@@ -20,8 +20,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     what.add_argument("--task", help="design for a task: weld-line, tube-weld or a task file (.toml)")
     ap.add_argument("--seed", type=int, default=0, help="EvoNorm seed (the IK starts use a fixed seed)")
     ap.add_argument("--quick", action="store_true", help="population 40 × 25 generations, 16 IK starts for tables")
-    ap.add_argument("--fitness", default="both", choices=("both", "discriminant", "weighted"),
-                    help="EvoNorm fitness: the discriminant or the weighted one of [D], or both (default)")
+    ap.add_argument("--fitness", default=None, choices=("both", "discriminant", "weighted"),
+                    help="EvoNorm fitness: the discriminant or the weighted one of [D], or both (default: a task "
+                         "file's design.fitness, weighted unless it says otherwise, as the pipeline; both for a case)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                     help="worker processes for the population evaluation (<= 1: serial)")
     ap.add_argument("--no-render", action="store_true", help="skip the MuJoCo renders")

@@ -493,9 +493,13 @@ def run(args) -> dict:
             args.task_obj = load_task(args.task)
         label, case = f"task {args.task_obj.name}", case_task
         task = args.task_obj.waypoints
+        if args.fitness is None:  # the task's own choice, as the pipeline takes it
+            args.fitness = default_design(args.task_obj).fitness
     else:
         label, case = f"case {args.case}", CASES[args.case]
         task = WELD_LINE if args.case != "tube-weld" else TUBE_WELD
+    if args.fitness is None:
+        args.fitness = "both"  # a case study compares the thesis' two fitnesses
     _say(args, f"{label}{' (quick)' if args.quick else ''}, seed {args.seed}")
     records, runs, tables, verdict = case(args)
     for line in unreached_warnings(records, task):

@@ -171,6 +171,8 @@ def report_markdown(report: dict) -> str:
             ln = r["indices"]["lengths"]
             lines += [f"Homogenised indices: J̄ and M̄ at {ln['J_bar']}, NC_h at {ln['cn_h']}.", ""]
         note = r["task"].get("transform", "")
+        if note.startswith("none (") and note.endswith(")"):  # "none (as given)": say what it is
+            note = note[len("none ("):-1]
         lines += [f"Task: {note}." + (f" Orientation {r['task']['orientation']}." if "orientation" in r["task"] else "")
                   + (f" Cameras: {r['task']['cameras']}." if "cameras" in r["task"] else ""),
                   f"IK: {r['ik']['branch']}.",
