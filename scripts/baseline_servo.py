@@ -16,7 +16,6 @@ from collections import Counter
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 import mjmanip  # noqa: F401  (registers the environments)
 from mjmanip.envs.policies import ThesisServo, env_kwargs

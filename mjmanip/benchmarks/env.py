@@ -19,7 +19,6 @@ state; the ratio is of the medians, so a burst of load on a shared machine hits 
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from pathlib import Path
 from typing import Callable
