@@ -243,8 +243,8 @@ def test_console_entry_point_runs_as_module():
 def test_design_on_an_unreachable_task_warns_says_reached_false_and_exits_3(tmp_path, capsys):
     far = tmp_path / "far.toml"
     far.write_text("name = 'far'\nwaypoints = [[100, 100, 100], [101, 100, 100]]\n")
-    assert main(["design", "--task", str(far), "--quick", "--workers", "1", "--no-render", "--no-progress",
-                 "--out", str(tmp_path / "d")]) == EXIT_INCOMPLETE
+    assert main(["design", "--task", str(far), "--quick", "--fitness", "both", "--workers", "1", "--no-render",
+                 "--no-progress", "--out", str(tmp_path / "d")]) == EXIT_INCOMPLETE
     err = capsys.readouterr().err
     # a script can tell: exit 3, and the last line says why
     assert re.fullmatch(r"mjmanip: incomplete: design: angular3 on far, EvoNorm \(discriminant\): waypoint 1 not "
