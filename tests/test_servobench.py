@@ -270,6 +270,8 @@ def test_one_frame_channel_for_the_loop_the_env_and_the_benchmark():
     assert ch(uv, seen, 1.0)[1].tolist() == [True, True]
     with pytest.raises(ValueError, match="needs the frame's time"):
         ch(uv, seen)
+    with pytest.raises(ValueError, match="blackout camera 2 does not exist \\(the frames have 2 cameras"):
+        FrameChannel(blackout=(2, 0.0, 1.0))(uv, seen, 0.5)
     always = FrameChannel(drop_prob=1.0)
     assert always(uv, seen)[1].all() and not always(uv, seen)[1].any()  # the first frame is never dropped
     assert always.dropped == 1

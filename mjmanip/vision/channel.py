@@ -75,7 +75,10 @@ class FrameChannel:
             cam, t0, t1 = self.blackout
             if t is None:
                 raise ValueError("FrameChannel: a blackout needs the frame's time t")
-            if t0 <= t < t1 and cam < len(seen):
+            if cam >= len(seen):
+                raise ValueError(f"FrameChannel: blackout camera {cam} does not exist (the frames have {len(seen)} "
+                                 f"cameras, 0 … {len(seen) - 1})")
+            if t0 <= t < t1:
                 seen[cam] = False
         if self.pixel_noise_px:
             uv = uv + self.rng.normal(0.0, self.pixel_noise_px, uv.shape)
