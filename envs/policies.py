@@ -16,9 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from mjmanip.control.gains import THESIS_GAINS, Gains
-from mjmanip.control.laws import thesis_law
-from mjmanip.control.sampled import SampledServo
 from mjmanip.control.sampling import make_sampling
+from mjmanip.control.servo_spec import ServoSpec, make_servo
 from mjmanip.kinematics.site import SiteKinematics
 from mjmanip.model.dh import DHRobot
 
@@ -60,8 +59,10 @@ class ThesisServo:
         self.robot = robot
         self._kinematics = SiteKinematics(robot)  # the policy's own model of the robot (mj_jacSite)
         self.dt = float(control_period)
-        law = thesis_law(self._kinematics, gains or THESIS_GAINS, theta1_assumed=theta1_assumed, output=output)
-        self.servo = SampledServo(law, make_sampling(sampling, camera_period=None, control_period=None), self.dt)
+        # stepped once per environment step: the sampling's clocks are the environment's
+        spec = ServoSpec(robot, gains or THESIS_GAINS, make_sampling(sampling, camera_period=None, control_period=None),
+                         theta1_assumed=theta1_assumed, output=output)
+        self.servo = make_servo(spec, self.dt, kinematics=self._kinematics)
         self._t: float | None = None
         # the environment observes unlimited hinges wrapped into [−π, π): the encoders are unwrapped
         self._wrapped = wrapped_joints(robot)

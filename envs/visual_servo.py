@@ -48,6 +48,7 @@ import math
 import os
 import weakref
 from collections import deque
+from dataclasses import replace
 
 import gymnasium as gym
 import mujoco
@@ -57,11 +58,12 @@ from mjmanip.control.frames import LatestFrame
 from mjmanip.model import robots
 from mjmanip.model.dh import DHRobot
 from mjmanip.servo.loop import ExternalControl, Goal, GoalSchedule, ServoLoop, StopRules
+from mjmanip.servo.plant import Plant, build_loop
 from mjmanip.util.checks import choice, number
 from mjmanip.vision.cameras import CameraRig, write_pose
 from mjmanip.vision.channel import FrameChannel
 from mjmanip.vision.features import image_point
-from mjmanip.vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor, RigSensor
+from mjmanip.vision.sensors import MEASUREMENTS, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
 from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
@@ -153,7 +155,8 @@ class VisualServoEnv(MjManipEnv):
         if len(rig) != 2:
             raise ValueError(f"rig must have 2 cameras (front, overhead), got {len(rig)}")
         self.rig = rig
-        model = rig.to_model(self.robot)
+        xml = rig.to_mjcf(self.robot)
+        model = mujoco.MjModel.from_xml_string(xml)
         steps = control_period / model.opt.timestep
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
             raise ValueError(f"control_period must be a multiple of the physics timestep "
@@ -180,6 +183,11 @@ class VisualServoEnv(MjManipEnv):
         self._scratch = mujoco.MjData(model)
         self._sensor = RigSensor(model, rig) if measurement == "rendered" or render_mode else None
         self._control = ExternalControl(model.nu, self.frame_period, float(model.opt.timestep))
+        # the agent's plant: its scene and cameras, measured as asked, seen at once (latency 0); the
+        # frame channel acts on the observation (_on_frame), the loop's frames are the cameras'
+        self.plant = Plant(xml, rig, tuple(self.robot.qhome), None, measurement=measurement,
+                           roi="projection" if self.roi else "none", latency_steps=0, log_every=0,
+                           stops=StopRules(max_lost_s=self.lost_timeout, max_saturated_s=None))
         self._make_loop()
         self._pixel_renderers: list[mujoco.Renderer] = []
         if obs_mode != "state":
@@ -224,13 +232,9 @@ class VisualServoEnv(MjManipEnv):
 
     # -- the loop -----------------------------------------------------------------------------------
     def _make_loop(self) -> None:
-        """The servo loop on the current rig: its sensor (rendered with ROI windows placed by the
-        closed-form projection, or the projection itself) and the agent's held action."""
-        if self.measurement == "rendered":
-            sensor = RenderedSensor(self.model, self.rig, rig_sensor=self._sensor,
-                                    predict="projection" if self.roi else "none")
-        else:
-            sensor = ClosedFormSensor(self.model, self.rig)
+        """The servo loop of :attr:`plant` on the compiled model (its sensor rendered with ROI
+        windows placed by the closed-form projection, or the projection itself) with the agent's
+        held action."""
         env = weakref.ref(self)  # no env ↔ loop reference cycle: the env is freed as soon as it is dropped
 
         def on_frame(loop: ServoLoop, y: np.ndarray, visible: np.ndarray) -> None:
@@ -238,9 +242,8 @@ class VisualServoEnv(MjManipEnv):
             if e is not None:
                 e._on_frame(loop, y, visible)
 
-        self.loop = ServoLoop(self.model, self.data, self._control, sensor, None, log_every=0, latency_steps=0,
-                              stops=StopRules(max_lost_s=self.lost_timeout, max_saturated_s=None),
-                              on_frame=on_frame, rendering=self._sensor is not None)
+        self.loop = build_loop(self.plant, None, model=self.model, data=self.data, servo=self._control,
+                               rig_sensor=self._sensor, on_frame=on_frame, rendering=self._sensor is not None)
         self.goals = GoalSchedule([Goal(np.zeros(3))], tolerance_px=self.goal_tolerance_px, hold_s=self.hold_time,
                                   advance=False)
 
@@ -300,6 +303,7 @@ class VisualServoEnv(MjManipEnv):
             theta1 = number(options["theta1"], "options['theta1']", what="camera one's roll in rad, finite")
         if theta1 != self.rig[0].roll:  # roll camera one in the compiled model (no recompilation)
             self.rig = CameraRig([self.rig[0].replace(roll=theta1), self.rig[1]])
+            self.plant = replace(self.plant, rig=self.rig, xml=self.rig.to_mjcf(self.robot))
             write_pose(self.model, self.rig[0], self._cam_ids[0])
             if self._sensor is not None:
                 self._sensor.rig = self.rig

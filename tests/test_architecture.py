@@ -29,6 +29,10 @@ MAX_LINES = 600
 STEP_CALLS = {"mj_step", "mj_step1", "mj_step2"}
 #: who may call them: the servo loop's physics step, and the benchmarks' raw anchors
 STEP_ALLOWED_PREFIXES = ("mjmanip.servo.loop", "mjmanip.benchmarks.")
+#: one concept, one place: the classes built by one module only — the one loop builder
+#: (:func:`mjmanip.servo.plant.build_loop`) and the one servo builder
+#: (:func:`mjmanip.control.servo_spec.make_servo`)
+BUILT_ONLY_BY = {"ServoLoop": "mjmanip.servo.plant", "SampledServo": "mjmanip.control.servo_spec"}
 
 
 class Tree:
@@ -145,6 +149,19 @@ class Tree:
         return callers
 
 
+    def constructors(self, cls: str) -> set[str]:
+        """Modules that call ``cls`` by name (``cls(…)``, ``module.cls(…)``) or alias it
+        (``make = cls``, ``from m import cls as make``)."""
+        found = set()
+        for name, tree in self.trees.items():
+            for node in ast.walk(tree):
+                if ((isinstance(node, ast.Call) and _called_name(node.func) == cls)
+                        or (isinstance(node, ast.Assign) and _called_name(node.value) == cls)
+                        or (isinstance(node, ast.ImportFrom) and any(a.name == cls and a.asname for a in node.names))):
+                    found.add(name)
+        return found
+
+
 def json_writers(root: Path) -> list[str]:
     """Files of ``mjmanip/``, ``envs/`` and ``scripts/`` that call ``json.dump``/``json.dumps``
     themselves: JSON is written by :mod:`mjmanip.util.jsonio` only (it refuses NaN/∞ spelt
@@ -237,6 +254,13 @@ def test_json_is_written_by_util_jsonio_only():
     assert json_writers(ROOT) == []
 
 
+@pytest.mark.parametrize("cls", sorted(BUILT_ONLY_BY))
+def test_one_builder_per_concept(cls):
+    """Every servo loop is built by :func:`~mjmanip.servo.plant.build_loop` from a plant
+    description, every sampled servo by :func:`~mjmanip.control.servo_spec.make_servo`."""
+    assert TREE.constructors(cls) == {BUILT_ONLY_BY[cls]}
+
+
 # --------------------------------------------------------------------------------------------
 # each check sees the violation it is for, injected into a copy of the tree
 # --------------------------------------------------------------------------------------------
@@ -298,3 +322,13 @@ def test_a_cycle_is_seen(copy):
 def test_a_json_dump_outside_jsonio_is_seen(copy):
     _append(copy, "scripts/servo.py", "import json\ndef f(x):\n    return json.dumps(x)")
     assert json_writers(copy) == ["scripts/servo.py"]
+
+
+@pytest.mark.parametrize("code", ["from mjmanip.servo.loop import ServoLoop\ndef f(*a):\n    return ServoLoop(*a)",
+                                  "from mjmanip.servo import loop\ndef f(*a):\n    return loop.ServoLoop(*a)",
+                                  "from mjmanip.servo.loop import ServoLoop as Loop",
+                                  "from mjmanip.servo import loop\nLoop = loop.ServoLoop"],
+                         ids=["call", "attribute", "alias", "assigned"])
+def test_a_second_loop_builder_is_seen(copy, code):
+    _append(copy, "mjmanip/pipeline/run.py", code)
+    assert Tree(copy).constructors("ServoLoop") == {"mjmanip.servo.plant", "mjmanip.pipeline.run"}

@@ -96,16 +96,15 @@ def test_one_measurement_spelling_everywhere_and_a_bad_one_names_the_allowed_val
     import gymnasium as gym
 
     from mjmanip.model import robots
-    from mjmanip.model.crs_a465 import Q_HOME
     from mjmanip.pipeline import PipelineConfig
-    from mjmanip.plant import crs_experiment, prepare, servo_waypoints
+    from mjmanip.plant import RobotSetup, prepare, servo_waypoints
     from mjmanip.servo.experiments import ServoConfig
     from mjmanip.servobench import episodes_for
     from mjmanip.vision.sensors import MEASUREMENTS
 
     assert MEASUREMENTS == ("rendered", "closed-form")
     refused = "measurement must be one of 'rendered', 'closed-form', got 'fast'"
-    setup = crs_experiment(Q_HOME, (1850.0, 100.0, 200.0))
+    setup = RobotSetup("a", "a", "predefined", robots.angular3(), np.zeros((2, 3)), {})
     for make in (lambda: ServoConfig(measurement="fast"), lambda: PipelineConfig(measurement="fast"),
                  lambda: prepare("a", "a", "predefined", robots.angular3(), np.zeros((2, 3)), measurement="fast"),
                  lambda: servo_waypoints(setup, measurement="fast"),

@@ -60,7 +60,7 @@ def test_a_candidate_is_scored_by_the_pipelines_own_closed_loop(problem, seed_sc
     s = prepare("a", "a", "predefined", space_robot(problem, x0), WELD_LINE[:4], measurement="closed-form", n_starts=4)
     run = servo_waypoints(s, measurement="closed-form", time_limit_s=6.0)
     assert full.time_per_waypoint_s == pytest.approx(run.summary["time_per_waypoint_s"], abs=1e-12)
-    assert short.time_per_waypoint_s == pytest.approx(np.mean([w.time_s for w in run.waypoints[:2]]), abs=1e-12)
+    assert short.time_per_waypoint_s == pytest.approx(np.mean([w.time_s for w in run.goals[:2]]), abs=1e-12)
     again = evaluate_candidate(problem, x0, "short")
     assert again.time_per_waypoint_s == short.time_per_waypoint_s and again.indices == short.indices
     assert 0 < full.peak_v < 70 and not full.saturated and full.visibility_margin_px > 0 and full.qep < 1e-12

@@ -12,7 +12,8 @@ from mjmanip.control import (SAMPLINGS, THESIS_GAINS, FramePredictor, Gains, Obs
 from mjmanip.model.crs_a465 import Q_HOME, VOLT_TO_TORQUE, position_jacobian
 from mjmanip.kinematics.site import SiteKinematics
 from mjmanip.model.robots import crs_a465
-from mjmanip.servo.experiments import ServoConfig, make_servo, run_servo
+from mjmanip.control.servo_spec import make_servo
+from mjmanip.servo.experiments import ServoConfig, run_servo, thesis_plant
 from mjmanip.servo.stability import linearised_stability
 
 Y0 = np.array([1226.0, 513.0, 513.0])
@@ -369,7 +370,7 @@ def test_one_latest_frame_holder_for_the_sampled_servo_and_the_external_control(
     from mjmanip.servo.loop import ExternalControl
 
     cfg = ServoConfig(test="one", sampling="multirate")
-    servo = make_servo(cfg)
+    servo = make_servo(thesis_plant(cfg).servo, cfg.timestep)
     servo.reset(np.array(THESIS_Y_INITIAL), np.array(cfg.y_goal), np.zeros(3))
     ec = ExternalControl(3, 0.05, 0.001)
     ec.reset([1.0, 2.0, 3.0], None, np.zeros(3))
@@ -399,13 +400,13 @@ def test_external_control_takes_flags_as_a_list_too():
 def test_the_loop_checks_its_parts_and_names_what_is_missing():
     """ServoLoop takes a LoopServo, a LoopSensor and LoopObservers (mjmanip.servo.protocols); a part
     without a member fails when the loop is built, naming it, instead of being guessed around."""
-    from mjmanip.servo.experiments import build_scene
     from mjmanip.servo.loop import ExternalControl, ServoLoop
     from mjmanip.servo.observers import VideoObserver
     from mjmanip.vision.sensors import ClosedFormSensor
 
-    model, data, rig = build_scene(ServoConfig(test="one"))
-    sensor = ClosedFormSensor(model, rig)
+    p = thesis_plant(ServoConfig(test="one"))
+    model, data = p.scene()
+    sensor = ClosedFormSensor(model, p.rig)
     control = ExternalControl(model.nu, 0.05, model.opt.timestep)
     loop = ServoLoop(model, data, control, sensor)
     assert loop.truth is sensor and not control.determined and control.law is None

@@ -12,7 +12,7 @@ from mjmanip.model import crs_a465 as crs
 from mjmanip.util.compat import full_inertia
 from mjmanip.model.mjcf import to_model
 from mjmanip.servo.open_loop import check_model
-from mjmanip.vision.scenes import scene_xml, write_assets
+from mjmanip.vision.scenes import scene_file, write_assets
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 RNG = np.random.default_rng(20090)
@@ -390,7 +390,7 @@ def test_committed_assets_are_current(variant, part):
     MuJoCo 4.0.1 and emitted on 4.2.0 with today's numpy, the fitted inertias differ by up to
     8.5e-14 kg·m² (the tolerance here is ~1e-12)."""
     name = crs.asset_name(variant, part)
-    text = crs.asset_xml(variant) if part == "robot" else scene_xml(variant)
+    text = crs.asset_xml(variant) if part == "robot" else scene_file(variant)
     atol = fit_precision(crs.fit_inertial_parameters(variant))
     _assert_same_xml(ET.fromstring((ASSETS / name).read_text()), ET.fromstring(text), atol=atol, rtol=1e-14,
                      where=f"assets/{name} (regenerate with `python scripts/make_assets.py`)")

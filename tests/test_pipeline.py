@@ -107,16 +107,25 @@ def test_crs_task_is_scaled_into_the_crs_workspace():
 # the law
 # --------------------------------------------------------------------------------------------
 def test_three_joint_law_reproduces_the_thesis_experiment():
-    """n = 3: the pipeline's loop (TransposeLaw) is the thesis law; from home to test one's goal
-    it gives run_servo's result (the multirate predictor's Σ J Δq becomes the exact Δx)."""
-    setup = plant.crs_experiment(crs.Q_HOME, (1850.0, 100.0, 200.0))
+    """n = 3: the pipeline's waypoint servo of the CRS A465 from home to test one's goal is the
+    thesis experiment: the same plant (scene, law, sampling) through the same loop builder."""
+    from mjmanip.servo.stability import goal_configuration
+
+    cfg = ServoConfig(test="one", sampling="multirate", measurement="closed-form", seconds=8.0, log_every=10)
+    robot, rig = crs.crs_a465("thesis"), CameraRig.thesis()
+    q_f = goal_configuration(cfg)  # y(q_f) = y_f to 1e-9 px
+    setup = plant.RobotSetup("crs_a465", "CRS A465", "reference", robot,
+                             np.array([robot.fk(q)[:3, 3] for q in (crs.Q_HOME, q_f)]), {})
+    setup.Q, setup.robot_m, setup.rig, setup.xml = np.array([crs.Q_HOME, q_f]), robot, rig, rig.to_mjcf(robot)
+    setup.goals_px = np.array([plant.image_goals(rig, setup.waypoints[0])[0], cfg.y_goal])
     run = plant.servo_waypoints(setup, measurement="closed-form", sampling="multirate", time_limit_s=8.0, hold_s=8.0)
-    ref = run_servo(ServoConfig(test="one", sampling="multirate", measurement="closed-form", seconds=8.0))
-    w = run.waypoints[0]
-    y_ref = np.array(ref.summary["final_y_px"])
-    assert np.linalg.norm(run.log["y"][-1] - y_ref) < 0.2
-    np.testing.assert_allclose(w.overshoot_px, ref.summary["overshoot_px"], atol=0.2)
-    np.testing.assert_allclose(w.peak_control, ref.summary["peak_voltage_v"], rtol=0.02)
+    ref = run_servo(cfg)
+    w = run.goals[0]
+    # the same operations in the same order: equal, not close
+    np.testing.assert_array_equal(run.log["t"], ref.log["t"])
+    np.testing.assert_array_equal(run.log["y"], ref.log["y"])
+    np.testing.assert_array_equal(run.log["ctrl"], ref.log["v"])
+    assert w.overshoot_px == ref.summary["overshoot_px"] and w.peak_control == ref.summary["peak_voltage_v"]
 
 
 def test_more_than_three_joints_position_rows_and_null_space_hold():

@@ -25,6 +25,7 @@ from mjmanip.plant import pose as P
 from mjmanip.plant import servo as PS
 from mjmanip.plant.setup import prepare
 from mjmanip.servo.goals import GoalSchedule
+from mjmanip.servo.plant import build_loop
 from mjmanip.vision.cameras import CameraRig
 from mjmanip.vision.features import ImageFeatures
 from mjmanip.vision.sensors import ClosedFormSensor, RenderedSensor
@@ -230,11 +231,11 @@ def test_six_joints_reach_a_pose_from_the_images_alone(fanuc_pose, monkeypatch):
         raise AssertionError("the pose law must not use M(q)")
 
     monkeypatch.setattr(SiteKinematics, "mass_matrix", no_mass_matrix)
-    servo = PS.make_servo(s, "multirate")
+    servo = build_loop(PS.servo_plant(s, measurement="closed-form", sampling="multirate"), None).servo
     assert isinstance(servo.law, ObserverPID) and servo.law.image_map.shape == (12, 9)
     run = PS.servo_waypoints(s, measurement="rendered", time_limit_s=8.0)
     assert run.summary["stop_reason"] is None and run.summary["all_reached"], run.summary
-    for w in run.waypoints:
+    for w in run.goals:
         assert w.feature_error_px < 5.0 and math.degrees(w.orientation_error_rad) < 2.0
     assert run.summary["renders"] > 0 and run.summary["features"]["m"] == 12
 

@@ -256,7 +256,7 @@ def test_one_frame_channel_for_the_loop_the_env_and_the_benchmark():
     features from what the channel passes."""
     import mujoco
 
-    from mjmanip.servo.experiments import ServoConfig, build_scene
+    from mjmanip.servo.experiments import ServoConfig, thesis_plant
     from mjmanip.vision.channel import FrameChannel
     from mjmanip.vision.sensors import ChannelSensor, ClosedFormSensor
 
@@ -279,8 +279,9 @@ def test_one_frame_channel_for_the_loop_the_env_and_the_benchmark():
         with pytest.raises(ValueError, match="blackout must be"):
             FrameChannel(blackout=bad)
     # the loop's sensor through the channel: camera two's coordinate y3 is NaN in the blackout
-    model, data, rig = build_scene(ServoConfig(test="one"))
-    inner = ClosedFormSensor(model, rig)
+    p = thesis_plant(ServoConfig(test="one"))
+    model, data = p.scene()
+    inner = ClosedFormSensor(model, p.rig)
     sensor = ChannelSensor(inner, FrameChannel(blackout=(1, 0.0, 1.0)))
     y, vis = sensor.measure(data)
     y_inner, _ = inner.measure(data)

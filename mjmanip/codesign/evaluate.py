@@ -175,7 +175,7 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
                         else (s, problem.time_limit_s))
     run = servo_waypoints(run_setup, measurement=measurement, sampling=problem.sampling, time_limit_s=limit,
                           log_every=10)
-    ws = run.waypoints
+    ws = run.goals
     goals = run.summary["goals"]
     times = [w.time_s if w.reached else limit for w in ws] + [limit] * (goals - len(ws))
     peak = max((max(w.peak_control) for w in ws), default=math.nan)

@@ -537,7 +537,7 @@ def asset_xml(variant: str = "thesis") -> str:
     """The robot file ``assets/crs_a465.xml`` (thesis) or ``assets/crs_a465_physical.xml``, in
     Menagerie's split: bodies, joints, explicit inertials, motors, the ``home`` keyframe — no floor,
     lights or cameras, which the scene file that includes it adds
-    (:func:`mjmanip.vision.scenes.scene_xml`)."""
+    (:func:`mjmanip.vision.scenes.scene_file`)."""
     from .mjcf import to_mjcf
 
     return to_mjcf(crs_a465(variant), scene=False, **MJCF_OPTIONS)

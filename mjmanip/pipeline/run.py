@@ -340,5 +340,5 @@ def _robot_record(s: RobotSetup, run: ServoRun | None) -> dict:
                                       f"markers × (u, v)); G from the cameras' orientations only, relative weight "
                                       f"β = {s.relative_weight:.3g}; no joint-space term, no M(q), no IK in the loop")}
     if run is not None:
-        rec["servo"] = {"summary": run.summary, "waypoints": [w.__dict__ for w in run.waypoints]}
+        rec["servo"] = {"summary": run.summary, "waypoints": [w.__dict__ for w in run.goals]}
     return rec

@@ -5,12 +5,12 @@ benchmark (which import it, not each other).
 * :mod:`~mjmanip.plant.pose` — the three-marker tool and the pose task's features and gains;
 * :mod:`~mjmanip.plant.servo` — one robot through its waypoints on the servo loop.
 """
-from .servo import ServoRun, make_servo, servo_waypoints
-from .setup import (NULL_SAG, PREDEFINED, TOLERANCE_PX, TOLERANCE_RAD, MotorScaling, RobotSetup, crs_experiment,
+from .servo import servo_plant, servo_waypoints
+from .setup import (NULL_SAG, PREDEFINED, TOLERANCE_PX, TOLERANCE_RAD, MotorScaling, RobotSetup,
                     crs_motors, crs_task, fit_rig, gravity_moments, ik_chain, image_goals, image_jacobian, loop_gain,
                     marker_radius, prepare, reference_loop_gain, scaled_crs_motors, scene_xml, transfer_gains)
 
-__all__ = ["ServoRun", "make_servo", "servo_waypoints", "NULL_SAG", "PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD",
-           "MotorScaling", "RobotSetup", "crs_experiment", "crs_motors", "crs_task", "fit_rig", "gravity_moments",
+__all__ = ["servo_plant", "servo_waypoints", "NULL_SAG", "PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD",
+           "MotorScaling", "RobotSetup", "crs_motors", "crs_task", "fit_rig", "gravity_moments",
            "ik_chain", "image_goals", "image_jacobian", "loop_gain", "marker_radius", "prepare", "reference_loop_gain",
            "scaled_crs_motors", "scene_xml", "transfer_gains"]

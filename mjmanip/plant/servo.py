@@ -1,27 +1,23 @@
 """One robot driven through its waypoints on the servo loop: :func:`servo_waypoints` (the
-pipeline's step 4, used by the pipeline, ``mjmanip servo`` and co-design) and the law it uses,
-:func:`make_servo`."""
+pipeline's step 4, used by the pipeline and co-design), on the plant :func:`servo_plant` describes."""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
-from ..control.laws import NullSpaceLaw, marker_law, thesis_law
-from ..control.sampled import SampledServo
-from ..kinematics.markers import MarkerKinematics
-from ..kinematics.site import SiteKinematics
+from ..control.servo_spec import ServoSpec
 from ..model.transforms import rpy_to_matrix
-from ..servo.loop import Goal, GoalResult, GoalSchedule, ServoLoop, StopRules
+from ..servo.goals import Goal, GoalResult, GoalSchedule
+from ..servo.loop import StopRules
 from ..servo.observers import VideoObserver
+from ..servo.plant import Plant, ServoRun, build_loop
 from ..util.checks import choice
 from ..util.progress import advance, tqdm
-from ..vision.sensors import MEASUREMENTS, ClosedFormSensor, RenderedSensor
+from ..vision.sensors import MEASUREMENTS
 from .setup import TOLERANCE_PX, TOLERANCE_RAD, RobotSetup
 
-__all__ = ["ServoRun", "make_servo", "servo_waypoints", "MASK_AFTER_S"]
+__all__ = ["servo_plant", "servo_waypoints", "MASK_AFTER_S"]
 
 #: A feature of a pose task's law not seen for longer than this is left out of its output
 #: (:class:`~mjmanip.control.sampled.SampledServo` ``mask_lost_after``): 0, at the first frame that
@@ -30,34 +26,26 @@ __all__ = ["ServoRun", "make_servo", "servo_waypoints", "MASK_AFTER_S"]
 MASK_AFTER_S = 0.0
 
 
-@dataclass
-class ServoRun:
-    """One robot's run through the waypoints: per-goal results, the log (t, wp (0-based index of the
-    goal among the waypoints), y (true image point), y_d, y_hat, ctrl, tau, x, q) and a summary."""
-
-    waypoints: list[GoalResult]
-    log: dict
-    summary: dict
-
-
-def make_servo(setup: RobotSetup, sampling: str) -> SampledServo:
-    """The law for ``setup``'s robot (with its motors) under ``sampling``: for a pose task the law on
-    the three markers' stacked features (:func:`~mjmanip.control.laws.marker_law`, features lost for
-    :data:`MASK_AFTER_S` left out), else the thesis law for 3 joints and
-    :class:`~mjmanip.control.laws.NullSpaceLaw` for more — each on its own kinematic model of the
-    robot."""
-    kin = SiteKinematics(setup.robot_m)
-    dt = float(mujoco.MjModel.from_xml_string(setup.xml).opt.timestep) if setup.xml else 1e-3
-    if setup.markers is not None and setup.markers.k > 1:
-        law = marker_law(MarkerKinematics(kin, setup.markers), [c.rotation for c in setup.rig], setup.gains,
-                         features=setup.features, relative_weight=setup.relative_weight)
-        return SampledServo(law, sampling, dt, mask_lost_after=MASK_AFTER_S)
-    if setup.robot_m.n > 3:
-        law = NullSpaceLaw(thesis_law(kin, setup.gains, torque_out=True), kin, k_null=setup.k_null,
-                           d_null=setup.d_null)
-    else:
-        law = thesis_law(kin, setup.gains)
-    return SampledServo(law, sampling, dt)
+def servo_plant(setup: RobotSetup, *, measurement: str = "rendered", sampling: str = "multirate",
+                stops: StopRules = StopRules(), log_every: int = 10) -> Plant:
+    """``setup``'s robot as a :class:`~mjmanip.servo.plant.Plant` at waypoint 1: its scene, cameras and
+    marker(s), and its law on its own kinematic model — for a pose task the law on the three markers'
+    stacked features (:func:`~mjmanip.control.laws.marker_law`, features lost for :data:`MASK_AFTER_S`
+    left out), else the thesis law for 3 joints and :class:`~mjmanip.control.laws.NullSpaceLaw` (its
+    joint hold ``k_null``, ``d_null``) for more."""
+    choice(measurement, "measurement", MEASUREMENTS, where="servo_plant")
+    if setup.refused is not None or setup.Q is None:
+        raise ValueError(f"servo_plant: {setup.name} was refused: {setup.refused}")
+    marker_law = setup.markers is not None and setup.markers.k > 1
+    spec = ServoSpec(setup.robot_m, setup.gains, sampling,
+                     null_space=(setup.k_null, setup.d_null) if setup.robot_m.n > 3 and not marker_law else None,
+                     markers=setup.markers if marker_law else None,
+                     camera_rotations=tuple(c.rotation for c in setup.rig) if marker_law else None,
+                     features=setup.features if marker_law else None, relative_weight=setup.relative_weight,
+                     mask_lost_after=MASK_AFTER_S if marker_law else None)
+    names = tuple(setup.markers.names) if setup.markers is not None else ("ee_marker",)
+    return Plant(setup.xml, setup.rig, tuple(setup.Q[0]), spec, markers=names, features=setup.features,
+                 measurement=measurement, stops=stops, latency_steps=1, log_every=log_every)
 
 
 def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", sampling: str = "multirate",
@@ -65,7 +53,7 @@ def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", samplin
                     hold_s: float = 0.2, video: str | Path | None = None, video_fps: float = 5.0,
                     max_lost_s: float = 0.5, max_saturated_s: float = 1.0, error_bound_px: float | None = None,
                     log_every: int = 10, progress: tqdm | None = None) -> ServoRun:
-    """Drive ``setup``'s robot from waypoint 1 through the others with its law (:func:`make_servo`)
+    """Drive ``setup``'s robot from waypoint 1 through the others with its law (:func:`servo_plant`)
     on the servo loop; never raises for a bad run: it stops (controls zeroed) and says why in
     ``summary["stop_reason"]`` (:class:`~mjmanip.servo.loop.StopRules`: the marker lost for
     ``max_lost_s``, an actuator saturated for ``max_saturated_s``, the image error past
@@ -73,18 +61,9 @@ def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", samplin
     small while re-orienting the tool moves the marker by tens of pixels —, anything non-finite).
     ``measurement``: ``"rendered"`` (segmented frames) or ``"closed-form"`` (the projection of the
     marker centres; :data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
-    choice(measurement, "measurement", MEASUREMENTS, where="servo_waypoints")
-    if setup.refused is not None or setup.Q is None:
-        raise ValueError(f"servo_waypoints: {setup.name} was refused: {setup.refused}")
-    model = mujoco.MjModel.from_xml_string(setup.xml)
-    data = mujoco.MjData(model)
-    data.qpos[:] = setup.Q[0]
-    mujoco.mj_forward(model, data)
-    names = list(setup.markers.names) if setup.markers is not None else ["ee_marker"]
-    truth = ClosedFormSensor(model, setup.rig, names, features=setup.features)
-    sensor = (RenderedSensor(model, setup.rig, marker_geom=names, features=setup.features) if measurement == "rendered"
-              else ClosedFormSensor(model, setup.rig, names, features=setup.features))
-    servo = make_servo(setup, sampling)
+    stops = StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s, error_bound_px=error_bound_px,
+                      bound_margin_px=100.0)
+    plant = servo_plant(setup, measurement=measurement, sampling=sampling, stops=stops, log_every=log_every)
     redundant = setup.robot_m.n > 3 and setup.markers is None
     goals = [Goal(np.asarray(setup.goals_px[i], float), point=setup.waypoints[i, :3],
                   rotation=rpy_to_matrix(setup.waypoints[i, 3:]) if setup.orientation else None,
@@ -103,12 +82,9 @@ def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", samplin
         if progress is not None:
             advance(progress, progress.n, note=f"waypoint {res.index} {'reached' if res.reached else 'timed out'}")
 
-    loop = ServoLoop(model, data, servo, sensor, schedule, truth=truth,
-                     stops=StopRules(max_lost_s=max_lost_s, max_saturated_s=max_saturated_s,
-                                     error_bound_px=error_bound_px, bound_margin_px=100.0),
-                     log_every=log_every, latency_steps=1,
-                     observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
-                     progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
+    loop = build_loop(plant, schedule, observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
+                      progress=None if progress is None else (lambda t: advance(progress, t)), on_goal=on_goal)
+    servo, sensor = loop.servo, loop.sensor
     try:
         loop.start()
         res = loop.run()
@@ -145,4 +121,4 @@ def servo_waypoints(setup: RobotSetup, *, measurement: str = "rendered", samplin
         ori = [r.orientation_error_rad for r in results if r.orientation_error_rad is not None]
         summary["max_orientation_error_deg"] = float(np.degrees(max(ori))) if ori else None
         summary["max_feature_error_px"] = max((r.feature_error_px for r in results), default=None)
-    return ServoRun(results, log, summary)
+    return ServoRun(summary, log, results)

@@ -32,8 +32,7 @@ from .pose import (loop_map, marker_goals, marker_visibility, mounting_extent, p
 
 __all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
            "scaled_crs_motors", "crs_motors", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
-           "reference_loop_gain", "transfer_gains", "crs_task", "ik_chain", "RobotSetup", "image_goals", "prepare",
-           "crs_experiment"]
+           "reference_loop_gain", "transfer_gains", "crs_task", "ik_chain", "RobotSetup", "image_goals", "prepare"]
 
 #: The thesis' predefined robots per task kind ([D] Tables 4.2.2–4.2.4 for the weld line,
 #: 4.4.23 for the tube weld).
@@ -494,45 +493,3 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     s.indices, s.rows_label, s.mixed_units = rep.as_dict(), rep.rows_label, rep.mixed_units
     s.index_lengths = {"cn_h": rep.lengths["cn_h"].describe(), "J_bar": rep.lengths["km_h"].describe()}
     return s
-
-
-def crs_experiment(q0, y_goal, *, theta1: float = 0.0, variant: str = "thesis") -> RobotSetup:
-    """The thesis' set-up [V ch. 4] from a custom start: the CRS A465 at ``q0`` (rad), the Table 4.3
-    cameras (camera one rolled by ``theta1``, the law assuming 0), the thesis gains untouched, one goal
-    ``y_goal`` (px). The goal's Cartesian point is triangulated from the two cameras (for the report's
-    Cartesian error). Used by ``mjmanip servo --start``."""
-    robot = crs.crs_a465(variant)
-    q0 = np.asarray(q0, float)
-    if q0.shape != (3,) or not np.all(np.isfinite(q0)):
-        raise ValueError(f"start must be 3 finite joint angles (rad), got {q0.tolist()}")
-    lim = robot.qlim
-    if np.any(q0 < lim[:, 0]) or np.any(q0 > lim[:, 1]):
-        raise ValueError(f"start {q0.tolist()} is outside the joint limits {lim.tolist()}")
-    yf = np.asarray(y_goal, float)
-    if yf.shape != (3,) or not np.all(np.isfinite(yf)):
-        raise ValueError(f"goal must be 3 finite pixel coordinates, got {yf.tolist()}")
-    rig = CameraRig.thesis(theta1)
-    x = robot.fk(q0)[:3, 3]
-    for _ in range(50):  # Newton on the cameras' projection: the point whose image is y_goal
-        r = image_goals(rig, x)[0] - yf
-        if np.linalg.norm(r) < 1e-9:
-            break
-        x = x - np.linalg.solve(image_jacobian(rig, x), r)
-    ik = IKSolver(robot).solve(x, q0=q0, n_starts=16)
-    if not ik.success:
-        raise ValueError(f"goal {yf.tolist()} px is the point {np.round(x, 4).tolist()} m, out of the CRS's reach")
-    s = RobotSetup("crs_a465", "CRS A465 (thesis plant)", "reference", robot, np.array([robot.fk(q0)[:3, 3], x]),
-                   {"transform": "custom start and goal"})
-    s.Q = np.array([q0, ik.q])
-    s.ik_error = np.array([0.0, ik.position_error])
-    s.branch = "IK warm-started from the start"
-    s.robot_m, s.motors = robot, crs_motors(robot)
-    s.rig, s.camera = rig, {"focal_length_mm": 1e3 * THESIS_FOCAL_LENGTH, "positions_m": [c.image_plane_point.tolist() for c in rig]}
-    s.xml = rig.to_mjcf(robot)
-    s.kappa = loop_gain(robot, q0, rig)
-    s.gains, s.gain_factor = THESIS_GAINS, 1.0
-    s.k_null = s.d_null = np.zeros(3)
-    s.goals_px = np.array([image_goals(rig, s.waypoints[0])[0], yf])
-    s.measurement = "rendered"
-    return s
-

@@ -15,29 +15,27 @@ state. Nothing raises for a diverging loop. Metrics: :mod:`mjmanip.servo.metrics
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
-import mujoco
 import numpy as np
 
 from ..control.gains import THESIS_GAINS, THESIS_Y_GOAL, Gains
-from ..control.laws import thesis_law
-from ..control.sampled import SampledServo
 from ..control.sampling import Sampling, make_sampling
-from ..kinematics.site import SiteKinematics
+from ..control.servo_spec import OUTPUTS, ServoSpec
 from ..model.crs_a465 import Q_HOME, Q_LIMITS, crs_a465
 from ..util.checks import choice, number, vector
 from ..util.jsonio import to_builtin
 from ..vision.cameras import THESIS_OC1, THESIS_OC2, THESIS_RESOLUTION, CameraRig
 from ..vision.channel import FrameChannel
-from ..vision.sensors import MEASUREMENTS, ChannelSensor, ClosedFormSensor, RenderedSensor
-from .loop import Goal, GoalSchedule, ServoLoop, StopRules
-from .observers import VideoObserver
+from ..vision.sensors import MEASUREMENTS, ChannelSensor, ClosedFormSensor
+from .loop import Goal, GoalSchedule, StopRules
 from .metrics import SETTLING_BAND_PX, condition_346, overshoot, settling_time
+from .observers import VideoObserver
+from .plant import Plant, ServoRun, build_loop
 
-__all__ = ["TESTS", "ServoConfig", "ServoResult", "build_scene", "make_servo", "run_servo", "summarize"]
+__all__ = ["TESTS", "ServoConfig", "thesis_plant", "run_servo", "summarize"]
 
 #: The thesis' tests [V §4.1, §4.2]: physical camera-one angle θ1 (rad); the controller assumes 0.
 TESTS = {"one": 0.0, "two": math.radians(22.5)}
@@ -104,7 +102,7 @@ class ServoConfig:
         where = "ServoConfig"
         choice(self.test, "test", TESTS, where=where)
         choice(self.measurement, "measurement", MEASUREMENTS, where=where)
-        choice(self.output, "output", ("torque", "volts"), where=where)
+        choice(self.output, "output", OUTPUTS, where=where)
         make_sampling(self.sampling)  # raises for an unknown name
         for key in ("seconds", "timestep", "max_lost_s", "max_saturated_s"):
             number(getattr(self, key), key, where=where, positive=True)
@@ -123,8 +121,9 @@ class ServoConfig:
             if np.any(q < lo) or np.any(q > hi):
                 raise ValueError(f"ServoConfig: q_start {q.tolist()} is outside the joint limits of the CRS A465, "
                                  f"{np.round(Q_LIMITS, 4).tolist()} rad")
-            model, data, rig = build_scene(self)
-            sensor = ClosedFormSensor(model, rig)
+            plant = thesis_plant(self)
+            model, data = plant.scene()
+            sensor = ClosedFormSensor(model, plant.rig)
             _, seen = sensor.project(data.geom_xpos[sensor.gid])
             if not seen.all():
                 raise ValueError(f"ServoConfig: q_start {q.tolist()} puts the marker outside the image of camera "
@@ -140,85 +139,63 @@ class ServoConfig:
         return replace(s, control_period=self.control_period) if self.control_period is not None else s
 
 
-def build_scene(config: ServoConfig) -> tuple[mujoco.MjModel, mujoco.MjData, CameraRig]:
-    """The CRS A465 (``config.variant``) with the thesis rig as the config's physical cameras, at home."""
+def thesis_plant(config: ServoConfig) -> Plant:
+    """The plant of ``config``: the CRS A465 (``config.variant``) with the thesis rig as its physical
+    cameras (moved and rolled as the config says), the thesis law on the CRS A465 as designed."""
     oc1 = np.add(THESIS_OC1, config.oc1_offset)
     oc2 = np.add(THESIS_OC2, config.oc2_offset)
     rig = CameraRig.thesis(config.theta1_physical, config.theta2, tuple(config.resolution), oc1=oc1, oc2=oc2)
-    model = rig.to_model(crs_a465(config.variant), timestep=config.timestep)
-    data = mujoco.MjData(model)
-    data.qpos[:] = Q_HOME if config.q_start is None else config.q_start
-    mujoco.mj_forward(model, data)
-    return model, data, rig
-
-
-def make_servo(config: ServoConfig, *, sgn_gain: float = 1.0, M0=None,
-               kinematics: SiteKinematics | None = None) -> SampledServo:
-    """The thesis law (:func:`mjmanip.control.laws.thesis_law`: its own kinematic model of the
-    CRS A465, the robot's motor constants) under the config's sampling."""
-    kin = kinematics or SiteKinematics(crs_a465(config.variant))
-    law = thesis_law(kin, config.gains, theta1_assumed=config.theta1_assumed, output=config.output,
-                     boundary_layer=config.boundary_layer, sgn_gain=sgn_gain)
-    return SampledServo(law, config.sampling_config, config.timestep, M0=M0)
-
-
-@dataclass
-class ServoResult:
-    """``summary`` (a dict of plain Python values) and ``log`` (arrays, one row per ``log_every``
-    steps: t, goal, y (true image point), y_in, y_hat, y_d, v, tau, q, x, y1p, margin346)."""
-
-    config: ServoConfig
-    summary: dict
-    log: dict[str, np.ndarray] = field(repr=False)
+    robot = crs_a465(config.variant)
+    servo = ServoSpec(robot, config.gains, config.sampling_config, theta1_assumed=config.theta1_assumed,
+                      output=config.output, boundary_layer=config.boundary_layer)
+    stops = StopRules(max_lost_s=config.max_lost_s, max_saturated_s=config.max_saturated_s,
+                      error_bound_px=config.error_bound_px)
+    return Plant(rig.to_mjcf(robot, timestep=config.timestep), rig,
+                 tuple(Q_HOME if config.q_start is None else config.q_start), servo, measurement=config.measurement,
+                 pixel_noise_px=config.pixel_noise_px, drop_prob=config.drop_prob, blackout=config.blackout,
+                 seed=config.seed, stops=stops, latency_steps=1, log_every=config.log_every)
 
 
 def run_servo(config: ServoConfig, *, video: str | Path | None = None, video_fps: float = 10.0,
-              progress: Callable[[float], None] | None = None) -> ServoResult:
+              progress: Callable[[float], None] | None = None) -> ServoRun:
     """Run one closed-loop experiment; never raises for a diverging or lost loop (module docstring).
 
     ``video``: MP4 path for both camera views with overlays (rendered measurement only).
     """
-    model, data, rig = build_scene(config)
-    truth = ClosedFormSensor(model, rig)
-    inner = RenderedSensor(model, rig) if config.measurement == "rendered" else ClosedFormSensor(model, rig)
-    channel = FrameChannel(pixel_noise_px=config.pixel_noise_px, drop_prob=config.drop_prob,
-                           blackout=config.blackout, seed=config.seed)
-    sensor = ChannelSensor(inner, channel) if channel.active else inner
+    plant = thesis_plant(config)
     writer = None
     if video is not None and config.measurement == "rendered":
         from ..vision.video import SideBySideVideo
 
         writer = SideBySideVideo(video, fps=video_fps, labels=["camera one", "camera two"])
-    servo = make_servo(config)
     goals = GoalSchedule([Goal(np.asarray(config.y_goal, dtype=float))], tolerance_px=SETTLING_BAND_PX, advance=False)
-    stops = StopRules(max_lost_s=config.max_lost_s, max_saturated_s=config.max_saturated_s,
-                      error_bound_px=config.error_bound_px)
-    loop = ServoLoop(model, data, servo, sensor, goals, truth=truth, stops=stops, log_every=config.log_every,
-                     latency_steps=1, observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
-                     progress=progress)
+    loop = build_loop(plant, goals, observers=[VideoObserver(writer, video_fps)] if writer is not None else [],
+                      progress=progress)
     try:
         loop.start()
         res = loop.run(until=config.seconds)
     finally:
         if writer is not None:
             writer.close()
-        inner.close()
+        loop.sensor.close()
     log = dict(res.log)
     log["v"] = log.pop("u")
-    log["margin346"] = condition_346(log["x"], rig) if len(log["t"]) else np.zeros(0)
+    log["margin346"] = condition_346(log["x"], plant.rig) if len(log["t"]) else np.zeros(0)
     extra = dict(stop_reason=res.stop_reason, first_saturation_s=res.first_saturation_s,
                  peak_voltage_v=res.peak_control.tolist(), max_error_px=res.max_error_px,
                  min_margin_346_m=float(log["margin346"].min()) if len(log["t"]) else None,
                  frames=res.frames, controller_updates=res.updates, wall_time_s=res.wall_time_s)
+    servo, sensor = loop.servo, loop.sensor
     if servo.predictor is not None:
         extra["broyden_updates"] = servo.predictor.updates
         extra["image_jacobian_estimate_px_per_m"] = servo.predictor.M.round(1).tolist()
-    if isinstance(inner, RenderedSensor):
-        extra["renders"] = inner.renders
-        extra["roi_fallbacks"] = inner.fallbacks
-    if channel.active:
-        extra["dropped_frames"] = channel.dropped
-    return ServoResult(config, summarize(config, log, np.asarray(config.y_goal, dtype=float), extra), log)
+    if sensor.measurement == "rendered":
+        extra["renders"] = sensor.renders
+        extra["roi_fallbacks"] = sensor.fallbacks
+    if isinstance(sensor, ChannelSensor):
+        extra["dropped_frames"] = sensor.dropped
+    summary = summarize(config, log, np.asarray(config.y_goal, dtype=float), extra)
+    return ServoRun(summary, log, res.goals, config=config)
 
 
 def summarize(config: ServoConfig, log: dict, y_goal: np.ndarray, extra: dict) -> dict:

@@ -9,12 +9,12 @@ import numpy as np
 from ..util.jsonio import write_json
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .experiments import ServoResult
+    from .plant import ServoRun
 
 __all__ = ["plot_figures", "write_outputs"]
 
 
-def plot_figures(result: "ServoResult", outdir: str | Path, *, dpi: int = 80) -> list[Path]:
+def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> list[Path]:
     """The thesis' figure set [V Figs. 4.2–4.13] as PNGs in ``outdir``; returns the paths."""
     import matplotlib
 
@@ -98,7 +98,7 @@ def plot_figures(result: "ServoResult", outdir: str | Path, *, dpi: int = 80) ->
     return paths
 
 
-def write_outputs(result: "ServoResult", outdir: str | Path, *, figures: bool = True) -> Path:
+def write_outputs(result: "ServoRun", outdir: str | Path, *, figures: bool = True) -> Path:
     """``outdir/summary.json`` (+ figures, + ``log.npz``); returns the summary path."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)

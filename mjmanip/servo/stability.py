@@ -12,16 +12,18 @@ import numpy as np
 from ..model.crs_a465 import Q_HOME
 from ..vision.features import image_point
 from ..vision.sensors import ClosedFormSensor
-from .experiments import ServoConfig, build_scene, make_servo
+from .experiments import ServoConfig, thesis_plant
 from .loop import Goal, GoalSchedule, ServoLoop, StopRules
+from .plant import build_loop
 
 __all__ = ["goal_configuration", "linearised_stability"]
 
 
 def goal_configuration(config: ServoConfig, *, tol: float = 1e-9) -> np.ndarray:
     """q_f with y(q_f) = y_f (closed-form projection), by damped Newton from home."""
-    model, data, rig = build_scene(config)
-    sensor = ClosedFormSensor(model, rig)
+    plant = thesis_plant(config)
+    model, data = plant.scene()
+    sensor = ClosedFormSensor(model, plant.rig)
     y_goal = np.asarray(config.y_goal, dtype=float)
 
     def y_of(q):
@@ -44,9 +46,10 @@ def _loop_at_equilibrium(cfg: ServoConfig, M_scale: float):
     """(loop, servo, M_true, q_f) of ``cfg``'s closed loop at rest at the goal q_f: y = y_f, q̇ = 0, σ
     holding gravity (Coulomb friction removed: it is not differentiable at rest)."""
     q_f = goal_configuration(cfg)
-    model, data, rig = build_scene(cfg)
+    plant = thesis_plant(cfg)
+    model, data = plant.scene()
     model.dof_frictionloss[:] = 0.0
-    sensor = ClosedFormSensor(model, rig)
+    sensor = ClosedFormSensor(model, plant.rig)
     y_goal = np.asarray(cfg.y_goal, dtype=float)
     data.qpos[:] = q_f
     data.qvel[:] = 0.0
@@ -61,15 +64,18 @@ def _loop_at_equilibrium(cfg: ServoConfig, M_scale: float):
             ym = image_point(sensor.project(x0 - 1e-6 * e)[0].copy())
             cols.append((yp - ym) / 2e-6)
         M_true = np.column_stack(cols)
-    servo = make_servo(cfg, sgn_gain=0.0, M0=None if M_true is None else M_scale * M_true)
+    # the sgn term is not differentiable at rest: the linearised loop leaves it out
+    spec = replace(plant.servo, sgn_gain=0.0, M0=None if M_true is None else M_scale * M_true)
+    plant = replace(plant, servo=spec, measurement="closed-form", pixel_noise_px=0.0, drop_prob=0.0, blackout=None,
+                    stops=StopRules(max_lost_s=None, max_saturated_s=None), log_every=0)
+    loop = build_loop(plant, GoalSchedule([Goal(y_goal)], advance=False), model=model, data=data)
+    servo = loop.servo
     law = servo.law
     tau_eq = v_eq * (law.volt_to_torque if cfg.output == "torque" else 1.0)
     J = law.jacobian(q_f)
     A = law.gains.diagonal("k_p", 3)[:, None] * (J.T @ law.image_map.T)
     s0_eq = np.linalg.solve(A, -tau_eq)
     sigma_eq = s0_eq / np.array(cfg.gains.k_gamma)
-    loop = ServoLoop(model, data, servo, sensor, GoalSchedule([Goal(y_goal)], advance=False),
-                     stops=StopRules(max_lost_s=None, max_saturated_s=None), log_every=0, latency_steps=1)
     data.time = 0.0
     loop.start(y0=y_goal, law_kwargs={"sigma0": sigma_eq})
     return loop, servo, M_true, q_f

@@ -13,10 +13,10 @@ from ..model import crs_a465 as crs
 from ..model.mjcf import scene_mjcf
 from .cameras import CameraRig
 
-__all__ = ["scene_xml", "write_assets"]
+__all__ = ["scene_file", "write_assets"]
 
 
-def scene_xml(variant: str = "thesis", rig: CameraRig | None = None) -> str:
+def scene_file(variant: str = "thesis", rig: CameraRig | None = None) -> str:
     """The scene file of a CRS A465 variant: includes its robot file, adds the floor, light and
     the cameras of ``rig`` (default the thesis rig) with an offscreen buffer for their frames."""
     rig = CameraRig.thesis() if rig is None else rig
@@ -30,7 +30,7 @@ def write_assets(directory: str | Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for variant in crs.VARIANTS:
-        for part, text in (("robot", crs.asset_xml(variant)), ("scene", scene_xml(variant))):
+        for part, text in (("robot", crs.asset_xml(variant)), ("scene", scene_file(variant))):
             path = out / crs.asset_name(variant, part)
             path.write_text(text)
             paths.append(path)
