@@ -1,22 +1,17 @@
 """The eye-to-hand visual-servoing benchmark (``mjmanip bench servo-suite``; docs/benchmark.md).
 
-    mjmanip bench servo-suite [--quick] [--controllers A,B,…] [--families F,G,…] [--goals N]
-                              [--measurement {closed-form,rendered}] [--workers N | --scheduler ADDRESS]
-                              --out DIR
-    python -m mjmanip.benchmarks.servo_suite …   (the same)
+    mjmanip bench servo-suite [--quick] [--controllers NAME|MODULE:CALLABLE,…] [--families F,G,…]
+                              [--goals N] [--robot NAME|FILE] [--measurement {closed-form,rendered}]
+                              [--workers N | --scheduler ADDRESS] [--no-throughput] --out DIR
 
-Writes ``DIR/results.json`` (``rows``: one per controller × family × level with ``controller``,
-``family``, ``level``, ``episodes``, ``success_rate``, ``median_time_s``, ``median_final_px`` and
-the other metrics; ``episodes``: every episode; ``throughput``), ``DIR/results.md`` and
-``DIR/success.png`` (success rate against level, per family, one line per controller).
-``--quick``: 3 goals per scenario (closed-form cameras unless ``--measurement rendered``), every family and built-in controller. ``throughput``:
-rendered ``VisualServo-v0`` at the thesis resolution (2452 × 1026, 22 frames/s, both cameras,
-ROI rendering) driven by the thesis policy at 1 kHz, simulated seconds per wall second, this
-process (one core).
+``--controllers`` takes built-in names or ``module:callable`` factories of your own. Writes
+``DIR/results.json`` (a row per controller × family × level, every episode, the rendered
+``throughput``), ``DIR/results.md`` and ``DIR/success.png``; docs/benchmark.md says what each holds.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -123,6 +118,15 @@ def default_controllers(measurement: str = "closed-form") -> list[str]:
     return [c for c in CONTROLLERS if not (measurement == "rendered" and c == "thesis-continuous")]
 
 
+def _cwd_on_path() -> None:
+    """The current directory on ``sys.path``, first, as ``python -m`` puts it (when it is not there
+    already, e.g. ``main(argv)`` called from a script elsewhere): a ``module:callable`` controller
+    in it imports here and in the spawned workers, which start with this ``sys.path``."""
+    cwd = os.getcwd()
+    if "" not in sys.path and cwd not in sys.path:
+        sys.path.insert(0, cwd)
+
+
 def _executor(args):
     from contextlib import nullcontext
 
@@ -145,9 +149,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
     ap.add_argument("--quick", action="store_true", help="3 goals per scenario (closed-form: < 10 min on 2 cores)")
-    ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} (default all; "
-                    "with --measurement rendered all but thesis-continuous, whose camera takes a frame every "
-                    "millisecond: 1000 rendered frames per simulated second; docs/benchmark.md)")
+    ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} or "
+                    "module:callable, a controller factory of your own imported by name in every worker (e.g. "
+                    "mymodule:make; the rows are named by the spec) (default all built-in; with --measurement "
+                    "rendered all but thesis-continuous, whose camera takes a frame every millisecond: 1000 "
+                    "rendered frames per simulated second; docs/benchmark.md)")
     ap.add_argument("--families", default=",".join(FAMILIES), help=f"comma-separated, of {', '.join(FAMILIES)}")
     ap.add_argument("--goals", type=int, default=None, help="seeded goals per scenario (quick 3, else 20)")
     ap.add_argument("--robot", default="crs_a465", help="the plant: crs_a465 (the thesis' case, default), another "
@@ -167,6 +173,8 @@ def main(argv=None) -> int:
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     goals = args.goals or (3 if args.quick else 20)
+    if any(":" in c and c not in CONTROLLERS for c in controllers):
+        _cwd_on_path()
     try:
         episodes = episodes_for(controllers, families, goals, measurement=measurement, robot=args.robot)
     except ValueError as exc:

@@ -12,12 +12,25 @@ Built in:
 * ``calibrated-reference`` — triangulation with the true cameras, IK, joint PD
   (:class:`mjmanip.envs.reference.CalibratedReference`): the upper bound.
 
-Any other controller: ``register(name, factory)``, or :func:`from_callable` for a function of the
-observation (e.g. a Stable-Baselines3 model's ``lambda obs: model.predict(obs, deterministic=True)[0]``).
-Factories must be picklable (module-level functions) to run on worker processes or a dask cluster.
+Any other controller, by name wherever a controller is named (:func:`mjmanip.servobench.runner.episodes_for`,
+``mjmanip bench servo-suite --controllers``):
+
+* ``"module:callable"`` (e.g. ``"mymodule:make"``, ``"package.sub:factory"``, ``"mymodule:Class.factory"``):
+  ``callable`` is a factory like the built-in ones (``factory(context) -> policy``), imported by name
+  in every process that runs an episode (:func:`resolve_controller`), so it works on worker
+  processes and a dask cluster wherever the module is importable; nothing is pickled but the string;
+* ``register(name, factory)``: this process only (a worker process or a dask worker sees the name
+  only if it imports the code that registers it; a command line never does).
+
+The rows of the table name a controller by that string — the registered name or the
+``module:callable`` spec as given — never by a ``name`` attribute of its policy.
+:func:`from_callable` makes a policy of a function of the observation (e.g. a Stable-Baselines3
+model's ``lambda obs: model.predict(obs, deterministic=True)[0]``).
 """
 from __future__ import annotations
 
+import importlib
+import keyword
 from dataclasses import dataclass
 from typing import Callable
 
@@ -27,8 +40,8 @@ from ..control.gains import Gains
 from ..model.dh import DHRobot
 from ..vision.cameras import CameraRig
 
-__all__ = ["Context", "CONTROLLERS", "register", "make_controller", "from_callable", "CONTROL_PERIOD",
-           "camera_rate", "THREE_JOINTS"]
+__all__ = ["Context", "CONTROLLERS", "register", "make_controller", "resolve_controller", "ControllerSpecError",
+           "from_callable", "CONTROL_PERIOD", "camera_rate", "THREE_JOINTS"]
 
 #: Controllers whose law needs exactly 3 joints (J is 3 × 3).
 THREE_JOINTS = {"thesis-multirate", "thesis-continuous"}
@@ -43,7 +56,7 @@ class Context:
     family perturbs it), the true robot and cameras (for the calibrated reference only), the
     environment's control period, the thesis gains for this plant's loop (``None``: the thesis'
     own, [V Table 4.8]) and the per-joint factor of its motor terms relative to the CRS A465's
-    (:class:`mjmanip.servobench.plant.Plant`), for controllers tuned on the CRS A465."""
+    (:class:`mjmanip.servobench.plant.SuitePlant`), for controllers tuned on the CRS A465."""
 
     model: DHRobot
     true_robot: DHRobot
@@ -106,12 +119,68 @@ def register(name: str, factory: Callable[[Context], object]) -> None:
     CONTROLLERS[name] = factory
 
 
-def make_controller(name: str, ctx: Context):
+class ControllerSpecError(ValueError):
+    """A controller name that is neither a built-in (or registered) name nor an importable
+    ``module:callable`` factory; the message names the spec and what is wrong with it."""
+
+
+def _dotted(text: str) -> bool:
+    return bool(text) and all(p.isidentifier() and not keyword.iskeyword(p) for p in text.split("."))
+
+
+def resolve_controller(name: str) -> Callable[[Context], object]:
+    """The factory of the controller ``name``: a built-in or :func:`register`-ed name, or
+    ``"module:callable"`` — ``module`` imported (:func:`importlib.import_module`, from ``sys.path``),
+    ``callable`` (dotted: attributes of attributes) taken from it. Raises
+    :class:`ControllerSpecError` saying what is wrong: not a known name nor ``module:callable``,
+    the module not found or failing to import, the attribute missing, or not callable."""
+    if not isinstance(name, str):
+        raise ControllerSpecError(f"a controller is named by a string (a built-in name or module:callable), "
+                                  f"got {name!r}")
+    factory = CONTROLLERS.get(name)
+    if factory is not None:
+        return factory
+    if ":" not in name:
+        module_name, dot, attr = name.rpartition(".")
+        hint = f"; did you mean {module_name + ':' + attr!r}?" if dot and _dotted(module_name) and _dotted(attr) else ""
+        raise ControllerSpecError(
+            f"unknown controller {name!r}: neither a built-in controller ({', '.join(CONTROLLERS)}) nor "
+            f"module:callable (a controller factory importable by name, e.g. mymodule:make or package.sub:factory)"
+            + hint)
+    module_name, _, attr = name.partition(":")
+    if not (_dotted(module_name) and _dotted(attr)):
+        raise ControllerSpecError(f"controller {name!r}: expected module:callable, a dotted module name and a "
+                                  "callable in it, e.g. mymodule:make or package.sub:factory")
     try:
-        factory = CONTROLLERS[name]
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r}; available: {', '.join(CONTROLLERS)}") from None
-    return factory(ctx)
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        missing = exc.name or ""
+        if missing and (module_name == missing or module_name.startswith(missing + ".")):
+            raise ControllerSpecError(
+                f"controller {name!r}: no module named {missing!r} (the module must be importable where the "
+                "episodes run: from the current directory, an installed package or PYTHONPATH)") from None
+        raise ControllerSpecError(f"controller {name!r}: importing module {module_name!r} failed: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001  (whatever the user's module raises on import)
+        raise ControllerSpecError(f"controller {name!r}: importing module {module_name!r} failed: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+    obj, path = module, module_name
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            what = f"module {path!r}" if obj is module else repr(path)
+            raise ControllerSpecError(f"controller {name!r}: {what} has no attribute {part!r}") from None
+        path = f"{path}.{part}"
+    if not callable(obj):
+        raise ControllerSpecError(f"controller {name!r}: {path} is not callable (type {type(obj).__name__}); "
+                                  "expected a controller factory, context -> policy with reset(obs) and __call__(obs)")
+    return obj
+
+
+def make_controller(name: str, ctx: Context):
+    """The policy of the controller ``name`` (:func:`resolve_controller`) for ``ctx``."""
+    return resolve_controller(name)(ctx)
 
 
 class from_callable:  # noqa: N801  (reads as a function at the call site)

@@ -23,13 +23,13 @@ from ..plant.setup import loop_gain, scaled_crs_motors, transfer_gains
 from ..vision.cameras import CameraRig
 from ..vision.thesis_model import thesis_placement
 
-__all__ = ["Plant", "plant", "DEFAULT_ROBOT"]
+__all__ = ["SuitePlant", "plant", "DEFAULT_ROBOT"]
 
 DEFAULT_ROBOT = "crs_a465"
 
 
 @dataclass(frozen=True)
-class Plant:
+class SuitePlant:
     """What the scenarios perturb: the true robot (with motors), its nominal cameras, the thesis
     gains for its loop (``None``: the thesis' own), and the per-joint factor of the motor terms
     relative to the CRS A465's (damping × this; 1 for the CRS A465)."""
@@ -43,13 +43,13 @@ class Plant:
 
 
 @lru_cache(maxsize=16)
-def plant(spec: str = DEFAULT_ROBOT) -> Plant:
+def plant(spec: str = DEFAULT_ROBOT) -> SuitePlant:
     """The plant of ``spec`` (module docstring): ``"crs_a465"`` (the thesis' case), another
     predefined robot's name or a robot file's path."""
     if spec == DEFAULT_ROBOT:
         robot = robots.crs_a465()
-        return Plant(spec, robot, CameraRig.thesis(), None, np.ones(robot.n),
-                     "CRS A465 thesis plant, Table 4.3 cameras, thesis gains")
+        return SuitePlant(spec, robot, CameraRig.thesis(), None, np.ones(robot.n),
+                          "CRS A465 thesis plant, Table 4.3 cameras, thesis gains")
     raw = robots.resolve(spec)
     if raw.n < 3:
         raise ValueError(f"robot {spec!r} has {raw.n} joints: the benchmark servoes a 3-D image point "
@@ -59,6 +59,6 @@ def plant(spec: str = DEFAULT_ROBOT) -> Plant:
     rig = thesis_placement(robot, q0)
     gains, factor = transfer_gains(loop_gain(robot, q0, rig))
     scale = scaling.k ** 2  # the rule scales the CRS motors' damping (and armature) by k²
-    return Plant(raw.name, robot, rig, gains, scale,
-                 f"{raw.name}: CRS A465 motors behind gears k = {np.round(scaling.k, 3).tolist()}, placement-rule "
-                 f"cameras at home, thesis gains with Kp × {factor:.3g}")
+    return SuitePlant(raw.name, robot, rig, gains, scale,
+                      f"{raw.name}: CRS A465 motors behind gears k = {np.round(scaling.k, 3).tolist()}, placement-rule "
+                      f"cameras at home, thesis gains with Kp × {factor:.3g}")

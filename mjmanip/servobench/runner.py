@@ -5,10 +5,12 @@ for the scenario, its goal seeded, driven by the controller at 1 kHz. It ends wi
 the *true* image point (the marker through the true cameras, whatever the frames went through)
 has stayed within ``tolerance_px`` (5) of the goal for ``hold_s`` (0.5 s); at the time limit
 (30 s, the environment's); or with a safe stop: the marker lost for 1 s, the simulation
-diverging, or the controller raising or returning anything but finite volts of the right size
-(the reason in ``error``) — never a crash of the suite. Episodes are independent: any
-``concurrent.futures.Executor`` runs them (a dask ``Client.get_executor()`` with
-``--scheduler``); the table does not depend on where they ran.
+diverging, or the controller raising (its factory, ``reset`` or a step) or returning anything but
+finite volts of the right size (the reason in ``error``) — never a crash of the suite. A
+controller is named by a string (:func:`mjmanip.servobench.controllers.resolve_controller`: a
+built-in or registered name, or ``module:callable``), resolved in the process that runs the
+episode. Episodes are independent: any ``concurrent.futures.Executor`` runs them (a dask
+``Client.get_executor()`` with ``--scheduler``); the table does not depend on where they ran.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ import numpy as np
 from ..util.checks import choice, number
 from ..util.parallel import map_in_order
 from ..vision.sensors import MEASUREMENTS
-from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, make_controller
+from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, resolve_controller
 from .plant import DEFAULT_ROBOT, plant
 from .scenarios import FAMILIES, LEVELS, perturbed_kinematics, perturbed_rig, scenario
 
@@ -38,7 +40,9 @@ NOT_APPLICABLE = {("thesis-continuous", "frame_rate"), ("thesis-continuous", "la
 
 @dataclass(frozen=True)
 class Episode:
-    """One episode to run (picklable); ``measurement``: ``"closed-form"`` or ``"rendered"`` cameras
+    """One episode to run (picklable); ``controller``: a built-in or registered name or
+    ``"module:callable"`` (:func:`mjmanip.servobench.controllers.resolve_controller`);
+    ``measurement``: ``"closed-form"`` or ``"rendered"`` cameras
     (:data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
 
     controller: str
@@ -58,6 +62,7 @@ def run_episode(ep: Episode) -> dict:
     from ..envs.visual_servo import VisualServoEnv
 
     t0 = time.perf_counter()
+    factory = resolve_controller(ep.controller)  # a name that does not resolve is the set-up's error, not a stop
     sc = scenario(ep.family, ep.level, ep.seed)
     rng = np.random.default_rng(1_000_003 * ep.seed + 7)
     pl = plant(ep.robot)
@@ -81,8 +86,6 @@ def run_episode(ep: Episode) -> dict:
         rig_now = env.rig  # the true rig as reset left it (θ1 applied)
         ctx = Context(model=perturbed_kinematics(robot, sc.kinematic_error), true_robot=robot, true_rig=rig_now,
                       gains=pl.gains, motor_scale=pl.motor_scale)
-        policy = make_controller(ep.controller, ctx)
-        policy.reset(obs)
         goal = env.goal.copy()
         e0 = env.true_image_point() - goal
         d0 = e0 / max(float(np.linalg.norm(e0)), 1e-9)
@@ -91,6 +94,11 @@ def run_episode(ep: Episode) -> dict:
         held, success_t, stop, error, overshoot, peak = 0, None, None, None, 0.0, 0.0
         err = float(np.linalg.norm(e0))
         shape = env.action_space.shape
+        try:  # a factory or reset that fails is the controller's failure too: a safe stop before the first step
+            policy = factory(ctx)
+            policy.reset(obs)
+        except Exception as exc:  # noqa: BLE001  (any user controller's failure)
+            stop, error, steps = "controller_error", f"{type(exc).__name__}: {exc}", 0
         for _ in range(steps):
             try:  # a controller that fails ends its episode as a safe stop, with the reason, not the suite
                 action = np.asarray(policy(obs), dtype=float)
@@ -134,8 +142,7 @@ def episodes_for(controllers, families, goals: int, *, levels=LEVELS, measuremen
     choice(measurement, "measurement", MEASUREMENTS)
     n = plant(robot).robot.n  # validates the robot
     for c in controllers:
-        if c not in CONTROLLERS:
-            raise ValueError(f"unknown controller {c!r}; available: {', '.join(CONTROLLERS)}")
+        resolve_controller(c)  # ControllerSpecError (a ValueError) naming the spec and what is wrong
         if c in THREE_JOINTS and n != 3:
             others = [k for k in CONTROLLERS if k not in THREE_JOINTS]
             raise ValueError(f"controller {c!r} needs a 3-joint robot (the thesis law's J is 3 × 3); {robot!r} has "
@@ -202,8 +209,16 @@ def _f(v, spec=".3g"):
     return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
 
-def results_markdown(rows: list[dict], meta: dict) -> str:
-    lines = [f"# Servo benchmark: {meta['title']}", "", meta["description"], "",
+def results_markdown(rows: list[dict], meta: dict | None = None) -> str:
+    """:func:`summarize`'s rows as a Markdown table. ``meta`` (optional, as are both its keys):
+    ``"title"`` — the heading becomes "Servo benchmark: TITLE" — and ``"description"``, a paragraph
+    between the heading and the table (the command's: the plant, the success rule, the run)."""
+    meta = meta or {}
+    title, description = meta.get("title"), meta.get("description")
+    lines = [f"# Servo benchmark: {title}" if title else "# Servo benchmark", ""]
+    if description:
+        lines += [description, ""]
+    lines += [
              "| controller | family | level | episodes | success | median time (s) | p90 time (s) | median final "
              "(px) | median final (mm) | median overshoot (px) | peak \\|v\\| (V) | safe stops |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
