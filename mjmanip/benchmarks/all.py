@@ -1,24 +1,11 @@
 """Every benchmark's headline rows in one run, each beside its anchor measured in the same run.
 
     mjmanip bench all [--quick] [--only env,vision,throughput,design] [--json FILE] [--markdown FILE]
-    python -m mjmanip.benchmarks.all …   (the same)
 
-Sections (each row: ``name``, ``what``, ``value``, ``unit``, ``anchor``, ``anchor_value``,
-``ratio`` = value / anchor_value, and ``target`` / ``met`` where the project sets one):
-
-* ``env`` (:mod:`mjmanip.benchmarks.env`) — environment steps against raw ``mj_step`` on the same
-  model and actions (``env_step_reach``, ``env_step_visual_servo_projection``, …) and Gymnasium's
-  Reacher-v5 against its own raw physics;
-* ``vision`` (:mod:`mjmanip.benchmarks.vision`) — ROI marker measurement at the thesis
-  resolution against full-frame rendering (``roi_measurement_ms``);
-* ``throughput`` (:mod:`mjmanip.benchmarks.servo_suite`) — rendered VisualServo-v0 under the
-  thesis policy at 1 kHz, simulated s per wall s, against its rendering alone
-  (``thesis_policy_rendered_realtime``);
-* ``design`` (:mod:`mjmanip.benchmarks.design`) — design evaluations per second in place against
-  recompiling an MJCF per design and against Robotics Toolbox (``design_evals_6dof``, …).
-
-``--json FILE`` writes ``{"rows": [...], "machine": {...}, ...}``; ``--markdown FILE`` the table
-(docs/benchmarks.md is this output). The default test suite times none of it.
+The :data:`SECTIONS` come from :mod:`mjmanip.benchmarks.env`, :mod:`mjmanip.benchmarks.vision`,
+:mod:`mjmanip.benchmarks.servo_suite` (``throughput``) and :mod:`mjmanip.benchmarks.design`; a row
+has ``name``, ``what``, ``value``, ``unit``, ``anchor``, ``anchor_value``, ``ratio`` and ``target`` /
+``met`` where :data:`TARGETS` sets one. ``--markdown`` writes docs/benchmarks.md's table.
 """
 from __future__ import annotations
 

@@ -2,30 +2,10 @@
 
     python -m mjmanip.benchmarks.design [--n 200] [--repeat 3] [--workers 2] [--no-full-run]
 
-For the 3-DOF problem (angular arm on the weld line, 21 free parameters) and the 6-DOF problem
-(FANUC-seeded arm on the tube weld, 42 free parameters) it measures design evaluations per second
-on one EvoNorm-like population of N designs (the seed perturbed by N(0, (5 % of the bound
-width)²), warm-started from the seed's IK solutions, 8 random starts as fallback). Every row
-evaluates the same N designs; each rate is the best of ``--repeat`` runs, the rows interleaved:
-
-* in place, batch — :class:`mjmanip.design.DesignEvaluator` on the whole population
-  (:func:`mjmanip.kinematics.dls.dls_solve` over designs × poses × starts; the kinematics of up to 64
-  configurations, each of its own design, per MuJoCo pass on a slot model edited in place);
-* in place, one design per call — the same, one design per ``evaluate``;
-* MJCF per design, batch — :class:`RecompilingEvaluator`: the same evaluator with the in-place
-  edit replaced by decode → ``to_mjcf`` → compile → ``MjData`` per design, the kinematics then
-  per configuration on each design's own model (switched, not edited; everything else is the same
-  code): recompilation, and what it rules out — several designs in one MuJoCo pass;
-* MJCF per design, one design per call — the same, one design per ``evaluate``;
-* MJCF per design, IKSolver + IndexEvaluator — the straightforward loop: compile,
-  ``IKSolver.solve_batch`` over the task (warm start + 7 random starts per pose),
-  ``IndexEvaluator.values``;
-* RTB — a Robotics Toolbox ``DHRobot`` built per design, ``ik_LM`` per pose (C++, warm start,
-  8 searches, position mask for position tasks), ``jacob0`` and ``inertia`` into
-  :mod:`mjmanip.kinematics.indices`.
-
-Then a full EvoNorm run (population 100, 100 generations) of the 6-DOF tube-weld design with both
-fitness functions, serial and through a process pool. Prints markdown tables.
+Design evaluations per second on one EvoNorm-like population of N designs, 3-DOF on the weld line
+and 6-DOF on the tube weld: :class:`mjmanip.design.DesignEvaluator` in place against
+:class:`RecompilingEvaluator` (an MJCF per design), IKSolver + IndexEvaluator and Robotics Toolbox;
+then full EvoNorm runs. Prints markdown tables; rows and results: docs/design.md (*Benchmark*).
 """
 from __future__ import annotations
 

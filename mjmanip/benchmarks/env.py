@@ -1,20 +1,12 @@
 """Environment step costs against their own raw physics, side by side in one run.
 
-* ``mjmanip/Reach-v0`` (unwrapped and through ``gymnasium.make``'s wrappers) against raw
-  ``mujoco.mj_step(nstep=frame_skip)`` on the same model, replaying the same actions from the same
-  states — the floor of any environment running that physics;
-* ``mjmanip/VisualServo-v0`` with the closed-form projection, with ROI rendering and with
-  full-frame rendering at the thesis' 2452 × 1026 px (CRS A465, thesis rig, 0.05 s per step,
-  cameras at 22 frames/s) against the raw physics of its 50 steps, driven by a joint PD around
-  home so that the marker stays in both views (:func:`servo_actions`; random volts throw it out);
-* the floor of the projection step (:func:`visual_servo_floor_row`): its MuJoCo work alone;
-* Gymnasium's own ``Reacher-v5`` against its own raw physics, for reference.
+    python -m mjmanip.benchmarks.env [--quick] [--markdown FILE]
 
-    python -m mjmanip.benchmarks.env [--steps 2000] [--markdown FILE]
-
-Paired timing (:func:`paired`): each environment step and the raw step on the same action are
-timed one after the other, call by call, on two copies of the simulation that stay in the same
-state; the ratio is of the medians, so a burst of load on a shared machine hits both sides alike.
+``mjmanip/Reach-v0`` (unwrapped and through ``gymnasium.make``), ``mjmanip/VisualServo-v0``
+(closed-form projection, ROI and full-frame rendering; :func:`servo_actions`), the projection
+step's MuJoCo work alone (:func:`visual_servo_floor_row`) and Gymnasium's ``Reacher-v5``, each timed
+call by call beside raw ``mujoco.mj_step`` on the same model and actions (:func:`paired`);
+docs/gymnasium.md (*Step costs*) says how and what it found.
 """
 from __future__ import annotations
 

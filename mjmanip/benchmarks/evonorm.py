@@ -2,22 +2,10 @@
 
     python -m mjmanip.benchmarks.evonorm [--seeds 10] [--quick] [--doc docs/evonorm.md | --no-doc]
 
-Problems: sphere, Rosenbrock, Rastrigin, Ackley in 2-D and 10-D (f* = 0). The standard boxes of
-sphere, Rastrigin and Ackley are shifted by 30 % of their half-width so that the optimum is not the
-box centre (uniform initialisation and mean-based sampling favour the centre); Rosenbrock keeps
-its usual asymmetric box [-5, 10]. Every method gets exactly the same number of evaluations.
-
-Methods
--------
-* EvoNorm, sigma_mode "std" and "thesis", pop_size 50 (the default) and 200, clip boundary.
-* CMA-ES (``cma`` package, ask/tell, ``bounds`` option, default popsize) with IPOP restarts
-  (popsize doubled on each restart from a uniformly random x0, sigma0 = 0.3 x box width) until the
-  budget is spent.
-* Uniform random search in the box.
-
-The full run writes its tables between the BENCH markers of ``--doc``, by default ``docs/evonorm.md``
-of the source checkout the package is imported from (only printed when there is none, e.g. from an
-installed wheel); ``--quick`` (3 seeds) only prints.
+Sphere, Rosenbrock, Rastrigin and Ackley in 2-D and 10-D; EvoNorm (sigma_mode "std" and "thesis",
+pop_size 50 and 200), CMA-ES with IPOP restarts (``cma``) and random search. The full run writes its
+tables between the BENCH markers of ``--doc`` (default docs/evonorm.md of the source checkout; only
+printed when there is none); ``--quick`` (3 seeds) only prints. Setup: docs/evonorm.md (*Benchmark*).
 """
 from __future__ import annotations
 

@@ -1,22 +1,11 @@
 """Benchmark: damped-least-squares IK vs EvoNorm IK on the thesis tasks ([D ch. 4]).
 
-For every (robot, task) case and seed, each task point is solved by
+    python -m mjmanip.benchmarks.ik [--seeds 10] [--quick] [--doc FILE] [--no-write]
 
-* ``DLS``        — :meth:`IKSolver.solve`, 8 random starts, stop at the first converged;
-* ``DLS batch``  — :meth:`IKSolver.solve_batch`: the same starts (same seeds) for all task points
-  in one batch — the same solutions as ``DLS``, one MuJoCo pass per start and iteration;
-* ``DLS warm``   — :meth:`IKSolver.solve_many`: each point warm-started from the previous one;
-* ``EvoNorm p60`` / ``EvoNorm p200`` — :meth:`IKSolver.solve_evonorm` (the thesis' IK), population
-  60 × 400 generations / 200 × 150 generations (24 000 / 30 000 evaluations at most).
-
-Success = position error <= 1e-7 m (and orientation error <= 1e-7 rad for pose tasks), checked
-on MuJoCo's site pose. Prints a markdown table and (unless ``--no-write``) writes it into
-``--doc``, by default ``docs/ik.md`` of the source checkout the package is imported from (only
-printed when there is none, e.g. from an installed wheel), between the BENCH markers, with a
-reachability table.
-
-    python -m mjmanip.benchmarks.ik            # 10 seeds, about a minute
-    python -m mjmanip.benchmarks.ik --quick    # 3 seeds, print only
+Each task point of every (robot, task) case and seed is solved by :meth:`IKSolver.solve`,
+:meth:`IKSolver.solve_batch`, :meth:`IKSolver.solve_many` and :meth:`IKSolver.solve_evonorm`
+(populations 60 and 200). The table and a reachability table are printed and, unless ``--quick`` or
+``--no-write``, written between the BENCH markers of ``--doc`` (default docs/ik.md, *Benchmark*).
 """
 from __future__ import annotations
 

@@ -1,23 +1,11 @@
-"""The ``mjmanip`` command line; each subcommand's logic sits in the module named after what it
-drives:
-
-* ``demo`` (:mod:`~mjmanip.cli.demo`) — the main job on its defaults: the CRS A465 model check,
-  then the quick design-then-servo pipeline on the weld line; prints where its report is;
-* ``pipeline`` (:mod:`~mjmanip.cli.pipeline`) — design a robot for a task, then servo it (and the
-  robots it is compared with) through the task's waypoints with two rendered cameras;
-* ``model`` (:mod:`~mjmanip.cli.model`) — the MJCF of a predefined robot or of a robot file;
-* ``render`` (:mod:`~mjmanip.cli.render`) — snapshot and video of a robot's two camera views;
-* ``servo`` (:mod:`~mjmanip.cli.servo`) — the vision thesis' experiments (test one/two, or a
-  custom goal or start) on the CRS A465;
-* ``design`` (:mod:`~mjmanip.cli.design`) — a case study of the design thesis, or a design for a task;
-* ``bench`` (:mod:`~mjmanip.cli.bench`) — the benchmarks that ship with the package
-  (:mod:`mjmanip.benchmarks`).
-
-Every subcommand takes ``--json`` (a JSON result on standard output, the human text on standard
-error). Exit statuses (:data:`~mjmanip.cli.common.EXIT_CODES`): 0 success; 2 bad files, fields or
-parameters (``mjmanip: error: …`` naming them); 3 ran but an asked-for result was not produced
-(``mjmanip: incomplete: COMMAND: …``, the last line on standard error); 130 interrupted; 141 standard
-output closed early (a pipe into ``head``).
+"""The ``mjmanip`` command line (:func:`main`); each subcommand's logic sits in the module named
+after it (:mod:`~mjmanip.cli.demo`, ``pipeline``, ``model``, ``render``, ``servo``, ``design``,
+``bench``). ``demo``: the CRS A465 model check and the quick design-then-servo pipeline;
+``pipeline``: design a robot for a task, then servo it; ``model``: a robot's MJCF; ``render``: its
+camera views; ``servo``: the vision thesis' experiments; ``design``: a design-thesis case or a
+task's design; ``bench``: the benchmarks of :mod:`mjmanip.benchmarks`. Every subcommand takes
+``--json`` (JSON on standard output, the human text on standard error); exit statuses:
+:data:`~mjmanip.cli.common.EXIT_CODES`.
 """
 from __future__ import annotations
 

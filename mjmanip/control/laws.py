@@ -1,17 +1,11 @@
 """Control laws for a given robot, built from the robot's description and the law's own kinematic
 model of it (:class:`~mjmanip.kinematics.site.SiteKinematics`) — never from the simulation's state.
 
-* :func:`thesis_law` — the thesis' law [V 3.1]: τ = −Kp J(q)ᵀ R_θ'ᵀ s0 on the tool point's
-  position Jacobian (3 × n; n = 3 is the thesis' case), with the robot's own motor constants
-  (actuator gear = volt-to-torque constant, control range = voltage limits; the CRS A465's are
-  16.95 N·m/V and ±70 V [V A.1, p. 73]).
-* :func:`marker_law` — the same law on several markers' image points (2 cameras × k markers ×
-  (u, v)): τ = −Kp J(q)ᵀ Gᵀ s0 with J the stacked markers' Jacobian (3k × n) and G the image map
-  of the cameras' orientations alone; with three markers it servoes the tool's pose (n = 6).
-* :class:`NullSpaceLaw` — for n > 3 joints on one marker: the image-space term plus a joint-space
-  hold in the null space of the position Jacobian (the pipeline's choice for redundant arms on
-  position tasks).
-* :func:`motor_constants` — the volt-to-torque constants and voltage limits of a robot.
+:func:`thesis_law` is the thesis' law [V 3.1] on the tool point, with the robot's own motor
+constants (:func:`motor_constants`: actuator gear = volt-to-torque constant, control range =
+voltage limits); :func:`marker_law` is the same law on several markers' image points (three
+markers servo the tool's pose); :class:`NullSpaceLaw` adds, for n > 3 joints on one marker, a
+joint-space hold in the null space of the position Jacobian.
 """
 from __future__ import annotations
 

@@ -1,29 +1,11 @@
-"""The observer-based sliding PID of [V ch. 3] — for any number of image coordinates and joints.
+"""The observer-based sliding PID of [V ch. 3] for any number of image coordinates and joints.
 
-The law, per image axis (all gains diagonal; z = y − ŷ, ỹ = y − y_f)::
-
-    ẏ_d = −k0 ỹ/(‖ỹ‖ + ε) − k1 (y_d − y_f)                       [V 3.3]
-    dŷ/dt = ẏ_d − Λy (ŷ − y_d) + s_d + k_d Λz ∫z + (Λz + k_d) z   [V 3.7, 3.8]
-    s = dŷ/dt − ẏ_d + Λy (ŷ − y_d),  s_d = s(0) e^{−k t},  s1 = s − s_d   [V 3.9, 3.10, 3.14]
-    σ̇ = Kβ s1 + sgn(s1)                                            [V 3.16]
-    ẏ0 = dŷ/dt − Λz z,  ẏ_r = ẏ_d − Λy (ŷ − y_d) + s_d − Kγ σ       [V 3.6, 3.12]
-    s0 = ẏ0 − ẏ_r  (= k_d (z + Λz ∫z) + Kγ σ)                       [V 3.17]
-    τ = −Kp J(q)ᵀ Gᵀ s0                                             [V 3.1]
-
-with ``J(q)`` the geometric Jacobian (d × n) of the tool point(s) the cameras see and ``G``
-(m × d) the image map the law assumes: for the thesis (m = d = n = 3) ``G = R_θ'``, the rotation of
-[V 3.2] built with the assumed camera-one angle θ'1 (:func:`rotation_assumed`). The law uses only
-y, q and y_f: no dynamic model, no velocities, no camera calibration beyond G.
-
-Its states are integrated from its previous call to the time of the current one with the *previous*
-input held (a sampled input driving continuous-time integrators, as in the thesis' Simulink model),
-by the exact discretisation of their linear part over sub-steps of at most ``max_substep`` with
-``sgn(s1)`` held per sub-step.
-
-Output: ``output="torque"`` reads τ as joint torque (N·m) and converts it through the motor model,
-``v = τ / volt_to_torque``; ``output="volts"`` reads the law's number as volts directly. Either way
-saturated at ±``v_max``. The motor constants are parameters: the robot supplies them
-(:func:`mjmanip.control.laws.thesis_law` reads them off the robot's actuators).
+:class:`ObserverPID` computes τ = −Kp J(q)ᵀ Gᵀ s0 [V 3.1] from the velocity field [V 3.3], the
+observer [V 3.5–3.8] and the sliding PID [V 3.9–3.17], using only y, q and y_f; G is the image map
+the law assumes (the thesis: R_θ' of [V 3.2], :func:`rotation_assumed`). Its states are integrated
+exactly between calls with the previous input held; ``output="torque"`` sends τ through the motor
+constant, ``output="volts"`` reads it as volts. For a robot: :func:`mjmanip.control.laws.thesis_law`.
+The law, term by term, and its readings: docs/control.md §1.
 """
 from __future__ import annotations
 

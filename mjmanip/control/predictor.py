@@ -1,16 +1,9 @@
 """Inter-frame image prediction from the joint encoders — the ``multirate`` design's predictor.
 
-``ŷ_m(t) = y_k + M̂ (p(t) − p_k)``: ``p(t)`` is the tool point (or the stacked marker points) that
-the image features follow, from the encoders through the law's own forward kinematics, and
-``y_k, p_k`` the last frame and p at its capture. M̂ (m × d, px/m) is the cameras' image Jacobian,
-unknown (uncalibrated): it starts from ``M0`` (default 0, i.e. a plain hold) and is corrected at
-each complete frame by Broyden's rank-one update
-``M̂ += g (Δy − M̂ Δp) Δpᵀ / (Δpᵀ Δp)`` over the displacement since the last complete frame, when
-``‖Δp‖ ≥ min_step``. It is exact along the direction of motion, which is the direction the
-prediction needs. Coordinates not visible in a frame keep their prediction. In a partial frame
-(some coordinates hidden — a marker behind the robot) each visible row of M̂ is updated on its own,
-over the displacement since the last frame that showed that coordinate, so the estimate keeps
-learning while a marker is hidden.
+:class:`FramePredictor` predicts the image features between camera frames from the tool point(s)
+through the law's own forward kinematics, with an uncalibrated image Jacobian learnt online by
+Broyden's rank-one update (partial frames included); :class:`mjmanip.control.sampled.SampledServo`
+drives it under the ``multirate`` sampling (docs/control.md §2).
 """
 from __future__ import annotations
 
@@ -25,7 +18,18 @@ __all__ = ["FramePredictor"]
 
 
 class FramePredictor:
-    """Inter-frame image prediction (module docstring).
+    """Inter-frame image prediction ``ŷ_m(t) = y_k + M̂ (p(t) − p_k)``.
+
+    ``p(t)`` is the tool point (or the stacked marker points) that the image features follow, from
+    the encoders through the law's own forward kinematics, and ``y_k, p_k`` the last frame and p at
+    its capture. M̂ (m × d, px/m), the cameras' image Jacobian, is unknown (uncalibrated): it starts
+    from ``M0`` (default 0, i.e. a plain hold) and is corrected at each complete frame by Broyden's
+    rank-one update ``M̂ += g (Δy − M̂ Δp) Δpᵀ / (Δpᵀ Δp)`` over the displacement since the last
+    complete frame, when ``‖Δp‖ ≥ min_step``. It is exact along the direction of motion, which is the
+    direction the prediction needs. Coordinates not visible in a frame keep their prediction. In a
+    partial frame (some coordinates hidden — a marker behind the robot) each visible row of M̂ is
+    updated on its own, over the displacement since the last frame that showed that coordinate, so
+    the estimate keeps learning while a marker is hidden.
 
     Parameters
     ----------

@@ -1,20 +1,11 @@
 """When camera frames reach the controller and when its output changes [V Table 4.5].
 
-Configurations (:data:`SAMPLINGS`)
-----------------------------------
-``continuous``
-    Camera measurement and controller update every physics step — the setting of the thesis'
-    theorem [V §3.2].
-``thesis``
-    [V Table 4.5]: camera frames every T_ca = 45 ms, held; controller input sampled and output held
-    every T = 50 ms; the internal states integrated between samples (exactly, ≤ 1 ms sub-steps).
-``multirate``
-    Our sampled-data design for 22 frames/s cameras and a 1 kHz (or 200 Hz) controller: between
-    frames the image point is *predicted* from the joint encoders
-    (:class:`mjmanip.control.predictor.FramePredictor`), so the law's direct feed-through
-    ``k_d z`` sees no staircase (docs/control.md).
-
-:class:`Clock` is the one periodic schedule of the servo loop: camera frames, controller updates.
+:data:`SAMPLINGS` holds the three configurations: ``continuous`` (frames and updates every physics
+step, the setting of the thesis' theorem [V §3.2]), ``thesis`` (Table 4.5 as printed: frames every
+45 ms, held; the output held every 50 ms) and ``multirate`` (22 frames/s cameras, a 1 kHz controller,
+the image point predicted between frames by :class:`mjmanip.control.predictor.FramePredictor`);
+:func:`make_sampling` varies one. :class:`Clock` is the servo loop's one periodic schedule of frames
+and controller updates. Why ``thesis`` diverges and ``multirate`` does not: docs/control.md §2.
 """
 from __future__ import annotations
 

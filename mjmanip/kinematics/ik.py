@@ -1,29 +1,11 @@
-"""Inverse kinematics on MuJoCo's kinematics (site ``ee``) [D §2.2.2].
+"""Inverse kinematics on MuJoCo's kinematics of the site ``ee`` [D §2.2.2].
 
-Two solvers with one result type (:class:`IKResult`):
-
-* :meth:`IKSolver.solve` — damped least squares / Levenberg–Marquardt on the site Jacobian
-  (``mj_jacSite``), run from several seeded starts at once (vectorised over the starts), with
-  joint limits enforced by projection. Distinct converged solutions (IK branches: elbow up/down,
-  shoulder left/right…) are collected and de-duplicated. The fast default.
-  :meth:`IKSolver.solve_batch` does the same for many targets in one batch.
-* :meth:`IKSolver.solve_evonorm` — the thesis' way: EvoNorm (:func:`mjmanip.optim.evonorm.minimize`)
-  minimising the squared pose error over the joint box, with forward kinematics only.
-
-The DLS iteration itself is :func:`dls_solve` (step kernel :func:`dls_step`): it takes the
-kinematics as a callable, so one implementation serves one model (:class:`IKSolver`) and batches
-that mix models (:class:`mjmanip.design.DesignEvaluator`: designs × poses × starts, on models
-edited in place). :func:`site_kinematics` is the per-configuration MuJoCo pass of
-:class:`IKSolver` and :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
-
-Targets are a position (3,), a position + RPY angles (6,) ``(x, y, z, μ, β, γ)`` with
-``R = Rz(γ) Ry(β) Rx(μ)`` [D p. 11] (:func:`mjmanip.model.transforms.rpy_to_matrix`), or a 4x4
-homogeneous transform. Lengths in metres, angles in radians.
-
-The pose error is ``e = [p* − p; w · log(R* Rᵀ)]`` (world frame; ``log`` the rotation vector),
-with ``w`` (m/rad) weighting orientation against position in the least-squares cost; success
-needs ``‖p* − p‖ <= tol_position`` and, for a pose target, the rotation angle of ``R* Rᵀ``
-``<= tol_orientation``, whatever ``w`` is.
+:class:`IKSolver` compiles a robot's model once. :meth:`IKSolver.solve` runs damped least squares
+(:func:`mjmanip.kinematics.dls.dls_solve`) from several seeded starts and collects the distinct
+branches, :meth:`IKSolver.solve_batch` does many targets in one batch and
+:meth:`IKSolver.solve_evonorm` is the thesis' EvoNorm IK; all return an :class:`IKResult`. Targets: a
+position (3,), position + RPY ``(x, y, z, μ, β, γ)`` with ``R = Rz(γ) Ry(β) Rx(μ)`` [D p. 11], or a
+4x4 transform; metres and radians. Details: docs/ik.md.
 """
 from __future__ import annotations
 
@@ -103,8 +85,12 @@ class IKSolver:
     ----------
     robot : a :class:`~mjmanip.model.dh.DHRobot` or a compiled ``mujoco.MjModel`` (hinge/slide joints).
     site : the end-effector site.
-    orientation_weight : w in m/rad (see the module docstring). Default: the RMS lever arm of
-        the revolute joints at the home pose (the robot's own length scale), at least 0.1 m.
+    orientation_weight : w in m/rad, weighting orientation against position in the pose error
+        ``e = [p* − p; w · log(R* Rᵀ)]`` (world frame; ``log`` the rotation vector) of the
+        least-squares cost; success needs ``‖p* − p‖ <= tol_position`` and, for a pose target, the
+        rotation angle of ``R* Rᵀ`` ``<= tol_orientation``, whatever ``w`` is. Default: the RMS
+        lever arm of the revolute joints at the home pose (the robot's own length scale), at least
+        0.1 m.
     q_range : (n, 2) sampling box for random starts and the EvoNorm search. Default: the joint
         limits; unlimited revolute joints [−π, π]; unlimited prismatic joints ± the chain length.
 

@@ -1,49 +1,11 @@
 """Kinetostatic and dynamic performance indices from MuJoCo's Jacobian and mass matrix [D §2.4].
 
-All indices are posture-dependent scalars ([D §2.4, §3.3.2]; docs/indices.md):
-
-========  ========  =====================================================  ======
-name      thesis    definition                                             better
-========  ========  =====================================================  ======
-cn        CN, NC    κ₂(J) = σ_max / σ_min                                  lower
-cn_fro    CN, NC    ‖J‖_F ‖J⁺‖_F / m  (m = number of task rows)            lower
-cn_h      CN, NC    κ₂ of the homogenised Jacobian (characteristic L)      lower
-cn_fro_h  CN, NC    Frobenius variant of the homogenised Jacobian          lower
-km        KM, MC    sqrt(det(J Jᵀ)) = Π σ_i                                higher
-fm        FM, MF    1 / sqrt(det(J Jᵀ))                                    higher
-sv        SV, MVS   σ_min(J)                                               higher
-dm        Wd, DM    sqrt(det(J (MᵀM)⁻¹ Jᵀ)) = Π σ_i(J M⁻¹)                 higher
-wi        WI, DI    ½ eᵀ W e, e = triu(E), E = (M − σ1)/σ, σ = tr(M²)/tr(M)  lower
-km_h …    …         km, fm, sv, dm, wi of the homogenised J̄ and M̄           same
-========  ========  =====================================================  ======
-
-J is the geometric Jacobian of the site ``ee`` in the world frame, rows ``[v; ω]`` (MuJoCo's
-``mj_jacSite``), restricted to the rows the task constrains (``rows="position"`` → x, y, z;
-``rows="pose"`` → all six; or explicit row indices). ``σ_1 ≥ … ≥ σ_m`` are the *m task-space*
-singular values: when the robot has fewer joints than task rows (n < m) the missing ones are 0,
-so such a robot is singular for the task everywhere (KM = 0, CN = ∞). Singular values below
-``rtol · σ_max`` (default :data:`SINGULAR_RTOL`) are round-off of an exact rank loss and are set
-to 0, so a singular configuration gives exactly KM = 0, SV = 0, CN = ∞, FM = ∞ — never NaN.
-
-Homogenisation [D §2.2.5]: the translational rows are divided by the characteristic length L
-(Angeles); columns of prismatic joints are multiplied by L so that they become dimensionless too
-(for all-revolute chains this is exactly the thesis' J̄). L minimises the chosen condition number
-over the task poses (:func:`mjmanip.kinematics.homogenization.characteristic_length`, a 1-D
-bounded minimisation). The joint-space inertia is homogenised with the same scaling of the
-joint coordinates, M̄ = S M S with S = diag(L for a prismatic joint, 1 for a revolute one), so
-that ½ q̄̇ᵀ M̄ q̄̇ is the kinetic energy in the dimensionless coordinates q̄ = S⁻¹ q. On a MuJoCo
-model: :class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`.
-
-Units. Scale every length of a robot and its task by s (masses fixed). Where the task rows have
-one unit and the joints one type, cn, cn_fro and wi never change, and km, fm, sv and dm change by
-s^(a m), s^(−a m), s^a and s^((a − b) m) — m task rows; a = 1 for translational rows of revolute
-joints, 0 otherwise; b = 2 for revolute joints (M in kg·m²), 0 for prismatic ones (kg) — the same
-power for every such robot on the task, so verdicts stand. Where the rows or the joints mix units
-(:func:`mixes_units`) no such power exists, a verdict on a raw index can change with the unit of
-length, and the homogenised indices are the ones to compare (:func:`verdict_indices`): cn_h …
-wi_h are dimensionless and unchanged by s, except dm_h (units (kg·m²)^−m), which changes by
-s^(−2m), again one factor for every robot on the task. ``tests/test_indices.py`` checks both
-with s = 1000.
+The array functions (:func:`condition_number`, :func:`kinematic_manipulability`, …,
+:func:`dynamic_isotropy`) take J (..., m, n) and M (..., n, n), batched over leading axes;
+:data:`INDICES` names every index (``cn``, ``km``, ``fm``, ``sv``, ``dm``, ``wi``, their homogenised
+``*_h`` variants [D §2.2.5]) and which direction is better, and :func:`verdict_indices` picks the
+set a task can compare robots on. On a MuJoCo model:
+:class:`mjmanip.kinematics.index_evaluator.IndexEvaluator`; definitions and units: docs/indices.md.
 """
 from __future__ import annotations
 

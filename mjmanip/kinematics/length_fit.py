@@ -1,25 +1,11 @@
-"""The characteristic-length fit's pieces (:func:`mjmanip.kinematics.homogenization.characteristic_lengths`):
-the reference objective and slope (:class:`FitSpec`, SVD at every point), and fast paths for
-square Jacobians that reach the same L without an SVD at every grid point or root iteration.
+"""Reference and fast paths of the characteristic-length fit (docs/indices.md, *Fast paths*).
 
-Fast paths (groups of poses with a square task Jacobian — as many task rows as joints, e.g. a
-6-DOF arm on a pose task — whose regular poses have a raw 2-norm condition number of at most
-:data:`KAPPA_MAX`; every other group takes the reference path):
-
-* Frobenius CN (``cn_fro``). J̄ = D_r J D_c with D_r = diag(1/L on translational rows), D_c =
-  diag(L on prismatic columns), so ‖J̄‖²_F = Σ_c α_c L^{2c} and ‖J̄⁻¹‖²_F = Σ_c β_c L^{-2c}
-  (c = p_j − t_i ∈ {−1, 0, 1}, α_c, β_c sums of squares of the entries of J and J⁻¹ of that
-  class): the objective, its slope and curvature in log L in closed form from one inverse per
-  pose. The grid, bracket and root are then the reference path's, the root by safeguarded Newton.
-  A decision closer than :data:`MARGIN` (relative) to its threshold goes to the reference path.
-* 2-norm CN (``cn``). Per pose a lower bound of κ₂(J̄) at every grid point in closed form —
-  σ_max ≥ max(‖J̄‖_F/√n, row and column norms), 1/σ_min the same of J̄⁻¹ — so the SVD runs only at
-  the grid points whose bound does not already exceed the best value found: the grid's argmin is
-  the reference path's exactly. The bracket's slopes are the reference's; the root is found by
-  safeguarded Newton, the curvature from the second derivatives of σ_max and σ_min
-  (:func:`two_norm_slope_curvature`), one SVD per iteration instead of one per bracketing step.
-
-Both roots are the slope's zero to round-off, as the reference's (Chandrupatla) is.
+Used by :func:`mjmanip.kinematics.homogenization.characteristic_lengths`. :class:`FitSpec` is the
+reference objective and slope (an SVD at every point); :func:`fast_fit` reaches the same L for
+groups of poses with a square task Jacobian whose regular poses have κ₂ ≤ :data:`KAPPA_MAX` — the
+Frobenius CN in closed form, the 2-norm CN with closed-form bounds that skip most SVDs, roots by
+safeguarded Newton (:func:`two_norm_slope_curvature`). Other groups, and decisions within
+:data:`MARGIN` of a threshold, take the reference path.
 """
 from __future__ import annotations
 

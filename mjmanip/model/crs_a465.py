@@ -1,26 +1,10 @@
 """CRS A465, first three joints, rebuilt from [V] App. A, C, D (reconstruction: docs/crs_a465.md).
 
-Everything here is in the *kinematic* joint convention of [V C.4–C.6] unless a name says
-``printed_``/``dyn``: standard DH with link 1 ``alpha = +pi/2`` (so ``z1 = [sin q1, -cos q1, 0]``,
-[V App. D]), ``a2 = 0.305 m``, ``a3 = 0.406 m``; home ``q = [0, pi/2, -pi/2]`` puts the tool point
-(the ``ee`` site, end of link 3) at x = 0.406 m, z = 0.305 m.
-
-The dynamic model [V A.1], with the motor dynamics folded in and the voltage as input::
-
-    H(q) q'' + C(q, q') q' + D q' + f_c(q') + g(q) = (r Ka / Ra) v
-
-is printed with three defects, resolved here (derivations in docs/crs_a465.md §2):
-
-* ``aux7`` [V Table A.2] is printed equal to ``aux6``; it is ``1/2 - 1/2 cos 2q2`` (C11 and C12
-  are its derivative, and with the printed value p7 would not be identifiable apart from p6).
-* The printed C is not the Christoffel matrix of H; :func:`coriolis` is (derived from H),
-  :func:`printed_coriolis` keeps the printed one for reference.
-* The dynamic q3 is offset from the kinematic one: ``q3_dyn = q3_kin + pi/2``.
-
-and one inconsistency that cannot be "resolved": the printed g needs a link-3 first moment 142.5
-times the one H implies at 9.81 m/s². Hence two MuJoCo variants (:func:`crs_a465`): ``"thesis"``
-(printed H and g exactly; gravity scaled to :data:`G_THESIS`) and ``"physical"`` (plausible masses
-at 9.81 m/s², g exact, H approximate).
+Names are in the *kinematic* joint convention of [V C.4–C.6] (home :data:`Q_HOME`) unless they say
+``printed_``/``dyn``. The dynamic model [V A.1] is the printed one with its defects resolved
+(:func:`inertia`, :func:`coriolis`, :func:`gravity`, :func:`friction`; the printed forms as
+``printed_*``; docs/crs_a465.md §2). :func:`crs_a465` builds the MuJoCo model in two variants:
+``"thesis"`` (printed H and g exactly, gravity :data:`G_THESIS`) and ``"physical"`` (9.81 m/s²).
 """
 from __future__ import annotations
 

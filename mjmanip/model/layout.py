@@ -1,16 +1,11 @@
 """The body layout of mjmanip's MuJoCo models of a DH chain — one rule, used by the MJCF emitter
-(:mod:`mjmanip.model.mjcf`) and by the design editor that rewrites a compiled model in place
-(:mod:`mjmanip.design.editor`).
+(:mod:`mjmanip.model.mjcf`) and by the design editor (:mod:`mjmanip.design.editor`).
 
-Body i (``link{i}``, i = 1..n) sits at the origin of DH frame i-1 and carries joint i on its local
-z axis, so the body frame is frame i-1 moved by the joint and DH frame i is ``body · X_i``
-(:meth:`mjmanip.model.dh.Link.fixed_transform`). Body 1 sits at the base frame; body i+1 is placed
-at ``X_i`` in body i. The inertial of link i, given in frame i (COM and inertia about the COM), is
-mapped through ``X_i`` and stored as position + principal-axes quaternion + principal moments. The
-site ``ee`` is ``X_n · tool`` in body n.
-
-Everything is batched over designs (leading axis k): the emitter lays out one robot, the design
-editor a population.
+Body i (``link{i}``) sits at the origin of DH frame i-1 and carries joint i on its local z axis, so
+DH frame i is ``body · X_i`` (:meth:`mjmanip.model.dh.Link.fixed_transform`) and body i+1 sits at
+``X_i``; link i's inertial is stored as position + principal-axes quaternion + principal moments,
+and the site ``ee`` is ``X_n · tool`` in body n. :func:`chain_layout` lays out k designs at once,
+:func:`robot_layout` one robot.
 """
 from __future__ import annotations
 

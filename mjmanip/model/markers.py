@@ -1,20 +1,11 @@
 """The markers a tool carries for the cameras: one (the thesis' point) or several, so that two
 cameras see the tool's orientation as well as its position.
 
-A :class:`ToolMarkers` is a set of k emissive spheres fixed in the tool frame (the ``ee`` site):
-their offsets in that frame, one radius and one pure colour each (segmented apart,
-:mod:`mjmanip.vision.segmentation`). The MJCF emitter (:func:`mjmanip.model.mjcf.to_mjcf`) writes
-them as geoms ``ee_marker``, ``ee_marker_1``, … of the last link's body (rigid with the tool; no
-supports are drawn, which would cover part of a marker's image).
-
-* :meth:`ToolMarkers.single` — the thesis' marker at the tool point (the default, every 3-joint
-  position task).
-* :meth:`ToolMarkers.triad` — three markers: at the tool point and at ``spread`` along the tool's
-  x and y axes (a right-angled triangle across the approach axis), optionally turned and moved on
-  the tool. Three non-collinear points fix
-  a rigid pose, so their image points in two cameras determine the tool's position and
-  orientation; the default spread is :data:`TRIAD_SPREAD` marker radii (a 4-radius gap between
-  the spheres).
+A :class:`ToolMarkers` is k emissive spheres fixed in the tool frame (the ``ee`` site), each in its
+own pure colour (segmented apart, :mod:`mjmanip.vision.segmentation`);
+:func:`mjmanip.model.mjcf.to_mjcf` writes them as geoms ``ee_marker``, ``ee_marker_1``, … of the last
+link's body. :meth:`ToolMarkers.single` is the thesis' marker at the tool point;
+:meth:`ToolMarkers.triad` three markers whose image points in two cameras fix the tool's pose.
 """
 from __future__ import annotations
 

@@ -1,16 +1,11 @@
 """DH robot → MJCF (MuJoCo's XML model format), in the style of MuJoCo Menagerie.
 
-Body layout: one body per link. Body i sits at the origin of DH frame i-1 and carries joint i on
-its local z axis (hinge or slide; axis ``0 0 -1`` for a flipped joint), so the body frame is
-frame i-1 moved by the joint and DH frame i is ``body · X_i`` (see :meth:`Link.fixed_transform`).
-Body i+1 is placed at ``X_i``; the inertial of link i (given in frame i) is mapped through X_i and
-written as ``pos`` + ``quat`` + ``diaginertia`` from an eigen-decomposition, which is exact on
-MuJoCo 3.x and 4.x. The qpos of the model is the user's q: offsets live in the fixed transforms.
-
-Visual geoms are capsules along the DH segments (``d`` along z_{i-1}, then ``a`` along x_i), in
-a non-colliding ``visual`` class; the last segment stops short of the end-effector marker, an
-emissive, unlit sphere (class ``marker``) whose colour nothing else in the scene uses, so a colour
-threshold recovers its centre. The site ``ee`` is the tool frame.
+:func:`to_mjcf` writes the XML, :func:`to_model` compiles it, :func:`save_mjcf` writes it to a file
+and :func:`scene_mjcf` writes a scene that includes it. Bodies follow :mod:`mjmanip.model.layout`
+(qpos is the user's q; offsets live in the fixed transforms), each inertial as ``pos`` + ``quat`` +
+``diaginertia``. Links are drawn as non-colliding capsules along the DH segments (``d`` along
+z_{i-1}, then ``a`` along x_i); the end-effector marker is an emissive, unlit sphere of a colour
+nothing else in the scene uses (:data:`MARKER_RGBA`); the site ``ee`` is the tool frame.
 """
 from __future__ import annotations
 

@@ -1,21 +1,10 @@
-"""The predefined robots of the two theses, as :class:`~mjmanip.model.dh.DHRobot` constructors.
+"""The predefined robots of the two theses, as :class:`~mjmanip.model.dh.DHRobot` constructors
+(:data:`ROBOTS`, :func:`get`, :func:`resolve`); lengths in metres, angles in radians.
 
-Lengths are in metres (the design thesis prints millimetres), angles in radians.
-
-Conventions shared by the design-thesis robots ([D] Tables 4.2.2–4.2.4, 4.4.23):
-
-* ``com="thesis"`` (default) reads the COM columns (mx, my, mz) literally as coordinates in DH
-  frame i, the frame at the *distal* end of link i. That puts e.g. the 3-DOF arm's COMs 1.5 m
-  beyond each link's tip, which is unphysical but is what the thesis computed: its printed mass
-  matrices (p. 47: M33 = 81/4·m3 = m3·4.5², M22 = 81/4·m2 + 117/4·m3 + 27·m3·cos q3; p. 52 for the
-  SCARA) are those of point masses at exactly these points. The thesis gives no inertia tensors
-  (point masses), so each link gets the inertia of a small sphere of radius 1 % of its length —
-  MuJoCo needs a positive inertia — which changes M by ~1e-5 relative.
-* ``com="midpoint"`` instead puts each COM at the midpoint of the segment between the frame
-  origins, with a solid-cylinder inertia (:func:`mjmanip.model.dh.rod_inertia`): the physical reading.
-* A link the thesis gives mass 0 (a pure wrist or turret joint) gets :data:`MASSLESS_LINK_MASS`,
-  since a massless moving body is not a rigid body MuJoCo (or physics) accepts.
-* Revolute joints are unlimited (the thesis' IK solutions range over 0–360°).
+The design-thesis robots ([D] Tables 4.2.2–4.2.4, 4.4.23) take ``com="thesis"`` (default: the COM
+columns read as coordinates in DH frame i, point masses, as the thesis computed) or
+``com="midpoint"`` (each COM mid-link, a solid-cylinder inertia); a link the thesis gives mass 0
+gets :data:`MASSLESS_LINK_MASS`, and revolute joints are unlimited. Why: docs/design.md (*Decisions*).
 """
 from __future__ import annotations
 

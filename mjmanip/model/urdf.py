@@ -1,13 +1,5 @@
-"""URDF of a DH robot: the same bodies as its MJCF (:mod:`mjmanip.model.layout`), for tools that
-read URDF (Pinocchio, ROS, Drake, PyBullet).
-
-Structure: a root link ``world``; a fixed joint ``base_joint`` to link ``base`` at the robot's base
-transform; per DH link i a joint (``revolute`` when limited, ``continuous`` when not, ``prismatic``)
-named as in the MJCF, whose child ``link{i}`` is the body frame of the layout (DH frame i-1 moved
-by the joint; the joint axis its z, or −z for a flipped joint); the inertial of each link (mass,
-COM, the full inertia tensor about the COM) in that frame; and a fixed joint to the link ``ee`` at
-the tool point (the MJCF's ``ee`` site). Joint ``damping`` and ``frictionloss`` become
-``<dynamics damping friction>``; the actuators' ``ctrlrange × gear`` becomes the ``effort`` limit.
+"""URDF of a DH robot (:func:`to_urdf`, :func:`save_urdf`): the same bodies as its MJCF
+(:mod:`mjmanip.model.layout`), for tools that read URDF (Pinocchio, ROS, Drake, PyBullet).
 
 What URDF cannot carry stays in the MJCF: the joint armature (reflected rotor inertia — add it to
 the mass matrix's diagonal, e.g. Pinocchio's ``model.armature``), the motor gear and voltage
@@ -51,7 +43,17 @@ def _quat_matrix(q) -> np.ndarray:
 
 
 def to_urdf(robot: "DHRobot") -> str:
-    """The URDF document of ``robot`` (module docstring)."""
+    """The URDF document of ``robot``.
+
+    A root link ``world``; a fixed joint ``base_joint`` to link ``base`` at the robot's base
+    transform; per DH link i a joint (``revolute`` when limited, ``continuous`` when not,
+    ``prismatic``) named as in the MJCF, whose child ``link{i}`` is the body frame of the layout (DH
+    frame i-1 moved by the joint; the joint axis its z, or −z for a flipped joint); the inertial of
+    each link (mass, COM, the full inertia tensor about the COM) in that frame; and a fixed joint to
+    the link ``ee`` at the tool point (the MJCF's ``ee`` site). Joint ``damping`` and
+    ``frictionloss`` become ``<dynamics damping friction>``; the actuators' ``ctrlrange × gear``
+    becomes the ``effort`` limit. What stays MJCF-only: the module docstring.
+    """
     root = ET.Element("robot", name=robot.name)
     ET.SubElement(root, "link", name="world")
     ET.SubElement(root, "link", name="base")

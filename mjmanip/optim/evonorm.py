@@ -1,24 +1,11 @@
 """EvoNorm: an estimation-of-distribution evolutionary minimiser with box bounds [D §3.2.2, §3.3].
 
-Each generation the best ``select_frac`` of the population is selected, a per-parameter normal
-distribution N(mu, sigma) is fitted to it [D 3.2.2, 3.2.3], and every child is drawn, on a fair coin
-flip, either around the selected mean or around the best individual found so far [D 3.2.2 step 5,
-§3.3.3]. Children are brought back into the box by clipping or reflection.
-
-Two entry points:
-
-* :func:`minimize` -- a one-call minimiser returning an :class:`EvoNormResult`;
-* :class:`EvoNorm` -- the same algorithm as an ask/tell object, for custom evaluation loops.
-
-Deviations from / decisions on the printed thesis (see ``docs/evonorm.md``):
-
-* sigma is the standard deviation (1/n inside the root) by default; the printed form
-  ``sqrt(sum((PS - mu)^2))`` [D 3.2.3], which is sqrt(n) times larger, is ``sigma_mode="thesis"``.
-* The second coin side is N(x_best, sigma_sel): the thesis writes N(mu_best, sigma_best), but a
-  single individual has no spread of its own ([D 3.2.2 step 5, §3.3.3]; docs/evonorm.md).
-* Normal deviates are exact (numpy), not the sum-of-uniforms approximation of [D 3.2.1].
-* Elitism (not in the thesis, a decision of docs/evonorm.md): the best-so-far individual joins every
-  generation's selection pool with its stored fitness, without being re-evaluated.
+Each generation fits a per-parameter normal N(mu, sigma) to the best ``select_frac`` of the
+population [D 3.2.2, 3.2.3] and draws every child, on a fair coin flip, around the selected mean or
+around the best individual so far [D 3.2.2 step 5, §3.3.3], clipped or reflected into the box.
+:func:`minimize` is the one-call form (an :class:`EvoNormResult`), :class:`EvoNorm` the ask/tell
+form. Where it departs from the printed thesis (``sigma_mode``, the best individual's spread, exact
+normal deviates, elitism): docs/evonorm.md.
 """
 from __future__ import annotations
 

@@ -1,21 +1,12 @@
 """Argument checks shared by every module: one place for "which parameter, what was wrong, what is
 allowed".
 
-Every check raises ``error`` (``ValueError`` by default; the file readers of
-:mod:`mjmanip.model.robot_file` pass their own subclass, ``type_error`` may differ for a value that
-is not a number at all) with a message ``"{where}: {name} must be {what is allowed}, got {value}"``.
-``where`` (the class or function, e.g. ``"Camera(cam1)"``) may be empty; so may ``name`` when
-``where`` already names the field (``"arm.toml: link[2].alpha: must be a number, got 'ninety'"``).
-``what`` replaces the generated description of what is allowed (``"a positive finite length in
-metres"``). Arrays say which part failed: ``"… must have shape (3,) …"``, ``"… must be finite …"``.
-
-Each check returns the value in canonical form: :func:`number` a ``float`` (an ``int`` for
-integers), :func:`vector` a fresh float array, :func:`matrices` a float array, :func:`choice` the
-choice, :func:`flag` a ``bool``, :func:`resolution` ``(int, int)``. ``bool`` is never a number.
-``finite=False`` skips only the finiteness test; any bound still refuses NaN.
-
-:func:`fail` builds the same message for a rule no check covers (``raise fail(where, name,
-"lower < upper", value)``).
+Every check raises ``error`` (``ValueError`` by default) with ``"{where}: {name} must be {what is
+allowed}, got {value}"`` — ``where`` (e.g. ``"Camera(cam1)"``) or ``name`` may be empty, ``what``
+replaces the generated description — and returns the value in canonical form (:func:`number` a
+``float`` or ``int``, :func:`vector` a fresh float array, …). ``bool`` is never a number;
+``finite=False`` skips only the finiteness test (a bound still refuses NaN). :func:`fail` builds
+the same message for a rule no check covers.
 """
 from __future__ import annotations
 

@@ -1,17 +1,10 @@
 """Rendered measurements of the tool's markers: one camera (:class:`CameraSensor`) or a rig of them
-(:class:`RigSensor`), each through one persistent :class:`mujoco.Renderer`, segmentation by
-:func:`mjmanip.vision.segmentation.find_marker` (one colour per marker).
+(:class:`RigSensor`), each through one persistent :class:`mujoco.Renderer`, each marker segmented by
+its own colour (:func:`mjmanip.vision.segmentation.find_marker`) with its own visibility.
 
-A region-of-interest mode renders only a small window around each marker's predicted image point,
-by giving the MuJoCo camera the intrinsics of :meth:`mjmanip.vision.cameras.Camera.window` for that
-render; the window's pixels are those of the full frame (up to an occasional edge pixel differing
-by one MSAA sample), so the centroid agrees with full-frame measurement to < 0.01 px, at a fraction
-of the cost. A rig renders every camera's and every marker's windows in one pass
-(:func:`mjmanip.vision.roi.render_windows`).
-
-A tool carries one marker (the thesis' point, ``ee_marker``) or several
-(:class:`mjmanip.model.markers.ToolMarkers`); each has its own colour, so each is segmented apart
-and has its own visibility and occlusion state.
+In region-of-interest mode only a small window around each marker's predicted image point is
+rendered (:meth:`mjmanip.vision.cameras.Camera.window`), and a rig renders all its windows in one
+pass (:func:`mjmanip.vision.roi.render_windows`). Accuracy and cost: docs/vision.md §3, §7.
 """
 from __future__ import annotations
 

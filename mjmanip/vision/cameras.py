@@ -1,26 +1,11 @@
-"""Fixed pinhole cameras: physical parameters, closed-form projection, MuJoCo cameras, and the
-thesis' two-camera rig [V ch. 2, Tables 4.1–4.4]; the thesis' analytic camera model and its
-placement rule are :mod:`mjmanip.vision.thesis_model`.
+"""Fixed pinhole cameras (:class:`Camera`, :class:`CameraRig`): physical parameters, closed-form
+projection, MuJoCo cameras and the thesis' two-camera rig [V ch. 2, Tables 4.1–4.4]; the thesis'
+analytic camera model and its placement rule are :mod:`mjmanip.vision.thesis_model`.
 
-Pixel convention (used everywhere in mjmanip)
----------------------------------------------
-Continuous image coordinates ``(u, v)`` = (column, row), in pixels, origin at the *top-left
-corner* of the top-left pixel, ``u`` to the right, ``v`` down. Pixel ``[i, j]`` of an image array
-(row ``i``, column ``j``) covers ``[j, j+1) × [i, i+1)``; its centre is ``(j + 0.5, i + 0.5)``.
-The image centre is ``(W/2, H/2)``, e.g. ``(1226, 513)`` at 2452 × 1026 — the thesis' initial
-image point [V Table 4.4: u'01 = 0.5 R_h, v'01 = 0.5 R_v].
-
-Camera frame: MuJoCo's — ``x`` to the right of the image, ``y`` up, the camera looks along ``−z``.
-A point at camera coordinates ``(X, Y, Z)`` with depth ``d = −Z > 0`` projects to
-``u = cx + f X / d``, ``v = cy − f Y / d`` with ``f = α λ`` (pixels) and principal point
-``(cx, cy)``.
-
-Thesis mapping (docs/vision.md §1)
-----------------------------------
-The thesis' denominators ``o_c12 − y − λ`` / ``o_c23 − z − λ`` [V 2.19, 2.36] put the pinhole λ in
-front of the point ``o_c`` it tabulates (the image plane), so a thesis camera at ``o_c`` looking
-along ``n`` has its pinhole (:attr:`Camera.position`) at ``o_c + λ n``. Camera one's column is
-y1 and its row y2; camera two's row is y3 and its column y'1.
+Continuous image coordinates, everywhere in mjmanip: ``(u, v)`` = (column, row) in pixels from the
+top-left corner of the top-left pixel, so pixel ``[i, j]`` has its centre at ``(j + 0.5, i + 0.5)``.
+The camera frame is MuJoCo's (``x`` right, ``y`` up, looking along ``−z``); a thesis camera at
+``o_c`` has its pinhole at ``o_c + λ n``. Conventions and the thesis mapping: docs/vision.md §1.
 """
 from __future__ import annotations
 

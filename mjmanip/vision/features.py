@@ -1,20 +1,11 @@
-"""The image features a controller sees, from each camera's image of the marker, and the one rule
-that says whether a camera sees the marker.
+"""The image features a controller sees, from each camera's image of the marker(s), and the one
+rule that says whether a camera sees a marker.
 
-The thesis' image point [V 2.49]: ``y = (y1, y2, y3)`` = camera one's column and row, camera two's
-row; camera two's column ``y'1`` is the coordinate the thesis discards [V 2.38] (figures and the
-environment's observation carry it). All in continuous image coordinates
-(:mod:`mjmanip.vision.cameras`).
-
-Several markers (:class:`mjmanip.model.markers.ToolMarkers`): :class:`ImageFeatures` stacks each
-marker's (u, v) in each camera — 2 cameras × k markers × 2 coordinates — and says which camera and
-marker every coordinate comes from, how coordinates group into one feature (a marker's image point
-in one camera: the unit of the 5 px tolerance) and the image map G a law assumes for them
-(:meth:`ImageFeatures.image_map`). One marker keeps the thesis' y.
-
-Visibility: a camera sees the marker when its whole image disc lies inside the frame with one
-pixel to spare — the closed-form counterpart of the segmentation's rule that a blob touching the
-image border is not a measurement (:func:`mjmanip.vision.segmentation.assess`).
+One marker: the thesis' image point ``y = (y1, y2, y3)`` [V 2.49] (:func:`image_point`; camera
+two's column y'1, discarded by the thesis [V 2.38], is :func:`y1_prime`). Several markers:
+:class:`ImageFeatures` stacks each marker's (u, v) in each camera and gives the image map G a law
+assumes. A camera sees a marker when its whole image disc is inside the frame with a pixel to spare
+(:func:`marker_in_frame`), the closed-form counterpart of :func:`mjmanip.vision.segmentation.assess`.
 """
 from __future__ import annotations
 

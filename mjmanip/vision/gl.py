@@ -1,19 +1,11 @@
-"""Headless OpenGL backend selection for MuJoCo rendering.
+"""Headless OpenGL backend selection for MuJoCo rendering; :mod:`mjmanip` imports this module first.
 
-MuJoCo's Python bindings read ``MUJOCO_GL`` when their rendering module is first imported, so
-the choice has to be made before that. This module is imported first by :mod:`mjmanip`:
-
-* a ``MUJOCO_GL`` the user has set is respected as it is;
-* otherwise ``egl`` is chosen when an EGL device can be enumerated (Mesa's llvmpipe counts:
-  software rendering is the normal case on CPU-only machines), then ``osmesa`` when
-  ``libOSMesa`` is present; if neither is found nothing is set and MuJoCo's own default applies;
-* if mujoco was imported first (it binds its backend on import) without a display, its context
-  class is re-pointed at EGL/OSMesa while that is still possible, or a
-  :class:`GLBackendWarning` says how to fix it.
-
-:func:`renderer_info` creates a 1x1 context and reports which OpenGL implementation is really in
-use; :func:`require_rendering` raises :class:`RenderingUnavailableError` with the list of what was
-tried when no context can be created.
+MuJoCo reads ``MUJOCO_GL`` when its rendering module is first imported, so the choice is made
+before: a ``MUJOCO_GL`` the user set is kept; otherwise ``egl`` when an EGL device can be enumerated
+(Mesa's llvmpipe counts), then ``osmesa`` when ``libOSMesa`` is present, else MuJoCo's default. If
+mujoco was imported first without a display, its context class is re-pointed while that is still
+possible, or a :class:`GLBackendWarning` says how to fix it. :func:`renderer_info` reports the
+OpenGL in use; :func:`require_rendering` raises :class:`RenderingUnavailableError` if there is none.
 """
 from __future__ import annotations
 

@@ -1,20 +1,11 @@
-"""Region-of-interest windows of several cameras rendered in one pass.
+"""Region-of-interest windows of several cameras rendered in one pass (:func:`render_windows`).
 
-Each camera's window is rendered by giving the MuJoCo camera the intrinsics of its pixel window
-(:func:`mjmanip.vision.cameras.write_intrinsics`), as one camera's ROI render does; here the
-windows are drawn side by side into one renderer's offscreen buffer and read back with one
-``mjr_readPixels``. On a software rasteriser (llvmpipe) most of a small render's cost is fixed —
-the context switch, the pipeline flush a read forces, the multisample resolve — so one read for
-both cameras of a frame costs about 0.7 of two renders; the pixels are those of the separate
-renders but for an occasional edge pixel that differs by one multisample (the centroids agree to
-< 0.01 px; tests/test_vision.py).
-
-Geoms that cannot reach a window are left out of its render (:func:`outside_window`): each
-geom's bounding sphere — a finite plane's corners — tested against the four side planes of the
-window's frustum, with a pixel to spare. A geom wholly outside the frustum draws no pixel in it,
-so the pixels are unchanged; on llvmpipe the vertex work of the geoms left out is most of a small
-render's variable cost. Likewise the skybox is not drawn in a window that an opaque finite plane
-(the floor) fills completely (:func:`plane_fills_window`): every sample there sees the plane.
+Each window is rendered by giving its MuJoCo camera the intrinsics of the pixel window
+(:func:`mjmanip.vision.cameras.write_intrinsics`); the windows are drawn side by side into one
+renderer's offscreen buffer and read back with one ``mjr_readPixels``. A window's render leaves out
+the geoms that cannot reach it (:func:`outside_window`) and the skybox where an opaque finite plane
+fills it (:func:`plane_fills_window`), neither of which changes its pixels. Cost and accuracy:
+docs/vision.md §8.
 """
 from __future__ import annotations
 

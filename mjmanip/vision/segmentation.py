@@ -1,18 +1,11 @@
 """End-effector marker segmentation with OpenCV, and the validity of a measurement.
 
-Segmentation (:func:`find_marker`): the marker is the emissive sphere of :mod:`mjmanip.model.mjcf`
-(colour :data:`~mjmanip.model.mjcf.MARKER_RGBA`, rendered as pure ``(255, 0, 255)`` because it is
-unlit). Each pixel gets a marker weight ``min(on channels) − max(off channels)`` (1 for the pure
-colour, ≈ 0 for greys, fractional on antialiased edges, so it approximates the pixel's coverage), a
-colour threshold finds the blob, and the weighted image moments of the blob give its sub-pixel
-centroid and its area. Centroids are in continuous image coordinates (:mod:`mjmanip.vision.cameras`):
-moments of pixel indices + 0.5.
-
-Validity (:class:`Measurement`): ``visible`` is True only for a complete, unoccluded marker. Out
-of view → not visible (centroid NaN). A blob touching the image border, split in pieces, or with an
-area well below the expected one (occluded) → not visible and ``partial``, the centroid of what was
-seen kept for diagnostics only. Nothing here raises on such frames, and a measurement never
-repeats an older value.
+:func:`find_marker` finds the emissive marker of :mod:`mjmanip.model.mjcf` by its colour: a per-pixel
+marker weight that approximates the pixel's coverage (:func:`marker_weight`), a threshold, and the
+blob's weighted moments, which give its sub-pixel centroid (continuous image coordinates,
+:mod:`mjmanip.vision.cameras`) and area. :func:`assess` makes the :class:`Measurement`: ``visible``
+only for a complete, unoccluded marker; a blob cut by the image border, split, or too small is
+``partial`` and not a measurement. Nothing here raises on such frames. Rules: docs/vision.md §3.
 """
 from __future__ import annotations
 

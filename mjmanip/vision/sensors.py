@@ -1,20 +1,12 @@
 """What the servo loop reads: the tool's image features in both cameras, rendered or closed-form.
 
-Loop sensors — ``measure(data) -> (y, visible)``: the features y of
-:class:`mjmanip.vision.features.ImageFeatures` (one marker: the thesis' image point y of
-:func:`mjmanip.vision.features.image_point`; several: each marker's (u, v) in each camera) and
-their per-coordinate visibility, NaN where not visible — :class:`ClosedFormSensor` (closed-form
-projection of the marker centres), :class:`RenderedSensor` (rendered frames, ROI windows tracking
-each marker; :mod:`mjmanip.vision.camera_sensor`) and :class:`ChannelSensor` (either through a
-:class:`~mjmanip.vision.channel.FrameChannel`: noise, dropped frames, latency, a blackout).
-
-After each ``measure``: ``frame_uv`` / ``frame_visible`` hold the first marker's centroid and flag
-per camera (cams, 2) / (cams,), ``marker_uv`` / ``marker_visible`` every marker's (cams, k, 2) /
-(cams, k).
-
-:data:`MEASUREMENTS` names the two ways of measuring — ``"rendered"`` (:class:`RenderedSensor`)
-and ``"closed-form"`` (:class:`ClosedFormSensor`) — for every ``measurement`` parameter and
-``--measurement`` option above this layer.
+``measure(data) -> (y, visible)`` gives the features of
+:class:`mjmanip.vision.features.ImageFeatures` and their visibility (NaN where not seen), and
+leaves the frame in ``frame_uv`` / ``frame_visible`` (first marker) and ``marker_uv`` /
+``marker_visible`` (every marker): :class:`ClosedFormSensor` projects the marker centres,
+:class:`RenderedSensor` segments rendered ROI windows (:mod:`mjmanip.vision.camera_sensor`),
+:class:`ChannelSensor` passes either through a :class:`~mjmanip.vision.channel.FrameChannel`.
+:data:`MEASUREMENTS` names the two ways of measuring for every ``measurement`` option.
 """
 from __future__ import annotations
 
