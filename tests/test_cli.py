@@ -281,8 +281,8 @@ def test_pipeline_with_its_only_robot_refused_exits_3(tmp_path, capsys):
                  "--time-limit", "1", "--no-video", "--no-progress", "--out", str(tmp_path / "p"), "--json"]) == 3
     out, err = capsys.readouterr()
     assert json.loads(out)["robots"][0]["refused"].startswith("out of reach")  # --json unchanged
-    assert _last_line(err).startswith("mjmanip: incomplete: pipeline: crs_a465 refused: out of reach: the IK misses "
-                                      "waypoint 1 by"), err
+    assert _last_line(err).startswith("mjmanip: incomplete: pipeline: crs_a465 refused: out of reach (tolerance "
+                                      "0.0001 m, 0.001 rad): the IK misses waypoint 1 by"), err
 
 
 def test_servo_stopped_before_its_goal_exits_3(tmp_path, capsys):

@@ -371,10 +371,26 @@ def test_short_design_run_improves_and_reaches_the_task():
     assert res.evaluation.success.all() and res.evaluation.qep[0] < 1e-12
     assert res.seed_clipped == {"m1": (r.links[0].mass, 0.5)}
     front = res.pareto()
-    assert front.size >= 1 and np.all(res.archive_qep[front] <= 1e-10)
+    assert front.size >= 1 and np.all(res.archive_qep[front] <= D.REACH_TOLERANCE_M ** 2)
     model = res.robot.to_model()  # the designed robot is a valid MuJoCo model
     assert model.nv == 3
     # the thesis' fitness: non-increasing, reaches the task
     res2 = D.design(pr, fitness="discriminant", pop_size=20, generations=5, seed=1, x0=r)
     assert np.all(np.diff(res2.history.best_f) <= 0) and res2.evaluation.qep[0] < 1e-12
     assert set(res2.fitness.best) == set(THESIS_INDICES)
+
+
+def test_one_reach_tolerance_for_the_fitness_the_tables_and_the_pipeline():
+    """A waypoint is reached within REACH_TOLERANCE_M (and _RAD for a pose): the Evaluation's
+    ``reached``, the weighted fitness's QEP scale and the Pareto set's default all say the same."""
+    assert D.reached([0.0, 0.99e-4, 1.01e-4, np.nan, np.inf]).tolist() == [True, True, False, False, False]
+    assert D.reached([0.0, 0.0], [0.5e-3, 2e-3]).tolist() == [True, False]
+    assert D.WeightedSumFitness().qep_scale == D.REACH_TOLERANCE_M ** 2
+    # a 3-joint arm whose waypoint lies 5 µm beyond its reach: the IK does not converge (10⁻⁷ m), the
+    # waypoint is reached; 1 mm beyond, it is not
+    robot = robots.angular3()
+    tip = robot.fk(np.zeros(3))[:3, 3]
+    out = (tip - robot.base[:3, 3]) / np.linalg.norm(tip - robot.base[:3, 3])  # stretched out: radial
+    for extra, expect in ((5e-6, True), (1e-3, False)):
+        ev = D.evaluate_robot(robot, (tip + extra * out)[None], branch="best", n_starts=8)
+        assert not ev.success[0, 0] and ev.reached[0, 0] == expect, (extra, ev.position_error)

@@ -292,4 +292,5 @@ def test_a_robot_that_cannot_reach_the_task_is_refused_with_its_miss(capsys):
     s = prepare("angular3", "3-DOF", "predefined", robots.angular3(), far, measurement="closed-form", n_starts=4)
     assert s.reached is False and not s.reached_per_pose.any() and s.Q is None
     assert np.all(s.miss_m > 160.0)  # ~ 173 m to the waypoints less the arm's reach
-    assert s.refused.startswith("out of reach: the IK misses waypoint 1 by 1") and "waypoint 2 by" in s.refused
+    assert s.refused.startswith("out of reach (tolerance 0.0001 m, 0.001 rad): the IK misses waypoint 1 by 1")
+    assert "waypoint 2 by" in s.refused

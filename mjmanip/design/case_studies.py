@@ -52,6 +52,7 @@ from ..util.progress import advance, progress_bar
 from .evaluator import DesignProblem, Evaluation, evaluate_population
 from .fitness import default_weights
 from .loop import DesignResult, design
+from .reach import REACH_TOLERANCE_M
 from .space import DesignSpace
 from .task_file import DesignSpec, Task, load_task
 
@@ -104,12 +105,12 @@ def task_rows_of(task) -> str:
 
 def robot_record(name: str, label: str, kind: str, robot, ev: Evaluation, rows: str, **extra) -> dict:
     e = ev.row(0) if len(ev) > 1 else ev
-    reached = e.success[0]
+    reached = e.reached[0]
     J, prism = e.jacobian[0], [k == "P" for k in robot.kinds]
     rec = {
         "name": name, "label": label, "kind": kind, "joints": robot.kinds,
         "base": np.asarray(robot.base[:3, 3]).tolist(), "dh": dh_table(robot),
-        # reached: the IK met the tolerances at every waypoint; the miss is what it did not meet
+        # reached: every waypoint within the reach tolerance (mjmanip.design.reach); the miss per waypoint
         "reached": bool(reached.all()), "reached_per_pose": reached, "miss_m": e.position_error[0],
         "miss_rad": e.orientation_error[0],
         "qep_total": float(e.qep[0]), "qep_per_pose": e.qep_pose[0], "position_error": e.position_error[0],
@@ -234,7 +235,8 @@ def unreached_warnings(records: list[dict], task) -> list[str]:
         if not r["reached"]:
             miss = ", ".join(f"{p + 1} by {fmt(m)} m" for p, (ok, m) in enumerate(zip(r["reached_per_pose"], r["miss_m"]))
                              if not ok)
-            out.append(f"warning: {r['label']} does not reach waypoint(s) {miss}")
+            out.append(f"warning: {r['label']} does not reach waypoint(s) {miss} (reach tolerance "
+                       f"{REACH_TOLERANCE_M:g} m)")
     for p in range(len(task)):
         if not any(r["reached_per_pose"][p] for r in records):
             m = min(float(r["miss_m"][p]) for r in records)
@@ -371,8 +373,8 @@ def run_design(spec: DesignSpec, waypoints: np.ndarray, *, fitness: str | None =
     problem = DesignProblem(space, waypoints)
     bar = progress_bar(generations, label, unit="gen", enabled=progress)
 
-    def callback(es, ev) -> None:
-        advance(bar, es.generation, note=f"best QEP {float(np.min(ev.qep)):.2g} m²")
+    def callback(es, ev, best) -> None:  # the best design so far: the QEP the result reports
+        advance(bar, es.generation, note=f"best design's QEP {float(best.qep[0]):.2g} m²")
 
     try:
         return design(problem, fitness=fitness or spec.fitness, pop_size=pop_size, generations=generations,
@@ -405,15 +407,18 @@ def _design_one(args, name, robot, task, free, executor, fitness, verdict, *, pi
                                 "nfev": res.history.nfev, "best_qep": res.best_qep},
                        bounds={p.name: [p.lower, p.upper] for p in space.parameters if p.free},
                        inertia_model=space.inertia, pareto_size=int(front.size),
-                       feasible_evaluated=int(np.sum(res.archive_qep <= 1e-10)),
+                       feasible_evaluated=int(np.sum(res.archive_qep <= REACH_TOLERANCE_M ** 2)),
                        final_best_values=(dict(res.fitness.best) if fitness == "discriminant" else None))
     seed_ev = evaluate_population(report_problem(space, task, args.quick, verdict),
                                   space.encode(robot, clip=True)[None])
     seed_rec = robot_record(f"{name}_seed", f"{label} (seed, {space.inertia} inertia)", "seed",
                             space.decode(space.encode(robot, clip=True), name=f"{name}_seed"), seed_ev, rows)
     cells = len(task) * len(THESIS_INDICES)
-    _say(args, f"  {rec['label']}: {res.nfev} evaluations in {res.seconds:.1f} s, QEP {rec['qep_total']:.3g} m², "
-               f"beats the seed on {sum(pairwise(rec, seed_rec).values())}/{cells} (pose, index) cells")
+    # the design's QEP (its own IK, as the progress bar shows it), and the tables': they re-solve the IK
+    # for the best-index branch of many cold starts, another solution with its own residual
+    beats = sum(pairwise(rec, seed_rec).values())
+    _say(args, f"  {rec['label']}: {res.nfev} evaluations in {res.seconds:.1f} s, QEP {float(res.evaluation.qep[0]):.3g} m² "
+               f"(at the tables' IK branch {rec['qep_total']:.3g} m²), beats the seed on {beats}/{cells} (pose, index) cells")
     return rec, seed_rec, res
 
 

@@ -41,6 +41,7 @@ from ..model.dh import DHRobot
 from ..util.checks import choice, number
 from .editor import ModelEditor, ModelState, SlotModel
 from .fitness import _log_score, default_weights
+from .reach import reached
 from .space import DesignSpace
 
 __all__ = ["SLOTS", "DesignProblem", "Evaluation", "DesignEvaluator", "evaluate_population", "evaluate_robot"]
@@ -147,7 +148,9 @@ class Evaluation:
     q : (k, P, n) IK solutions.
     position_error : (k, P) ‖p* − p‖, m.
     orientation_error : (k, P) rotation angle of R* Rᵀ, rad (zeros for position tasks).
-    success : (k, P) whether the IK met both tolerances.
+    success : (k, P) whether the IK converged (its tolerances, ``tol_position`` and ``tol_orientation``).
+    reached : (k, P) whether the pose is reached (:func:`mjmanip.design.reach.reached`: within the
+        reach tolerances, what the reports and the pipeline judge by).
     qep_pose : (k, P) squared error per pose; qep : (k,) their sum.
     names : index names; values : (k, P, len(names)); aggregate : (k, len(names)) over the poses.
     jacobian : (k, P, 6, n) full geometric Jacobians ``[v; ω]`` at q; mass : (k, P, n, n) M(q).
@@ -168,6 +171,10 @@ class Evaluation:
 
     def __len__(self) -> int:
         return len(self.x)
+
+    @property
+    def reached(self) -> np.ndarray:
+        return reached(self.position_error, self.orientation_error)
 
     def row(self, k: int) -> "Evaluation":
         """Design k as a one-design Evaluation."""

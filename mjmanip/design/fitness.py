@@ -10,6 +10,7 @@ import numpy as np
 
 from ..kinematics.indices import INDICES
 from ..util.checks import number
+from .reach import REACH_TOLERANCE_M
 
 if TYPE_CHECKING:  # pragma: no cover
     from .evaluator import Evaluation
@@ -114,8 +115,10 @@ class WeightedSumFitness:
         s_k = log(AV_k / ref_k) (lower-better index),  s_k = −log(AV_k / ref_k) (higher-better)
 
     Logarithms make the indices' very different scales comparable and a ratio to a reference
-    (normally the seed robot's aggregate) sets s_k = 0 at the reference. ``qep_scale`` (m²) makes
-    any design that misses the task by more than ~sqrt(qep_scale) lose to every one that reaches it.
+    (normally the seed robot's aggregate) sets s_k = 0 at the reference. ``qep_scale`` (m², default
+    the reach tolerance squared, :data:`~mjmanip.design.reach.REACH_TOLERANCE_M`) makes a design
+    that misses the task by more than about the reach tolerance lose to one that reaches it: a
+    miss of 1.5 tolerances costs 2.25, what the capped index terms of one index can buy at most.
     ``cap`` (default ln 10: improving an index more than tenfold over the reference earns nothing
     more) keeps one unbounded index — the dynamic manipulability of a design with tiny inertias,
     a dynamic isotropy near 0 — from buying all the others.
@@ -125,14 +128,14 @@ class WeightedSumFitness:
     weights : ``{index: weight >= 0}``, or None (default) for :data:`DEFAULT_WEIGHTS` on the
         evaluation's indices (FM gets 0: FM ≡ 1/KM).
     reference : ``{index: value}`` (default 1 for every index).
-    qep_scale : m², default 1e-6.
+    qep_scale : m², default ``REACH_TOLERANCE_M ** 2`` (1e-8).
     cap : bound of each |s_k| (natural log units), or None for no bound.
     """
 
     name = "weighted"
 
     def __init__(self, weights: Mapping[str, float] | None = None, *, reference: Mapping[str, float] | None = None,
-                 qep_scale: float = 1e-6, cap: float | None = math.log(10.0)) -> None:
+                 qep_scale: float = REACH_TOLERANCE_M ** 2, cap: float | None = math.log(10.0)) -> None:
         w = {} if weights is None else dict(weights)
         for k, v in w.items():
             if k not in INDICES or isinstance(v, bool) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v >= 0):

@@ -17,6 +17,7 @@ from ..optim.evonorm import EvoNorm, EvoNormHistory
 from ..util.checks import choice
 from .evaluator import DesignProblem, Evaluation, evaluate_population
 from .fitness import DiscriminantFitness, WeightedSumFitness, pareto_front
+from .reach import REACH_TOLERANCE_M
 
 __all__ = ["DesignResult", "design"]
 
@@ -55,8 +56,9 @@ class DesignResult:
     archive_f: np.ndarray
     seed_clipped: dict
 
-    def pareto(self, indices: Sequence[str] | None = None, *, qep_max: float = 1e-10) -> np.ndarray:
-        """Archive rows that reach the task (QEP <= qep_max) and are non-dominated on ``indices``
+    def pareto(self, indices: Sequence[str] | None = None, *, qep_max: float = REACH_TOLERANCE_M ** 2) -> np.ndarray:
+        """Archive rows that reach the task (QEP <= qep_max, default the reach tolerance squared: every
+        pose within :data:`~mjmanip.design.reach.REACH_TOLERANCE_M`) and are non-dominated on ``indices``
         (each turned into a minimisation); default: the problem's indices but FM. FM is left out
         because FM ≡ 1/KM, so with both every design with a different KM would be non-dominated."""
         names = self.problem.indices
@@ -90,7 +92,7 @@ def design(
     select_frac: float = 0.25,
     executor: Executor | None = None,
     n_chunks: int | None = None,
-    callback: Callable[[EvoNorm, Evaluation], bool | None] | None = None,
+    callback: Callable[[EvoNorm, Evaluation, Evaluation], bool | None] | None = None,
 ) -> DesignResult:
     """Design a robot with EvoNorm [D §3.3] on ``problem``.
 
@@ -104,7 +106,8 @@ def design(
     x0 : seed robot(s) ("sembrado" [D §3.3.1]) or decision vectors; robots are encoded with their
         parameters clipped into the bounds (reported in ``seed_clipped``).
     executor, n_chunks : evaluate each population through an Executor (:func:`evaluate_population`).
-    callback : ``callback(es, evaluation)`` after every generation; True stops the run.
+    callback : ``callback(es, evaluation, best)`` after every generation, with the generation's
+        evaluation and the best design so far (a one-design :class:`Evaluation`); True stops the run.
 
     Notes
     -----
@@ -164,7 +167,7 @@ def design(
         arch_a.append(ev.aggregate)
         arch_f.append(f)
         best_qep.append(float(best_ev.qep[0]))
-        if callback is not None and callback(es, ev):
+        if callback is not None and callback(es, ev, best_ev):
             reason = "callback"
             break
     assert best_ev is not None and np.array_equal(es.best_x, best_ev.x[0])

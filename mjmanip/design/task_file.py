@@ -1,30 +1,10 @@
-"""Task files: waypoints and, optionally, what EvoNorm designs for them (``[design]``).
+"""Task files: waypoints — positions ``[x, y, z]`` or poses ``[x, y, z, μ, β, γ]`` — and, optionally,
+what EvoNorm designs for them (``[design]``), read by :func:`load_task` (the named tasks
+``weld-line`` and ``tube-weld`` too).
 
-Task file (``mjmanip pipeline --task my_task.toml``, ``mjmanip design --task my_task.toml``)::
-
-    name = "my_line"
-    lengths = "m"              # unit of the waypoint positions: "m" (default) or "mm"
-    angles = "deg"             # unit of μ, β, γ of pose waypoints: "rad" (default) or "deg"
-    waypoints = [[3.0, 1.0, 2.0], [2.0, 2.0, 2.0], [1.0, 3.0, 2.0]]   # (x, y, z): a position task
-    # or [[x, y, z, μ, β, γ], ...]: a pose task (RPY, R = Rz(γ) Ry(β) Rx(μ))
-
-    [design]                   # optional: what EvoNorm designs (default: the thesis' seed robot
-    seed = "angular3"          # and bounds for the task kind). One of: a predefined robot name,
-    # robot_file = "arm.toml"  # a robot file (relative to the task file), or
-    # joints = "RRP"           # a joint-type sequence (template at the middle of the bounds)
-    # base = [0, 0, 3]         # base position of a `joints` template, m
-    # prismatic_range = [0, 1] # joint range of its prismatic joints, m
-    fitness = "weighted"       # or "discriminant" (the thesis' MetDisc)
-    [design.bounds]            # mjmanip.design.DesignSpace patterns → (lower, upper)
-    "a?" = [0.0, 3.5]
-    "m?" = [0.5, 3.0]
-    [design.pin]               # optional: parameters pinned at a value
-    alpha1 = -1.5708
-
-Read with :func:`load_task` (named tasks ``weld-line`` and ``tube-weld`` too).
-
-Every error is a :class:`~mjmanip.model.robot_file.RobotFileError` (a ``ValueError``) naming the file
-and the field, read with the field readers of :mod:`mjmanip.model.robot_file`.
+Every field, its unit and default, and examples: docs/formats.md (``assets/examples/position_task.toml``,
+``assets/examples/pose_task.toml``). Every error is a :class:`~mjmanip.model.robot_file.RobotFileError`
+(a ``ValueError``) naming the file and the field.
 """
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ import numpy as np
 from ..control.gains import THESIS_GAINS, Gains
 from ..control.observer_pid import rotation_assumed
 from ..design.evaluator import evaluate_robot
+from ..design.reach import REACH_TOLERANCE_M, REACH_TOLERANCE_RAD
 from ..kinematics.ik import IKSolver
 from ..kinematics.index_evaluator import IndexEvaluator
 from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
@@ -267,7 +268,7 @@ def transfer_gains(kappa: float, gains: Gains = THESIS_GAINS) -> tuple[Gains, fl
 # --------------------------------------------------------------------------------------------
 def _reachable(robot: DHRobot, waypoints: np.ndarray, *, n_starts: int = 16) -> bool:
     ik = IKSolver(robot)
-    return all(ik.solve(p, n_starts=n_starts).success for p in waypoints)
+    return all(ik.solve(p, n_starts=n_starts).position_error <= REACH_TOLERANCE_M for p in waypoints)
 
 
 def crs_task(waypoints: np.ndarray, reference: DHRobot) -> tuple[np.ndarray, dict]:
@@ -429,11 +430,11 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     if pose_task and not s.orientation:
         s.task_note["orientation"] = f"not controlled: {robot.n} joints cannot follow the tool orientation (positions only)"
     ev = evaluate_robot(robot, W_ik, branch="best", n_starts=n_starts)
-    s.reached_per_pose, s.miss_m = ev.success[0].copy(), ev.position_error[0].copy()
+    s.reached_per_pose, s.miss_m = ev.reached[0].copy(), ev.position_error[0].copy()
     s.reached = bool(np.all(s.reached_per_pose))
     if not s.reached:
-        bad = np.flatnonzero(~ev.success[0])
-        s.refused = ("out of reach: the IK misses " + ", ".join(
+        bad = np.flatnonzero(~s.reached_per_pose)
+        s.refused = (f"out of reach (tolerance {REACH_TOLERANCE_M:g} m, {REACH_TOLERANCE_RAD:g} rad): the IK misses " + ", ".join(
             f"waypoint {int(i) + 1} by {s.miss_m[i]:.3g} m" + (f" and {ev.orientation_error[0, i]:.3g} rad"
                                                               if s.orientation and ev.orientation_error[0, i] > 0 else "")
             for i in bad))
