@@ -20,7 +20,9 @@ def add_pipeline_options(p: argparse.ArgumentParser, *, task_default: str | None
     p.add_argument("--fitness", choices=("weighted", "discriminant"), default=None,
                    help="design fitness (default: the task file's, else weighted)")
     p.add_argument("--robots", default=None,
-                   help="comma-separated subset of: designed, crs_a465 and the task kind's predefined robots")
+                   help="comma-separated robots to compare: designed, crs_a465, the task kind's predefined robots "
+                        "and robot files (paths); default on the thesis' tasks all but robot files, on a task file "
+                        "designed,crs_a465")
     add_measurement(p, default="rendered")
     p.add_argument("--time-limit", type=positive_float, default=None,
                    help="simulated seconds allowed per waypoint (quick 10, else 20)")
@@ -101,6 +103,7 @@ def add_parser(sub) -> None:
                     help="the co-design's surrogate population (quick 16, else 32; at least 4, its seeds)")
     pp.add_argument("--co-generations", type=int, default=None,
                     help="the co-design's surrogate generations (quick 10, else 25; at least 1)")
-    pp.add_argument("--workers", type=int, default=1, help="local worker processes for co-design candidates (default 1)")
+    pp.add_argument("--workers", type=int, default=2,
+                    help="local worker processes for co-design candidates (default 2, as bench servo-suite; 1: serial)")
     add_json(pp)
     pp.set_defaults(func=cmd_pipeline, outcome=pipeline_outcome)

@@ -49,12 +49,12 @@ from ..util.checks import choice
 from ..util.jsonio import to_builtin, write_json
 from ..util.progress import progress_bar
 from ..vision.sensors import MEASUREMENTS
-from .report import report_markdown, write_outputs
-from ..plant.servo import ServoRun, servo_waypoints
 from ..control.gains import THESIS_GAINS
-from ..plant.setup import (PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare,
-                    reference_loop_gain)
+from ..plant.servo import servo_waypoints
 from ..plant.setup import _CRS as CRS_REFERENCE
+from ..plant.setup import PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare, reference_loop_gain
+from ..servo.plant import ServoRun
+from .report import report_markdown, write_outputs
 
 __all__ = ["PipelineConfig", "run_pipeline", "DECISIONS"]
 
@@ -67,8 +67,10 @@ class PipelineConfig:
     quick : smaller design budget, shorter time limits, a lighter video (`--quick`: < 5 min on 2 cores).
     seed : EvoNorm seed.   population, generations : EvoNorm budget (quick 60 × 30, else 100 × 100).
     fitness : ``"weighted"`` / ``"discriminant"`` (default: the task's design table, else weighted).
-    robots : which robots to compare: any of ``"designed"``, ``"crs_a465"`` and the predefined
-        robots' names (default: all of them for the task kind).
+    robots : which robots to compare: any of ``"designed"``, ``"crs_a465"``, the predefined robots'
+        names and robot files (paths) — default: on the thesis' tasks all of the task kind's, on a
+        task of your own the designed robot and the CRS A465 (the predefined robots are sized for the
+        thesis' tasks; name them to compare them).
     measurement : ``"rendered"`` (segmented camera frames) or ``"closed-form"`` (closed-form
         projection); :data:`mjmanip.vision.sensors.MEASUREMENTS`.
     sampling : :data:`mjmanip.control.SAMPLINGS` name (``"multirate"``: 22 frames/s cameras).
@@ -133,10 +135,17 @@ class PipelineConfig:
                              f"{self.task.name!r} is a {self.task.kind} task")
         if self.robots is not None:
             allowed = ("designed", "crs_a465", *PREDEFINED[self.task.kind])
-            bad = [r for r in self.robots if r not in allowed]
-            if bad or not self.robots:
-                raise ValueError(f"robots must be a non-empty selection of {', '.join(allowed)} for a "
-                                 f"{self.task.kind} task, got {list(self.robots)}")
+            if not self.robots:
+                raise ValueError(f"robots must be a non-empty selection of {', '.join(allowed)} or robot files")
+            for r in self.robots:
+                if r not in allowed:
+                    if not r.endswith((".toml", ".yaml", ".yml")) and not Path(r).is_file():
+                        raise ValueError(f"robots: {r!r} is neither one of {', '.join(allowed)} (for a "
+                                         f"{self.task.kind} task) nor a robot file")
+                    try:
+                        robots.resolve(r)
+                    except ValueError as exc:  # a bad robot file: its error names the file and the field
+                        raise ValueError(f"robots: {exc}") from None
 
     def budget(self) -> tuple[int, int]:
         return (self.population or (60 if self.quick else 100), self.generations or (30 if self.quick else 100))
@@ -150,7 +159,11 @@ class PipelineConfig:
         return self.video_fps or (5.0 if self.quick else 10.0)
 
     def selected(self) -> tuple[str, ...]:
-        return self.robots or ("designed", *PREDEFINED[self.task.kind], "crs_a465")
+        if self.robots:
+            return self.robots
+        if self.task.source == "builtin":  # the thesis' tasks: its predefined robots too
+            return ("designed", *PREDEFINED[self.task.kind], "crs_a465")
+        return ("designed", "crs_a465")
 
 
 def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRobot, co_designed=None):
@@ -168,10 +181,14 @@ def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRo
         elif name == "crs_a465":
             Wc, note = crs_task(W, template)
             out.append(("crs_a465", "CRS A465 (thesis plant)", "reference", CRS_REFERENCE, Wc, note, True, None))
-        else:
+        elif name in PREDEFINED[config.task.kind]:
             r = robots.get(name)
             out.append((name, f"{name} (predefined, [D] ch. 4)", "predefined", r, W, {"transform": "none (as given)"},
                         False, None))
+        else:  # a robot file
+            r = robots.resolve(name)
+            out.append((r.name, f"{r.name} ({r.kinds}, robot file {name})", "user", r, W,
+                        {"transform": "none (as given)"}, False, None))
     return out
 
 
@@ -193,71 +210,22 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                     "robots": []}
     designed = None
     if "designed" in config.selected():
-        say(f"design: EvoNorm {pop} × {gens}, {config.fitness or spec.fitness} fitness, seed robot {spec.label}")
-        res = run_design(spec, task.waypoints, fitness=config.fitness, pop_size=pop, generations=gens,
-                         seed=config.seed, name=f"{spec.template.name}_designed", progress=config.progress,
-                         label="design")
-        designed = res.robot
-        report["design"] = {"seed_robot": spec.label, "nfev": res.nfev, "generations": res.nit,
-                            "seconds": res.seconds, "qep_m2": float(res.evaluation.qep[0]),
-                            "fitness": res.fitness.__class__.__name__, "history_best_f": res.history.best_f,
-                            "best_qep": res.best_qep,
-                            "bounds": {p.name: [p.lower, p.upper] for p in res.problem.space.parameters if p.free}}
-    co = None
-    if config.co_design:
-        # imported here: co-design is built on this package's set-up and servo (mjmanip.codesign)
-        from ..codesign.run import co_design_budget, executor_for, run_co_design
-
-        cpop, cgens = co_design_budget(config.quick)
-        cpop, cgens = config.co_population or cpop, config.co_generations or cgens
-        say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
-            "then the finalists over the whole task"
-            + (", closed-form and rendered" if config.measurement == "rendered" else ""))
-        with executor_for(config.scheduler, config.workers) as executor:
-            co = run_co_design(spec, task.waypoints, designed=designed, optimizer=config.optimizer, seed=config.seed,
-                               quick=config.quick, time_limit_s=config.limit, executor=executor,
-                               population=config.co_population, generations=config.co_generations,
-                               render_finalists=config.measurement == "rendered", progress=config.progress)
+        designed, report["design"] = _design(config, spec, say)
+    co = _co_design(config, spec, designed, say) if config.co_design else None
+    if co is not None:
         report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
     runs: dict[str, ServoRun] = {}
-    for name, label, role, robot, W, note, own, cams in _contenders(config, designed, spec.template,
-                                                                    None if co is None else co.candidate):
-        say(f"{name}: IK, motors, cameras, gains")
-        s = prepare(name, label, role, robot, W, task_note=note, measurement=config.measurement, own_motors=own,
-                    n_starts=16 if config.quick else 32, cameras=cams)
-        if s.occluded:  # still compared, through the closed-form projection, and labelled so
-            say(f"  {name}: {s.refused}; servoed with the closed-form projection instead")
-            why = s.refused
-            s = prepare(name, label, role, robot, W, task_note=note, measurement="closed-form", own_motors=own,
-                        n_starts=16 if config.quick else 32, cameras=cams)
-            s.task_note["cameras"] = f"closed-form projection, occlusion ignored: in the rendered views {why}"
+    for contender in _contenders(config, designed, spec.template, None if co is None else co.candidate):
+        s, run = _prepare_and_servo(config, contender, out, say)
         setups.append(s)
-        if s.refused:
-            say(f"  {name} refused: {s.refused}")
-            continue
-        video = out / f"{role.replace('-', '_')}_cameras.mp4" if (role in ("designed", "co-designed")
-                                                                     and config.video) else None
-        bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
-        run = servo_waypoints(s, measurement=s.measurement, sampling=config.sampling, time_limit_s=config.limit,
-                              tolerance_px=config.tolerance_px, hold_s=config.hold_s, video=video,
-                              video_fps=config.fps, progress=bar)
-        bar.set_postfix_str(f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"
-                            + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
-        bar.close()
-        runs[name] = run
+        if run is not None:
+            runs[s.name] = run
     report["robots"] = [_robot_record(s, runs.get(s.name)) for s in setups]
     # one set of indices for every robot: homogenised if any robot's rows or joints mix units
     mixed = any(s.mixed_units for s in setups if s.indices)
     report["indices"] = list(HOMOGENIZED_INDICES if mixed else THESIS_INDICES)
-    for s in setups:
-        if s.reached is False:
-            print(f"warning: {s.label} does not reach the task: {s.refused}", file=sys.stderr, flush=True)
-    tried = [s for s in setups if s.reached_per_pose is not None]
-    for p in range(len(task.waypoints)):
-        if tried and not any(s.reached_per_pose[p] for s in tried):
-            best = min(float(s.miss_m[p]) for s in tried)
-            print(f"warning: no robot reaches waypoint {p + 1} (closest miss {best:.3g} m)", file=sys.stderr, flush=True)
+    _warn_unreached(setups, len(task.waypoints))
     report["decisions"] = DECISIONS
     report["wall_time_s"] = time.perf_counter() - t0
     figures = write_outputs(report, setups, runs, designed, out,
@@ -273,6 +241,76 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     write_json(out / "report.json", report)
     (out / "report.md").write_text(report_markdown(report) + "\n")
     return to_builtin(report)
+
+
+def _design(config: PipelineConfig, spec, say) -> tuple[DHRobot, dict]:
+    """Step 1: EvoNorm on the task; the designed robot and the report's design section."""
+    pop, gens = config.budget()
+    say(f"design: EvoNorm {pop} × {gens}, {config.fitness or spec.fitness} fitness, seed robot {spec.label}")
+    res = run_design(spec, config.task.waypoints, fitness=config.fitness, pop_size=pop, generations=gens,
+                     seed=config.seed, name=f"{spec.template.name}_designed", progress=config.progress, label="design")
+    return res.robot, {"seed_robot": spec.label, "nfev": res.nfev, "generations": res.nit, "seconds": res.seconds,
+                       "qep_m2": float(res.evaluation.qep[0]), "fitness": res.fitness.__class__.__name__,
+                       "history_best_f": res.history.best_f, "best_qep": res.best_qep,
+                       "bounds": {p.name: [p.lower, p.upper] for p in res.problem.space.parameters if p.free}}
+
+
+def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say):
+    """``--co-design``: the servo loop and the cameras in the fitness (:mod:`mjmanip.codesign`)."""
+    # imported here: co-design is built on this package's set-up and servo (mjmanip.codesign)
+    from ..codesign.run import co_design_budget, executor_for, run_co_design
+
+    cpop, cgens = co_design_budget(config.quick)
+    cpop, cgens = config.co_population or cpop, config.co_generations or cgens
+    say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
+        "then the finalists over the whole task" + (", closed-form and rendered" if config.measurement == "rendered"
+                                                    else ""))
+    with executor_for(config.scheduler, config.workers) as executor:
+        return run_co_design(spec, config.task.waypoints, designed=designed, optimizer=config.optimizer,
+                             seed=config.seed, quick=config.quick, time_limit_s=config.limit, executor=executor,
+                             population=config.co_population, generations=config.co_generations,
+                             render_finalists=config.measurement == "rendered", progress=config.progress)
+
+
+def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say) -> tuple[RobotSetup, ServoRun | None]:
+    """Steps 3 and 4 for one robot: its set-up (:func:`prepare`; a robot the rendered cameras cannot see
+    at some waypoint is set up again for the closed-form projection, and labelled so) and, unless
+    refused, its servo run through the waypoints."""
+    name, label, role, robot, W, note, own, cams = contender
+    starts = 16 if config.quick else 32
+    say(f"{name}: IK, motors, cameras, gains")
+    s = prepare(name, label, role, robot, W, task_note=note, measurement=config.measurement, own_motors=own,
+                n_starts=starts, cameras=cams)
+    if s.occluded:  # still compared, through the closed-form projection, and labelled so
+        say(f"  {name}: {s.refused}; servoed with the closed-form projection instead")
+        why = s.refused
+        s = prepare(name, label, role, robot, W, task_note=note, measurement="closed-form", own_motors=own,
+                    n_starts=starts, cameras=cams)
+        s.task_note["cameras"] = f"closed-form projection, occlusion ignored: in the rendered views {why}"
+    if s.refused:
+        say(f"  {name} refused: {s.refused}")
+        return s, None
+    video = out / f"{role.replace('-', '_')}_cameras.mp4" if role in ("designed", "co-designed") and config.video else None
+    bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
+    run = servo_waypoints(s, measurement=s.measurement, sampling=config.sampling, time_limit_s=config.limit,
+                          tolerance_px=config.tolerance_px, hold_s=config.hold_s, video=video, video_fps=config.fps,
+                          progress=bar)
+    bar.set_postfix_str(f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"
+                        + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
+    bar.close()
+    return s, run
+
+
+def _warn_unreached(setups: list[RobotSetup], n_waypoints: int) -> None:
+    """A warning on standard error per robot that does not reach the task, and per waypoint no robot reaches."""
+    for s in setups:
+        if s.reached is False:
+            print(f"warning: {s.label} does not reach the task: {s.refused}", file=sys.stderr, flush=True)
+    tried = [s for s in setups if s.reached_per_pose is not None]
+    for p in range(n_waypoints):
+        if tried and not any(s.reached_per_pose[p] for s in tried):
+            best = min(float(s.miss_m[p]) for s in tried)
+            print(f"warning: no robot reaches waypoint {p + 1} (closest miss {best:.3g} m)", file=sys.stderr, flush=True)
 
 
 #: The decisions the report states (docs/pipeline.md explains them).
