@@ -158,12 +158,39 @@ def to_mjcf(
     ET.SubElement(
         root, "option", timestep=_fmt([timestep]), integrator=integrator, gravity=_fmt(robot.gravity)
     )
+    _visual(root, width, height)
+    _assets(root, scene, marker_rgba, markers)
+    _defaults(root, cls, marker_radius)
+
+    world = ET.SubElement(root, "worldbody")
+    if scene:
+        for el in _scene_world(robot, radius, reach, floor_z):
+            world.append(el)
+    for el in worldbody_extra:
+        world.append(el)
+    lay = robot_layout(robot)
+    tool = _chain(world, robot, lay, cls, radius, marker=marker, marker_radius=marker_radius, gravcomp=gravcomp)
+    _tool(tool, lay, marker=marker, marker_radius=marker_radius, markers=markers)
+    _actuators(root, robot, cls)
+
+    keyframe = ET.SubElement(root, "keyframe")
+    ET.SubElement(keyframe, "key", name="home", qpos=_fmt(robot.qhome))
+
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _visual(root: ET.Element, width: int, height: int) -> None:
+    """The offscreen buffer (renders larger than it fail), no shadows, a soft headlight, haze."""
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "global", offwidth=str(width), offheight=str(height))
     ET.SubElement(visual, "quality", shadowsize="0")
     ET.SubElement(visual, "headlight", ambient="0.3 0.3 0.3", diffuse="0.5 0.5 0.5", specular="0 0 0")
     ET.SubElement(visual, "rgba", haze="0.9 0.9 0.9 1")
 
+
+def _assets(root: ET.Element, scene: bool, marker_rgba, markers: "ToolMarkers | None") -> None:
+    """The scene's textures (with ``scene``) and the materials: links, joints, base, the marker(s)."""
     asset = ET.SubElement(root, "asset")
     if scene:
         for el in _scene_assets():
@@ -177,6 +204,10 @@ def to_mjcf(
         ET.SubElement(asset, "material", name=f"marker_{j}", rgba=_fmt(markers.colours[j]), emission="1",
                       specular="0", shininess="0", reflectance="0")
 
+
+def _defaults(root: ET.Element, cls: str, marker_radius: float) -> None:
+    """The robot's default class (joints unlimited unless a range is given) with its ``visual``
+    (massless, no contacts) and ``marker`` (emissive sphere) subclasses."""
     default = ET.SubElement(root, "default")
     dcls = ET.SubElement(default, "default", {"class": cls})
     ET.SubElement(dcls, "joint", limited="false")
@@ -186,20 +217,16 @@ def to_mjcf(
     ET.SubElement(dmark, "geom", type="sphere", contype="0", conaffinity="0", group="1", density="0",
                   material="marker", size=_fmt([marker_radius]))
 
-    world = ET.SubElement(root, "worldbody")
-    if scene:
-        for el in _scene_world(robot, radius, reach, floor_z):
-            world.append(el)
-    for el in worldbody_extra:
-        world.append(el)
 
+def _chain(world: ET.Element, robot: DHRobot, lay, cls: str, radius: float, *, marker: bool, marker_radius: float,
+           gravcomp: bool) -> ET.Element:
+    """The base and one body per link — its pose and explicit inertial from the layout ``lay``
+    (:func:`mjmanip.model.layout.robot_layout`), its joint and visuals; returns the last link's body."""
     base = ET.SubElement(world, "body", name="base", childclass=cls)
     _pose_attrs(base, robot.base)
     ET.SubElement(base, "geom", {"name": "base", "class": "visual", "type": "cylinder", "material": "base",
                                  "pos": _fmt([0, 0, -radius]), "size": _fmt([2.0 * radius, radius])})
-
     parent = base
-    lay = robot_layout(robot)
     n = robot.n
     for i, link in enumerate(robot.links):
         body = ET.SubElement(parent, "body", name=f"link{i + 1}")
@@ -210,25 +237,32 @@ def to_mjcf(
                                  diaginertia=_fmt(lay.inertia[0, i]))
         if not np.array_equal(lay.iquat[0, i], [1.0, 0.0, 0.0, 0.0]):
             inertial.set("quat", _fmt(lay.iquat[0, i]))
-        jattr = {
-            "name": robot.joint_name(i),
-            "type": "hinge" if link.is_revolute else "slide",
-            "axis": "0 0 -1" if link.flip else "0 0 1",
-        }
-        if link.qlim is not None:
-            jattr["range"] = _fmt(link.qlim)
-            jattr["limited"] = "true"
-        for key in ("armature", "damping", "frictionloss"):
-            if getattr(link, key):
-                jattr[key] = _fmt([getattr(link, key)])
-        ET.SubElement(body, "joint", jattr)
-        X = link.fixed_transform()
+        ET.SubElement(body, "joint", _joint_attrs(robot, i))
         last = i == n - 1
         marker_at = lay.site_pos[0] if (last and marker) else None
-        _link_visuals(body, link, X, radius, last=last, marker_clear=2.0 * marker_radius if marker else 0,
-                      marker_at=marker_at)
+        _link_visuals(body, link, link.fixed_transform(), radius, last=last,
+                      marker_clear=2.0 * marker_radius if marker else 0, marker_at=marker_at)
         parent = body
+    return parent
 
+
+def _joint_attrs(robot: DHRobot, i: int) -> dict:
+    """Joint ``i``'s MJCF attributes: its type, axis (the local z, reversed for a flipped joint),
+    range and the drive's armature, damping and friction where given."""
+    link = robot.links[i]
+    attr = {"name": robot.joint_name(i), "type": "hinge" if link.is_revolute else "slide",
+            "axis": "0 0 -1" if link.flip else "0 0 1"}
+    if link.qlim is not None:
+        attr["range"] = _fmt(link.qlim)
+        attr["limited"] = "true"
+    for key in ("armature", "damping", "frictionloss"):
+        if getattr(link, key):
+            attr[key] = _fmt([getattr(link, key)])
+    return attr
+
+
+def _tool(parent: ET.Element, lay, *, marker: bool, marker_radius: float, markers: "ToolMarkers | None") -> None:
+    """The tool frame's ``ee`` site on the last link (from the layout ``lay``) and the marker geom(s) there."""
     site = ET.SubElement(parent, "site", name="ee", size=_fmt([0.5 * marker_radius]), group="3",
                          rgba="0 1 0 0.5")
     _place(site, lay.site_pos[0], lay.site_quat[0])
@@ -237,6 +271,9 @@ def to_mjcf(
     elif marker:
         ET.SubElement(parent, "geom", {"name": "ee_marker", "class": "marker", "pos": _fmt(lay.site_pos[0])})
 
+
+def _actuators(root: ET.Element, robot: DHRobot, cls: str) -> None:
+    """One motor per joint: its gear and, where given, its control range (volts or N·m)."""
     act = ET.SubElement(root, "actuator")
     for i, link in enumerate(robot.links):
         attr = {"name": f"act{i + 1}", "joint": robot.joint_name(i), "gear": _fmt([link.gear]), "class": cls}
@@ -244,12 +281,6 @@ def to_mjcf(
             attr["ctrlrange"] = _fmt(link.ctrlrange)
             attr["ctrllimited"] = "true"
         ET.SubElement(act, "motor", attr)
-
-    keyframe = ET.SubElement(root, "keyframe")
-    ET.SubElement(keyframe, "key", name="home", qpos=_fmt(robot.qhome))
-
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _scene_assets() -> list[ET.Element]:
