@@ -177,12 +177,12 @@ def test_robot_file_round_trip(tmp_path, name):
     ({"link": [{"type": "Q"}]}, "link[1].type: must be one of"),
     ({"link": [{"type": "R", "alpha": "ninety"}]}, "link[1].alpha: must be a number"),
     ({"link": [{"type": "R", "alfa": 1}]}, "link[1].alfa: unknown field"),
-    ({"link": [{"type": "R", "qlim": [1, 0]}]}, "link[1].qlim: lower must be <= upper"),
+    ({"link": [{"type": "R", "qlim": [1, 0]}]}, "link[1].qlim: lower must be < upper"),
     ({"link": [{"type": "R", "mass": 1, "inertia": [1, 0.1, 0.1, 0, 0, 0]}]}, "link[1].inertia: breaks the triangle"),
     ({"link": [{"type": "R", "mass": -1}]}, "link[1].mass: must be >= 0"),
     ({"link": [{"type": "R"}], "base": [0, 0]}, "base: must be a list of 3"),
     ({"link": [{"type": "R"}], "angles": "grad"}, "angles: must be one of"),
-    ({"link": [{"type": "R", "qlim": [-1, 1]}], "qhome": [3]}, "qhome:"),
+    ({"link": [{"type": "R", "qlim": [-1, 1]}], "qhome": [3]}, "qhome[0]: must be within link[1].qlim"),
 ])
 def test_robot_file_errors_name_the_field(doc, field):
     with pytest.raises(RobotFileError) as exc:

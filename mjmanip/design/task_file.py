@@ -9,6 +9,7 @@ Every field, its unit and default, and examples: docs/formats.md (``assets/examp
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
@@ -19,6 +20,7 @@ from ..model import robots, tasks
 from ..model.dh import DHRobot, Link
 from ..model.robot_file import (RobotFileError, check_fields, field_base, field_choice, field_number, field_vector,
                                 load_mapping, load_robot)
+from ..util.checks import fail
 from .space import DesignSpace
 
 __all__ = ["TASK_FIELDS", "DESIGN_FIELDS", "DesignSpec", "Task", "load_task", "task_from_mapping"]
@@ -28,6 +30,22 @@ TASK_FIELDS = ("name", "lengths", "angles", "waypoints", "design")
 #: Fields of its ``[design]`` table.
 DESIGN_FIELDS = ("seed", "robot_file", "joints", "base", "prismatic_range", "fitness", "bounds", "pin")
 _FITNESS = ("weighted", "discriminant")
+#: A waypoint's values, for either kind of task.
+_POSITION, _POSE = "[x, y, z]", "[x, y, z, μ, β, γ]"
+
+
+def _space(where: str, template: DHRobot, free: dict, pin: dict, **kw) -> DesignSpace:
+    """The design space, its errors under the field they are about (``design.pin`` for a pin)."""
+    try:
+        return DesignSpace(template, free, pin=pin, **kw)
+    except ValueError as exc:
+        msg = str(exc)
+        head = re.match(r"(free|pin)(?:: |\[(.*?)\]:? )(.*)", msg)  # "pin: pattern 'x' matches ...", "free['m?']: ..."
+        if not head:
+            raise RobotFileError(f"{where}.bounds: {msg}") from None
+        table = "bounds" if head[1] == "free" else "pin"
+        key = "." + head[2].strip("'") if head[2] else ""
+        raise RobotFileError(f"{where}.{table}{key}: {head[3]}") from None
 
 
 @dataclass(frozen=True)
@@ -89,7 +107,14 @@ def _design_spec(where: str, doc: Mapping, base_dir: Path) -> DesignSpec:
         if not isinstance(doc["robot_file"], str):
             raise RobotFileError(f"{where}.robot_file: must be a path string, got {doc['robot_file']!r}")
         path = Path(doc["robot_file"])
-        template = load_robot(path if path.is_absolute() else base_dir / path)
+        path = path if path.is_absolute() else base_dir / path
+        if not path.is_file():
+            raise RobotFileError(f"{where}.robot_file: no such file {str(path)!r} (a relative path is read from "
+                                 "the task file's folder)")
+        try:
+            template = load_robot(path)
+        except RobotFileError as exc:  # the robot file's own error, naming that file and its field
+            raise RobotFileError(f"{where}.robot_file: {exc}") from None
         label = template.name
     else:
         joints = doc["joints"]
@@ -104,16 +129,16 @@ def _design_spec(where: str, doc: Mapping, base_dir: Path) -> DesignSpec:
         links = [Link("revolute", mass=1.0) if c == "R" else Link("prismatic", qlim=tuple(pr), mass=1.0)
                  for c in joints.upper()]
         raw = DHRobot(links, base=base, name="template", qhome=[0.0 if c == "R" else pr[0] for c in joints.upper()])
-        try:
-            space = DesignSpace(raw, free, pin=pin, name="template")
-        except ValueError as exc:
-            raise RobotFileError(f"{where}.bounds: {exc}") from None
+        space = _space(where, raw, free, pin, name="template")
         template = space.decode(space.bounds.mean(axis=1), name=f"{joints.upper()}_template")
         label = f"{joints.upper()} template"
-    try:  # check the patterns against the template now, so the error names the table
-        DesignSpace(template, free, pin=pin)
-    except ValueError as exc:
-        raise RobotFileError(f"{where}.bounds: {exc}") from None
+    if not free:  # [design] is what EvoNorm designs: `mjmanip design` and `pipeline` need a free parameter
+        raise RobotFileError(f"{where}.bounds: required: nothing is free to design; add a [design.bounds] table "
+                             "of pattern = [lower, upper] in m, rad and kg (e.g. \"a?\" = [0.2, 1.0])")
+    # check the patterns against the template now, so the error names the table
+    if _space(where, template, free, pin).dim == 0:
+        raise RobotFileError(f"{where}.pin: pins every parameter that design.bounds frees "
+                             f"({', '.join(free)}); nothing is left free to design")
     return DesignSpec(template, free, pin, fitness, label)
 
 
@@ -126,10 +151,17 @@ def task_from_mapping(doc: Mapping, *, source: str = "task", base_dir: str | os.
     lng = field_choice(f"{source}: lengths", doc.get("lengths", "m"), ("m", "mm"))
     wps = doc.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
-        raise RobotFileError(f"{source}: waypoints: needs a list of at least 2 waypoints, each [x, y, z] or "
-                             f"[x, y, z, μ, β, γ], got {wps!r}")
-    first = wps[0] if isinstance(wps[0], list) else None
-    width = len(first) if first is not None and len(first) in (3, 6) else 3
+        raise RobotFileError(f"{source}: waypoints: needs a list of at least 2 waypoints, each {_POSITION} or "
+                             f"{_POSE}, got {wps!r}")
+    if not isinstance(wps[0], (list, tuple)) or len(wps[0]) not in (3, 6):  # the first sets the kind
+        raise fail(f"{source}: waypoints[0]", "", f"a list of 3 numbers {_POSITION} (a position task) or 6 "
+                   f"{_POSE} (a pose task; μ, β, γ: roll, pitch, yaw)", wps[0], error=RobotFileError)
+    width = len(wps[0])
+    for i, w in enumerate(wps[1:], start=1):
+        if not isinstance(w, (list, tuple)) or len(w) != width:
+            names = _POSE if width == 6 else _POSITION
+            raise fail(f"{source}: waypoints[{i}]", "", f"a list of {width} numbers {names}, as long as waypoints[0] "
+                       "(the first waypoint sets the task's kind)", w, error=RobotFileError)
     W = np.array([field_vector(f"{source}: waypoints[{i}]", w, width) for i, w in enumerate(wps)])
     W[:, :3] *= 1e-3 if lng == "mm" else 1.0
     if width == 6 and ang == "deg":

@@ -360,7 +360,7 @@ class DHRobot:
         bad = np.nonzero((q < lim[:, 0]) | (q > lim[:, 1]))[0]
         if bad.size:
             i = int(bad[0])
-            raise ValueError(f"DHRobot: {what}[{i}] = {q[i]} is outside the joint limits {tuple(lim[i])}")
+            raise ValueError(f"DHRobot: {what}[{i}] = {q[i]} is outside the joint limits {lim[i].tolist()}")
 
     # -- description -----------------------------------------------------------------------------
     @property

@@ -1,44 +1,17 @@
-"""Robots and tasks from files: a small TOML format (YAML too when PyYAML is installed).
+"""Robots from files: a small TOML format (YAML too when PyYAML is installed), read by :func:`load_robot`.
 
-Robot file (``mjmanip model my_arm.toml``)::
-
-    name = "my_arm"            # letters, digits, _ and -
-    angles = "deg"             # unit of alpha, offset and revolute qlim: "rad" (default) or "deg"
-    lengths = "m"              # unit of every length — d, a, com, base, prismatic qlim/offset/qhome,
-                               # and inertia (kg·unit²): "m" (default) or "mm"
-    base = [0.0, 0.0, 0.5]     # optional: base position, or a 4x4 homogeneous matrix
-    gravity = [0, 0, -9.81]    # optional
-    qhome = [0, 90, -90]       # optional, in the units above
-
-    [[link]]                   # one table per joint, base to tip
-    type = "R"                 # "R"/"revolute" or "P"/"prismatic"
-    d = 0.0                    # the DH constants (the joint variable replaces θ or d)
-    a = 0.0
-    alpha = 90
-    offset = 0.0               # added to the joint variable
-    flip = false               # reverse the joint direction
-    qlim = [-170, 170]         # optional joint limits
-    mass = 2.0                 # kg (> 0 for a dynamic model)
-    com = [0.0, 0.0, 0.0]      # centre of mass in DH frame i (the design thesis' mx, my, mz)
-    inertia = [0.01, 0.01, 0.01, 0, 0, 0]   # optional: Ixx Iyy Izz Ixy Ixz Iyz about the COM,
-                                            # frame i (default: a solid rod between the frames)
-    armature = 0.0             # optional motor terms (MuJoCo joint/actuator attributes)
-    damping = 0.0
-    frictionloss = 0.0
-    gear = 1.0
-    ctrlrange = [-70, 70]
-
-Every error is a :class:`RobotFileError` (a ``ValueError``) that names the file and the field,
-e.g. ``my_arm.toml: link[2].alpha: must be a number, got 'ninety'``. The robot remembers its file
-(:attr:`DHRobot.source`), so what MuJoCo later refuses (a link of zero mass) names it too.
-
-Task files (waypoints and an optional ``[design]`` table) are read by :mod:`mjmanip.design.task_file`
-with the same field readers.
+One top-level table (``name``, ``angles``, ``lengths``, ``base``, ``gravity``, ``qhome``) and one
+``[[link]]`` table per joint, base to tip (DH constants, limits, mass, COM, inertia, motor terms).
+Every field, its unit and default, and examples: docs/formats.md (``assets/examples/arm3.toml``).
+Every error is a :class:`RobotFileError` (a ``ValueError``) naming the file and the field, e.g.
+``my_arm.toml: link[2].alpha: must be a number, got 'ninety'``. Task files are read by
+:mod:`mjmanip.design.task_file` with the same field readers.
 """
 from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -78,11 +51,15 @@ def load_mapping(path: str | os.PathLike) -> dict:
     if suffix == ".toml":
         import tomllib
 
+        raw = p.read_bytes()
         try:
-            with p.open("rb") as fh:
-                return tomllib.load(fh)
+            text = raw.decode()
+        except UnicodeDecodeError as exc:
+            raise RobotFileError(f"{p}: not valid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+        try:
+            return tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise RobotFileError(f"{p}: not valid TOML: {exc}") from None
+            raise RobotFileError(f"{p}: not valid TOML: {_toml_error(text, str(exc))}") from None
     if suffix in (".yaml", ".yml"):
         try:
             import yaml
@@ -97,6 +74,48 @@ def load_mapping(path: str | os.PathLike) -> dict:
             raise RobotFileError(f"{p}: the document must be a mapping of fields, got {type(doc).__name__}")
         return doc
     raise RobotFileError(f"{p}: unknown file type {suffix!r}; use .toml (or .yaml/.yml with PyYAML)")
+
+
+def _toml_error(text: str, msg: str) -> str:
+    """tomllib's message, with the line of the mistake where tomllib names a later one.
+
+    Only "Unclosed array" is reported late: tomllib skips the blank lines and comments after an
+    array's last value and reports the next thing it reads (``q = [0, 1`` then ``[[link]]`` is
+    "at line 3"). The mistake, a missing ``,`` or ``]``, is after that last value: on the last line
+    before that position that is neither blank nor a comment. A comment-like line holding a triple
+    quote could be the end of a multi-line string value; then tomllib's message is left as it is.
+    """
+    m = re.fullmatch(r"Unclosed array \(at (?:line (\d+), column (\d+)|end of document)\)", msg)
+    if not m:
+        return msg
+    src = text.replace("\r\n", "\n")  # as tomllib.loads counts
+    if m.group(1) is None:
+        pos, at = len(src), "the end of the document"
+    else:
+        starts = [0] + [i + 1 for i, c in enumerate(src) if c == "\n"]
+        pos, at = starts[int(m.group(1)) - 1] + int(m.group(2)) - 1, f"line {m.group(1)}, column {m.group(2)}"
+    lines = src[:pos].split("\n")
+    if lines[-1].strip():  # the last value is on the line tomllib names
+        return msg
+    for k in range(len(lines) - 2, -1, -1):
+        s = lines[k].strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            if '"""' in s or "'''" in s:
+                return msg
+            continue
+        return f"Unclosed array at line {k + 1}: ',' or ']' missing after its last value (tomllib noticed at {at})"
+    return msg
+
+
+def _plain(v: Any) -> str:
+    """A number as the file wrote it (``200``, ``0.5``), not numpy's ``np.float64(0.5)``."""
+    return repr(v.item() if isinstance(v, np.generic) else v)
+
+
+def _valid_name(name: Any) -> bool:
+    return isinstance(name, str) and bool(name) and all(c.isalnum() or c in "_-" for c in name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -166,6 +185,10 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             raise RobotFileError(f"{w}.type: missing; give \"R\" (revolute) or \"P\" (prismatic)")
         kind = _TYPES[field_choice(f"{w}.type", row["type"], tuple(_TYPES))]
         rev = kind == "revolute"
+        var = "theta" if rev else "d"  # the joint variable's DH parameter: no constant value
+        if var in row and field_number(f"{w}.{var}", row[var]) != 0.0:
+            raise RobotFileError(f"{w}.{var}: must be 0 on a {kind} joint (its {'θ' if rev else 'd'} is the joint "
+                                 f"variable q), got {_plain(row[var])}; use offset for a constant added to q")
         kw: dict[str, Any] = {}
         for key, scale in (("d", kl), ("a", kl), ("alpha", ka), ("offset", ka if rev else kl),
                            ("theta", ka), ("mass", 1.0), ("armature", 1.0), ("damping", 1.0),
@@ -176,8 +199,10 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
             kw["flip"] = flag(row["flip"], "", where=f"{w}.flip", error=RobotFileError)
         if "qlim" in row:
             lim = field_vector(f"{w}.qlim", row["qlim"], 2) * (ka if rev else kl)
-            if lim[0] > lim[1]:
-                raise RobotFileError(f"{w}.qlim: lower must be <= upper, got {row['qlim']!r}")
+            if lim[0] >= lim[1]:
+                raise RobotFileError(f"{w}.qlim: lower must be < upper, got {row['qlim']!r}"
+                                     + (" (equal limits would make a fixed joint; every [[link]] is a moving joint)"
+                                        if lim[0] == lim[1] else ""))
             kw["qlim"] = tuple(lim)
         if "ctrlrange" in row:
             cr = field_vector(f"{w}.ctrlrange", row["ctrlrange"], 2)
@@ -202,17 +227,20 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
         try:
             links.append(Link(kind, **kw))
         except (TypeError, ValueError) as exc:
-            # Link's own checks (inertia not physical, θ on a revolute joint, ...)
+            # Link's own checks (inertia not physical, gear 0, ...)
             msg = str(exc).split(": ", 1)[-1].replace(" (pass repair_inertia=True to repair it explicitly)", "")
-            head = msg.split(" ", 1)
-            if head[0].rstrip(":") in LINK_FIELDS and len(head) == 2:
-                raise RobotFileError(f"{w}.{head[0].rstrip(':')}: {head[1]}") from None
+            head = re.match(r"(\w+)(?:: | (?=must |is |breaks ))(.*)", msg)  # "inertia is not symmetric", ...
+            if head and head[1] in LINK_FIELDS:
+                raise RobotFileError(f"{w}.{head[1]}: {head[2]}") from None
             raise RobotFileError(f"{w}: {msg}") from None
     kw = {}
     if "name" in doc:
+        if not _valid_name(doc["name"]):
+            raise RobotFileError(f"{source}: name: must be a non-empty string of letters, digits, '_' or '-', "
+                                 f"got {doc['name']!r}")
         kw["name"] = doc["name"]
-    else:
-        kw["name"] = Path(source).stem if source != "robot" else "robot"
+    elif source != "robot":  # the file's stem, made a valid name: "arm v1.2.toml" is arm_v1_2
+        kw["name"] = "".join(c if c.isalnum() or c in "_-" else "_" for c in Path(source).stem) or "robot"
     if "base" in doc:
         base = field_base(f"{source}: base", doc["base"])
         base[:3, 3] *= kl  # the position (or the matrix's translation) is a length; the rotation is not
@@ -222,12 +250,18 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
     if "qhome" in doc:
         qh = field_vector(f"{source}: qhome", doc["qhome"], len(links))
         kw["qhome"] = [v * (ka if l.is_revolute else kl) for v, l in zip(qh, links)]
+        for i, (v, l) in enumerate(zip(kw["qhome"], links)):
+            if l.qlim is not None and not l.qlim[0] <= v <= l.qlim[1]:
+                lo, hi = links_doc[i]["qlim"]
+                raise RobotFileError(f"{source}: qhome[{i}]: must be within link[{i + 1}].qlim = "
+                                     f"[{_plain(lo)}, {_plain(hi)}] {ang if l.is_revolute else lng}, "
+                                     f"got {_plain(doc['qhome'][i])}")
     try:
         return DHRobot(links, source=source, **kw)
     except (TypeError, ValueError) as exc:
         msg = str(exc).replace("DHRobot: ", "")
-        field = next((f for f in ("name", "base", "gravity", "qhome") if msg.startswith(f)), None)
-        raise RobotFileError(f"{source}: {field + ': ' if field else ''}{msg}") from None
+        head = re.match(r"(name|base|gravity|qhome) (must .*)", msg)
+        raise RobotFileError(f"{source}: {head[1] + ': ' + head[2] if head else msg}") from None
 
 
 def load_robot(path: str | os.PathLike) -> DHRobot:
