@@ -1,46 +1,7 @@
 """``mjmanip/VisualServo-v0``: servo a robot's end-effector marker to an image-space goal seen by
-two fixed cameras, with motor voltages (the set-up of the vision thesis [V ch. 4]).
-
-Timing: the environment steps every ``control_period`` (the thesis' 0.05 s), the physics at the
-model's timestep; camera frames arrive every ``1 / camera_fps`` s (the thesis' 22 frames/s),
-on their own clock. Both run on the servo loop (:class:`mjmanip.servo.loop.ServoLoop`, the agent's
-action held by an :class:`~mjmanip.servo.loop.ExternalControl`): one ``step`` advances it one
-control period, the physics in one ``mj_step(nstep)`` call between frames. The image coordinates
-in the observation change only when a frame arrives, and ``frame_age`` says how old the latest
-frame is.
-
-Observation (Dict; the keys are fixed):
-
-* ``image_coords`` — (y1, y2, y3, y'1) px of the latest frame: camera one's column and row, camera
-  two's row and column [V 2.49] (continuous image coordinates, :mod:`mjmanip.vision.cameras`). Where a
-  camera does not see the marker its two values are held from its last sighting and its
-  ``visible`` flag is 0: a held value is never presented as fresh;
-* ``visible`` — one flag per camera for the latest frame;
-* ``qpos`` — joint positions (the encoders);
-* ``goal`` — y_f = (y1, y2, y3) px;
-* ``frame_age`` — seconds since the latest frame was taken;
-* ``pixels_<camera>`` (``obs_mode="pixels"`` or ``"both"``) — one image per camera, named after
-  it (``pixels_cam1``, ``pixels_cam2`` for the thesis rig), (H, W, 3) uint8 each, at
-  ``image_width`` px wide (height by the cameras' aspect ratio): what an image policy takes as it
-  is (Stable-Baselines3's ``MultiInputPolicy`` runs its CNN on each).
-
-Every Box is bounded (an image coordinate or goal by its image, ``qpos`` by the joint limits ±
-0.25 — an unlimited hinge observed wrapped into [−π, π) —, ``frame_age`` by the time limit). ``env.unwrapped.calibration()`` gives each camera's K, R,
-t in OpenCV's convention (:mod:`mjmanip.vision.calibration`) for a calibrated baseline.
-
-Action (float32): the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS
-A465), or in [−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, the latest frame, the three
-thesis coordinates) when both cameras see the marker in it; while a camera does not (before the
-first sighting too) a fixed penalty, −``lost_penalty_px`` (default: the image diagonal of camera
-one, larger than any image error); the step that ends an episode for a lost marker pays that
-penalty for every step left to the time limit too, so that losing the marker on purpose never
-beats keeping it in view — ``info["reward_kind"]`` says which (``"pixel_error"``,
-``"marker_lost_penalty"``, ``"marker_lost_terminal"``); held coordinates never make a reward.
-``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
-s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
-rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
-its :class:`~mjmanip.servo.loop.StopRules` rule); ``truncated`` after ``time_limit`` simulated seconds
-(in seconds, so it does not depend on the control period).
+two fixed cameras, with motor voltages (the set-up of the vision thesis [V ch. 4]), on the one
+servo loop (:func:`mjmanip.servo.plant.build_loop`). Spaces, reward and episode end:
+:class:`VisualServoEnv`.
 """
 from __future__ import annotations
 
@@ -81,7 +42,48 @@ _HAS_DISPLAY = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY
 
 
 class VisualServoEnv(MjManipEnv):
-    """Image-space servoing with two fixed cameras (see the module docstring).
+    """Image-space servoing with two fixed cameras.
+
+    Timing: the environment steps every ``control_period`` (the thesis' 0.05 s), the physics at the
+    model's timestep; camera frames arrive every ``1 / camera_fps`` s (the thesis' 22 frames/s),
+    on their own clock. Both run on the servo loop (:class:`mjmanip.servo.loop.ServoLoop`, the agent's
+    action held by an :class:`~mjmanip.servo.loop.ExternalControl`): one ``step`` advances it one
+    control period, the physics in one ``mj_step(nstep)`` call between frames. The image coordinates
+    in the observation change only when a frame arrives, and ``frame_age`` says how old the latest
+    frame is.
+
+    Observation (Dict; the keys are fixed):
+
+    * ``image_coords`` — (y1, y2, y3, y'1) px of the latest frame: camera one's column and row, camera
+      two's row and column [V 2.49] (continuous image coordinates, :mod:`mjmanip.vision.cameras`). Where a
+      camera does not see the marker its two values are held from its last sighting and its
+      ``visible`` flag is 0: a held value is never presented as fresh;
+    * ``visible`` — one flag per camera for the latest frame;
+    * ``qpos`` — joint positions (the encoders);
+    * ``goal`` — y_f = (y1, y2, y3) px;
+    * ``frame_age`` — seconds since the latest frame was taken;
+    * ``pixels_<camera>`` (``obs_mode="pixels"`` or ``"both"``) — one image per camera, named after
+      it (``pixels_cam1``, ``pixels_cam2`` for the thesis rig), (H, W, 3) uint8 each, at
+      ``image_width`` px wide (height by the cameras' aspect ratio): what an image policy takes as it
+      is (Stable-Baselines3's ``MultiInputPolicy`` runs its CNN on each).
+
+    Every Box is bounded (an image coordinate or goal by its image, ``qpos`` by the joint limits ±
+    0.25 — an unlimited hinge observed wrapped into [−π, π) —, ``frame_age`` by the time limit). ``env.unwrapped.calibration()`` gives each camera's K, R,
+    t in OpenCV's convention (:mod:`mjmanip.vision.calibration`) for a calibrated baseline.
+
+    Action (float32): the motor voltages within the actuators' ``ctrlrange`` (±70 V for the CRS
+    A465), or in [−1, 1] with ``normalize_action=True``. Reward: −‖y − y_f‖ (px, the latest frame, the three
+    thesis coordinates) when both cameras see the marker in it; while a camera does not (before the
+    first sighting too) a fixed penalty, −``lost_penalty_px`` (default: the image diagonal of camera
+    one, larger than any image error); the step that ends an episode for a lost marker pays that
+    penalty for every step left to the time limit too, so that losing the marker on purpose never
+    beats keeping it in view — ``info["reward_kind"]`` says which (``"pixel_error"``,
+    ``"marker_lost_penalty"``, ``"marker_lost_terminal"``); held coordinates never make a reward.
+    ``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
+    s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
+    rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
+    its :class:`~mjmanip.servo.loop.StopRules` rule); ``truncated`` after ``time_limit`` simulated seconds
+    (in seconds, so it does not depend on the control period).
 
     Parameters
     ----------
@@ -136,18 +138,10 @@ class VisualServoEnv(MjManipEnv):
         latency_frames: int = 0,
         terminate_on_goal: bool = True,
     ) -> None:
-        choice(measurement, "measurement", MEASUREMENTS)
-        choice(obs_mode, "obs_mode", _OBS_MODES)
-        if render_mode == "human" and not _HAS_DISPLAY:
-            raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        for name, value in (("control_period", control_period), ("camera_fps", camera_fps),
-                            ("goal_tolerance_px", goal_tolerance_px), ("hold_time", hold_time),
-                            ("lost_timeout", lost_timeout), ("time_limit", time_limit)):
-            number(value, name, positive=True)
-        number(image_width, "image_width", whole=True, minimum=8, what="an integer >= 8 px")
-
+        self._check_arguments(measurement=measurement, obs_mode=obs_mode, render_mode=render_mode,
+                              control_period=control_period, camera_fps=camera_fps,
+                              goal_tolerance_px=goal_tolerance_px, hold_time=hold_time, lost_timeout=lost_timeout,
+                              time_limit=time_limit, image_width=image_width)
         self.robot = robots.resolve("crs_a465" if robot is None else robot)
         if rig is None:
             rig = (CameraRig.thesis() if self.robot.name == "crs_a465"
@@ -189,12 +183,49 @@ class VisualServoEnv(MjManipEnv):
                            roi="projection" if self.roi else "none", latency_steps=0, log_every=0,
                            stops=StopRules(max_lost_s=self.lost_timeout, max_saturated_s=None))
         self._make_loop()
+        self._make_spaces(model, obs_mode, int(image_width))
+        self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
+        self._step_s = self.dt
+        self._no_episode_yet()
+
+    def _no_episode_yet(self) -> None:
+        """The episode's state before the first reset."""
+        self.goal = np.zeros(3)
+        self._err = 0.0
+        # the observed frame's coordinates (y1, y2, y3, y'1), each held from its camera's last sighting
+        self._seen = LatestFrame(4)
+        self._seen.reset([0.0] * 4)
+        self._vis = [False, False]
+        self._g = [0.0, 0.0, 0.0]
+        self._both = False
+        self._measurements: list = [None, None]
+        self._trail = [deque(maxlen=300), deque(maxlen=300)]  # the video overlay's last sightings
+
+    @classmethod
+    def _check_arguments(cls, *, measurement, obs_mode, render_mode, control_period, camera_fps, goal_tolerance_px,
+                         hold_time, lost_timeout, time_limit, image_width) -> None:
+        """The constructor's choices and positive numbers, each refused with its name."""
+        choice(measurement, "measurement", MEASUREMENTS)
+        choice(obs_mode, "obs_mode", _OBS_MODES)
+        if render_mode == "human" and not _HAS_DISPLAY:
+            raise ValueError("render_mode='human' needs a display (DISPLAY is not set); use 'rgb_array'")
+        if render_mode is not None and render_mode not in cls.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {cls.metadata['render_modes']}, got {render_mode!r}")
+        for name, value in (("control_period", control_period), ("camera_fps", camera_fps),
+                            ("goal_tolerance_px", goal_tolerance_px), ("hold_time", hold_time),
+                            ("lost_timeout", lost_timeout), ("time_limit", time_limit)):
+            number(value, name, positive=True)
+        number(image_width, "image_width", whole=True, minimum=8, what="an integer >= 8 px")
+
+    def _make_spaces(self, model: mujoco.MjModel, obs_mode: str, image_width: int) -> None:
+        """The action space (the actuators' control ranges) and the observation space (the class
+        docstring), with the renderers of the pixel observations."""
+        rig = self.rig
         self._pixel_renderers: list[mujoco.Renderer] = []
         if obs_mode != "state":
             W, H = rig[0].resolution
             h = max(8, int(round(image_width * H / W)))
-            self._pixel_renderers = [mujoco.Renderer(model, h, int(image_width)) for _ in rig]
-
+            self._pixel_renderers = [mujoco.Renderer(model, h, image_width) for _ in rig]
         lo, hi = model.actuator_ctrlrange[:, 0].copy(), model.actuator_ctrlrange[:, 1].copy()
         if not model.actuator_ctrllimited.all():
             raise ValueError("VisualServo needs voltage (or torque) limits on every actuator: give each Link a ctrlrange")
@@ -217,18 +248,6 @@ class VisualServoEnv(MjManipEnv):
         self._q_lo_list, self._q_hi_list = self._q_lo.tolist(), self._q_hi.tolist()
         # the "visible" observation per (camera one, camera two) flag, copied per step
         self._vis_obs = [[np.array([a, b], dtype=np.int8) for b in (0, 1)] for a in (0, 1)]
-        self._t_end = self.time_limit - 0.5 * float(model.opt.timestep)
-        self._step_s = self.dt
-        self.goal = np.zeros(3)
-        self._err = 0.0
-        # the observed frame's coordinates (y1, y2, y3, y'1), each held from its camera's last sighting
-        self._seen = LatestFrame(4)
-        self._seen.reset([0.0] * 4)
-        self._vis = [False, False]
-        self._g = [0.0, 0.0, 0.0]
-        self._both = False
-        self._measurements: list = [None, None]
-        self._trail = [deque(maxlen=300), deque(maxlen=300)]  # the video overlay's last sightings
 
     # -- the loop -----------------------------------------------------------------------------------
     def _make_loop(self) -> None:
