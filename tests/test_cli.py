@@ -401,3 +401,26 @@ def test_servo_suite_titles_say_what_ran(tmp_path):
     assert servo_suite.main([*argv, "--out", str(tmp_path / "a")]) == 0
     assert (tmp_path / "a" / "results.md").read_text().startswith(
         "# Servo benchmark: closed-form cameras, 1 goal per scenario")
+
+
+def test_bench_passes_on_what_its_benchmark_exited_with(monkeypatch, capfd):
+    """A benchmark's own usage error is the command's (2), one that ran but produced nothing is
+    incomplete (3), an interrupted one is interrupted (130); the last line says which."""
+    from mjmanip.cli import bench as B
+
+    for child, expect, last in ((2, 2, "mjmanip: error: bench: servo-suite: bad options (see above)"),
+                                (1, 3, "mjmanip: incomplete: bench: servo-suite exited 1"),
+                                (130, 130, "mjmanip: interrupted")):
+        monkeypatch.setattr(B.subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, child))
+        assert main(["bench", "servo-suite", "--out", "unused"]) == expect
+        assert _last_line(capfd.readouterr().err) == last
+
+
+def test_the_servo_suite_refuses_an_empty_selection(tmp_path, capsys):
+    from mjmanip.benchmarks import servo_suite
+
+    for opt, msg in (("--families", "--families: name at least one of"), ("--controllers", "--controllers: name")):
+        with pytest.raises(SystemExit) as exc:
+            servo_suite.main([opt, "", "--out", str(tmp_path / "o"), "--no-throughput"])
+        assert exc.value.code == 2 and msg in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

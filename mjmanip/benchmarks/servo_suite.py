@@ -172,6 +172,10 @@ def main(argv=None) -> int:
     else:
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     families = [f.strip() for f in args.families.split(",") if f.strip()]
+    if not families:
+        ap.error(f"--families: name at least one of {', '.join(FAMILIES)}")
+    if not controllers:
+        ap.error(f"--controllers: name at least one of {', '.join(CONTROLLERS)} (or module:callable)")
     goals = args.goals or (3 if args.quick else 20)
     if any(":" in c and c not in CONTROLLERS for c in controllers):
         _cwd_on_path()

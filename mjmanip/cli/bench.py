@@ -14,7 +14,7 @@ import sys
 import time
 
 from .. import benchmarks as _benchmarks
-from .common import CliError, say_for
+from .common import EXIT_INTERRUPTED, EXIT_USAGE, CliError, say_for
 
 __all__ = ["available", "add_parser", "cmd_bench"]
 
@@ -79,14 +79,24 @@ def cmd_bench(args: argparse.Namespace) -> dict:
         proc = subprocess.run(cmd, stdout=sys.stderr if args.json else None)
         results[name] = {"exit_code": proc.returncode, "wall_time_s": time.perf_counter() - t0, "command": cmd[1:]}
         say(f"== bench {name}: exit {proc.returncode} in {results[name]['wall_time_s']:.1f} s")
-    if any(r["exit_code"] for r in results.values()):
-        failed = [n for n, r in results.items() if r["exit_code"]]
-        raise CliError(f"bench: {', '.join(failed)} failed (see above)")
+    codes = {n: r["exit_code"] for n, r in results.items() if r["exit_code"]}
+    if EXIT_INTERRUPTED in codes.values():
+        raise KeyboardInterrupt
+    if EXIT_USAGE in codes.values():  # the benchmark refused its options (its message is above)
+        raise CliError(f"bench: {', '.join(n for n, c in codes.items() if c == EXIT_USAGE)}: bad options (see above)")
     if json_file is not None and "all" not in names:  # with `all`, FILE holds its rows
         from ..util.jsonio import write_json
 
         write_json(json_file, {"benchmarks": results})
     return {"benchmarks": results}
+
+
+def bench_outcome(result: dict) -> str | None:
+    """Why a benchmark run is incomplete (exit status 3): a benchmark that ran and exited non-zero
+    (e.g. the servo suite with no rows to report)."""
+    failed = [f"{n} exited {r['exit_code']}" for n, r in (result.get("benchmarks") or {}).items()
+              if isinstance(r, dict) and r.get("exit_code")]
+    return ", ".join(failed) or None
 
 
 def add_parser(sub) -> None:
@@ -103,4 +113,4 @@ def add_parser(sub) -> None:
                    help="print the result as JSON on standard output; --json FILE writes it to FILE instead "
                    "(with `all`: the rows, {\"rows\": [{\"name\", \"value\", \"unit\", \"anchor\", "
                    "\"anchor_value\", \"ratio\"}, …]})")
-    b.set_defaults(func=cmd_bench, print_help=b.print_help)
+    b.set_defaults(func=cmd_bench, print_help=b.print_help, outcome=bench_outcome)
