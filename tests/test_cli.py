@@ -183,7 +183,9 @@ def test_bench_lists_the_scripts(capsys):
 
 def test_a_bare_bench_lists_them_with_a_hint_and_runs_none(capsys, monkeypatch):
     ran = []
-    monkeypatch.setattr(subprocess, "run", lambda *a, **k: ran.append(a))  # a benchmark run would show here
+    from mjmanip.cli import bench as B
+
+    monkeypatch.setattr(B, "_run_child", lambda *a, **k: ran.append(a))  # a benchmark run would show here
     assert main(["bench"]) == 0
     out = capsys.readouterr().out
     assert "vision: python -m mjmanip.benchmarks.vision" in out and "none run" in out and "mjmanip bench all" in out
@@ -410,8 +412,8 @@ def test_bench_passes_on_what_its_benchmark_exited_with(monkeypatch, capfd):
 
     for child, expect, last in ((2, 2, "mjmanip: error: bench: servo-suite: bad options (see above)"),
                                 (1, 3, "mjmanip: incomplete: bench: servo-suite exited 1"),
-                                (130, 130, "mjmanip: interrupted")):
-        monkeypatch.setattr(B.subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, child))
+                                (130, 130, "mjmanip: interrupted"), (143, 143, "mjmanip: terminated")):
+        monkeypatch.setattr(B, "_run_child", lambda cmd, **kw: child)
         assert main(["bench", "servo-suite", "--out", "unused"]) == expect
         assert _last_line(capfd.readouterr().err) == last
 

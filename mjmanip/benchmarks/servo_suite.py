@@ -20,8 +20,12 @@ from mjmanip.servobench.controllers import CONTROLLERS
 from mjmanip.servobench.plant import plant
 from mjmanip.servobench.runner import (episodes_for, plot_success, results_markdown, run_suite, summarize)
 from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
+from mjmanip.util.files import check_output_dir
+from mjmanip.util.journal import RunJournal
 from mjmanip.util.jsonio import write_json
+from mjmanip.util.parallel import process_pool
 from mjmanip.util.progress import advance, progress_bar
+from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
 
 __all__ = ["main", "throughput", "one_core_throughput", "throughput_rows", "default_controllers"]
@@ -130,19 +134,64 @@ def _cwd_on_path() -> None:
 def _executor(args):
     from contextlib import nullcontext
 
-    from mjmanip.util.parallel import process_pool
-
     if args.scheduler:
         try:
             from distributed import Client
         except ImportError:
             raise SystemExit("--scheduler needs dask.distributed: pip install distributed") from None
         client = Client(args.scheduler)
-        return client, client.get_executor()
+        return client, client.get_executor(retries=1)  # a lost worker's episode runs again elsewhere
     if args.workers > 1:
         ex = process_pool(args.workers)  # spawned: rendered episodes render in the workers
         return ex, ex
     return nullcontext(), None
+
+
+def _options(argv) -> list[str]:
+    """The options the run was started with (for ``--resume DIR`` alone)."""
+    opts = list(sys.argv[1:] if argv is None else argv)
+    if "--resume" in opts:
+        k = opts.index("--resume")
+        del opts[k:k + 2]
+    return [str(o) for o in opts]
+
+
+def _resumed_args(ap, args, given: list[str]):
+    """``--resume DIR``: the options the run in DIR was started with, then the ones given now on top
+    (those that change the results must match the run's: :func:`_resume_journal` checks)."""
+    from mjmanip.util.jsonio import read_json
+
+    run = args.resume / "journal" / "run.json"
+    if not run.is_file():
+        ap.error(f"--resume {args.resume}: no interrupted run there (no journal/run.json)")
+    args = ap.parse_args([*read_json(run)["config"]["argv"], *given])
+    args.out = args.resume
+    return args
+
+
+def _resume_journal(out: Path, config: dict) -> RunJournal:
+    from mjmanip.util.jsonio import read_json
+
+    recorded = read_json(out / "journal" / "run.json")["config"]
+    return RunJournal.start(out, config | {"argv": recorded.get("argv", [])}, resume=True)
+
+
+def _interrupted(args, journal: RunJournal, episodes, families, goals: int, measurement: str, exc) -> int:
+    """Ctrl-C or SIGTERM: the table of what finished (written as a partial result), the resume command."""
+    finished = journal.finished()
+    results = [finished[k] for k in sorted(finished)]
+    rows = summarize(results, families)
+    meta = {"title": f"interrupted after {len(results)} of {len(episodes)} episodes ({measurement} cameras, "
+                     f"{goals} goal{'' if goals == 1 else 's'} per scenario)",
+            "description": "Partial: the rows hold the episodes that finished; resume to complete the table."}
+    write_json(args.out / "results.json", {"rows": rows, "episodes": results, "meta": meta, "partial": True,
+                                          "families": families, "goals": goals, "robot": args.robot})
+    (args.out / "results.md").write_text(results_markdown(rows, meta) + "\n")
+    if rows:
+        print(results_markdown(rows, meta))
+    print(f"\nservo suite interrupted: {len(results)} of {len(episodes)} episodes finished and kept in "
+          f"{args.out / 'journal'}; resume with: mjmanip bench servo-suite --resume {args.out}", file=sys.stderr)
+    return interrupt_status(exc)
 
 
 def main(argv=None) -> int:
@@ -164,8 +213,13 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1: serial)")
     ap.add_argument("--scheduler", default=None, help="dask scheduler address, e.g. tcp://10.0.0.5:8786")
     ap.add_argument("--no-throughput", action="store_true", help="skip the rendered throughput measurement")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar on standard error")
+    ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue the interrupted run in DIR (its journal): the episodes it finished are kept, "
+                         "the rest run; alone, it takes the options the run was started with")
     args = ap.parse_args(argv)
+    if args.resume is not None:
+        args = _resumed_args(ap, args, list(sys.argv[1:] if argv is None else argv))
     measurement = args.measurement
     if args.controllers is None:
         controllers = default_controllers(measurement)
@@ -183,12 +237,30 @@ def main(argv=None) -> int:
         episodes = episodes_for(controllers, families, goals, measurement=measurement, robot=args.robot)
     except ValueError as exc:
         ap.error(str(exc))
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_output_dir(args.out)
+        config = {"controllers": controllers, "families": families, "goals": goals, "measurement": measurement,
+                  "robot": args.robot, "episodes": len(episodes)}
+        if args.resume is None:
+            journal = RunJournal.start(args.out, config | {"argv": _options(argv)})
+        else:
+            journal = _resume_journal(args.out, config)
+    except ValueError as exc:
+        ap.error(str(exc))
+    done = {int(k): v for k, v in journal.finished().items()}
     t0 = time.perf_counter()
     owner, executor = _executor(args)
     bar = progress_bar(len(episodes), "servo suite", unit="episode", enabled=not args.no_progress)
-    with owner:
-        results = run_suite(episodes, executor, on_done=lambda k: advance(bar, k))
+    advance(bar, len(done))
+    try:
+        with sigterm_as_interrupt(), owner:
+            results = run_suite(episodes, executor, on_done=lambda k: advance(bar, k), done=done,
+                                on_result=lambda i, r: journal.record(f"{i:06d}", r),
+                                new_executor=(lambda: process_pool(args.workers)) if args.workers > 1 and
+                                not args.scheduler else None)
+    except KeyboardInterrupt as exc:
+        bar.close()
+        return _interrupted(args, journal, episodes, families, goals, measurement, exc)
     bar.close()
     wall = time.perf_counter() - t0
     rows = summarize(results, families)

@@ -15,7 +15,8 @@ import sys
 import textwrap
 from typing import Sequence
 
-from .common import (EXIT_BROKEN_PIPE, EXIT_CODES, EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, CliError,
+from ..util.signals import Terminated, interrupt_status, sigterm_as_interrupt
+from .common import (EXIT_BROKEN_PIPE, EXIT_CODES, EXIT_INCOMPLETE, EXIT_OK, EXIT_USAGE, CliError,
                      emit)
 
 __all__ = ["main", "build_parser", "CliError", "DESCRIPTION"]
@@ -56,10 +57,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mjmanip`` with ``argv``; returns the exit status (:data:`~mjmanip.cli.common.EXIT_CODES`:
     0 success, 2 user error, 3 incomplete, 130 interrupted, 141 standard output closed early)."""
     try:
-        return _run(argv)
-    except KeyboardInterrupt:
-        print("mjmanip: interrupted", file=sys.stderr, flush=True)
-        return EXIT_INTERRUPTED
+        with sigterm_as_interrupt():
+            return _run(argv)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
+        print(f"mjmanip: {'terminated' if isinstance(exc, Terminated) else 'interrupted'}", file=sys.stderr, flush=True)
+        return interrupt_status(exc)
     except BrokenPipeError:  # `mjmanip model crs_a465 --json | head -1`: quietly
         _stdout_to_devnull()
         return EXIT_BROKEN_PIPE

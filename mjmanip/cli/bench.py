@@ -14,6 +14,7 @@ import sys
 import time
 
 from .. import benchmarks as _benchmarks
+from ..util.signals import EXIT_TERMINATED, Terminated, sigterm_as_interrupt
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, CliError, say_for
 
 __all__ = ["available", "add_parser", "cmd_bench"]
@@ -76,10 +77,12 @@ def cmd_bench(args: argparse.Namespace) -> dict:
             cmd += ["--json", json_file]
         say(f"== bench {name}: {' '.join(cmd[1:])}")
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, stdout=sys.stderr if args.json else None)
-        results[name] = {"exit_code": proc.returncode, "wall_time_s": time.perf_counter() - t0, "command": cmd[1:]}
-        say(f"== bench {name}: exit {proc.returncode} in {results[name]['wall_time_s']:.1f} s")
+        code = _run_child(cmd, stdout=sys.stderr if args.json else None)
+        results[name] = {"exit_code": code, "wall_time_s": time.perf_counter() - t0, "command": cmd[1:]}
+        say(f"== bench {name}: exit {code} in {results[name]['wall_time_s']:.1f} s")
     codes = {n: r["exit_code"] for n, r in results.items() if r["exit_code"]}
+    if EXIT_TERMINATED in codes.values():
+        raise Terminated
     if EXIT_INTERRUPTED in codes.values():
         raise KeyboardInterrupt
     if EXIT_USAGE in codes.values():  # the benchmark refused its options (its message is above)
@@ -89,6 +92,21 @@ def cmd_bench(args: argparse.Namespace) -> dict:
 
         write_json(json_file, {"benchmarks": results})
     return {"benchmarks": results}
+
+
+def _run_child(cmd: list[str], stdout=None) -> int:
+    """Run a benchmark and return its exit status. Ctrl-C reaches the benchmark too (one process
+    group): it is left to end cleanly — keep what it finished, print how to resume — and its status
+    (130) is passed on; SIGTERM to this process is passed to it the same way."""
+    proc = subprocess.Popen(cmd, stdout=stdout)
+    with sigterm_as_interrupt():
+        while True:
+            try:
+                return proc.wait()
+            except Terminated:
+                proc.terminate()  # the benchmark ends cleanly on SIGTERM, as on Ctrl-C
+            except KeyboardInterrupt:
+                pass  # the benchmark got the same Ctrl-C: wait for it to finish its partial output
 
 
 def bench_outcome(result: dict) -> str | None:

@@ -7,9 +7,12 @@ import sys
 import numpy as np
 
 from ..util.jsonio import dumps
+from ..util.signals import EXIT_INTERRUPTED as EXIT_SIGINT
+from ..util.signals import EXIT_TERMINATED as EXIT_SIGTERM
 from ..vision.sensors import MEASUREMENTS
 
-__all__ = ["EXIT_OK", "EXIT_BROKEN_PIPE", "EXIT_USAGE", "EXIT_INCOMPLETE", "EXIT_INTERRUPTED", "EXIT_CODES",
+__all__ = ["EXIT_OK", "EXIT_BROKEN_PIPE", "EXIT_USAGE", "EXIT_INCOMPLETE", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
+           "EXIT_CODES",
            "CliError", "say_for", "emit", "add_json", "add_measurement", "positive_float", "nonneg_int", "finite_float",
            "robot_arg"]
 
@@ -24,14 +27,17 @@ EXIT_USAGE = 2
 #: stopped without reaching its goal: ``mjmanip: incomplete: COMMAND: …``.
 EXIT_INCOMPLETE = 3
 #: Interrupted (Ctrl-C, SIGINT): 128 + 2, as a shell reports it.
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = EXIT_SIGINT
+#: Ended by SIGTERM (``kill PID``, a job scheduler): 128 + 15.
+EXIT_TERMINATED = EXIT_SIGTERM
 #: Status → meaning (the help's epilog and the docs' table).
 EXIT_CODES = {
     EXIT_OK: "success: every asked-for result was produced",
     EXIT_USAGE: "bad input: a file, field, option or parameter (the message names it)",
     EXIT_INCOMPLETE: "incomplete: it ran, but an asked-for result was not produced (a waypoint unreachable, "
                      "a robot refused, a servo stopped without reaching its goal)",
-    EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C); a long run keeps what it finished and says how to resume",
+    EXIT_TERMINATED: "ended by SIGTERM; as interrupted",
     EXIT_BROKEN_PIPE: "standard output was closed early (e.g. piped into head); nothing more is printed",
 }
 

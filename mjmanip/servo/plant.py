@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import mujoco
-import numpy as np
 
 from ..control.servo_spec import ServoSpec, make_servo
 from ..kinematics.site import SiteKinematics

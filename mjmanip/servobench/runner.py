@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..util.checks import choice, number
-from ..util.parallel import map_in_order
+from ..util.parallel import map_in_order, run_units
 from ..vision.sensors import MEASUREMENTS
 from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, resolve_controller
 from .plant import DEFAULT_ROBOT, plant
@@ -164,9 +164,35 @@ def episodes_for(controllers, families, goals: int, *, levels=LEVELS, measuremen
     return eps
 
 
-def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done=None) -> list[dict]:
-    """Run the episodes (in order), serially or through ``executor``; ``on_done(k)`` after each."""
-    return map_in_order(run_episode, episodes, executor, on_done)
+def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done=None, *, done=None,
+              on_result=None, new_executor=None) -> list[dict]:
+    """Run the episodes (in order), serially or through ``executor``; ``on_done(k)`` after each, with
+    k the number finished. For a long run (:func:`mjmanip.util.parallel.run_units`): ``done``, the
+    results already finished (index → result), are not run again; ``on_result(i, result)`` as each
+    finishes; with ``new_executor`` an episode whose worker process died runs again elsewhere, and
+    is recorded as failed (:func:`failed_episode`) if it kills a worker twice."""
+    if done is None and on_result is None and new_executor is None:
+        return map_in_order(run_episode, episodes, executor, on_done)
+    finished = [len(done or {})]
+
+    def record(i: int, r: dict) -> None:
+        finished[0] += 1
+        if on_result is not None:
+            on_result(i, r)
+        if on_done is not None:
+            on_done(finished[0])
+
+    return run_units(run_episode, episodes, executor=executor, new_executor=new_executor, done=done,
+                     on_result=record, on_failure=lambda ep, exc: failed_episode(ep, f"{type(exc).__name__}: {exc}"))
+
+
+def failed_episode(ep: Episode, error: str) -> dict:
+    """The record of an episode that could not run to its end (its worker process died twice):
+    not a success, ``stop`` = ``"worker_failed"`` and the reason in ``error``."""
+    return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
+            "success": False, "time_s": None, "final_px": math.nan, "final_mm": math.nan, "overshoot_px": math.nan,
+            "peak_v": math.nan, "stop": "worker_failed", "error": error, "rig_draws": None,
+            "measurement": ep.measurement, "wall_s": 0.0}
 
 
 def _nan_pct(values, q):

@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["to_builtin", "to_jsonable", "from_jsonable", "dumps", "write_json"]
+from .files import atomic_write_text
+
+__all__ = ["to_builtin", "to_jsonable", "from_jsonable", "dumps", "write_json", "read_json"]
 
 _NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
 
@@ -80,8 +82,11 @@ def dumps(value: Any, *, indent: int | None = 1) -> str:
 
 
 def write_json(path: str | Path, value: Any, *, indent: int | None = 1) -> Path:
-    """Write :func:`dumps` of ``value`` to ``path`` (parent folders created); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(dumps(value, indent=indent) + "\n")
-    return path
+    """Write :func:`dumps` of ``value`` to ``path`` (parent folders created) atomically
+    (:func:`~mjmanip.util.files.atomic_write_text`); returns the path."""
+    return atomic_write_text(path, dumps(value, indent=indent) + "\n")
+
+
+def read_json(path: str | Path) -> Any:
+    """The value :func:`write_json` wrote to ``path`` (non-finite numbers back as floats)."""
+    return from_jsonable(json.loads(Path(path).read_text(encoding="utf-8")))

@@ -1,13 +1,17 @@
 """Independent jobs through any ``concurrent.futures.Executor`` (a process pool, a dask
-``Client.get_executor()``) or serially, results in order."""
+``Client.get_executor()``) or serially, results in order: :func:`map_in_order`, and
+:func:`run_units` for long runs (each result handed over as it finishes, a dead worker's jobs
+retried, Ctrl-C ending the workers)."""
 from __future__ import annotations
 
 import multiprocessing
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
-from typing import Callable, Iterable, TypeVar
+import signal
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Callable, Iterable, Sequence, TypeVar
 
-__all__ = ["map_in_order", "process_pool"]
+__all__ = ["map_in_order", "process_pool", "run_units", "stop_workers"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -32,4 +36,125 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     Not ``fork``: a process forked after its parent has rendered inherits the locks of Mesa's
     llvmpipe threads and hangs in its first render (reproduced with a rendered co-design
     candidate: no result in 60 s), and a pool forks new workers whenever it needs them."""
-    return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_sigint)
+
+
+def _ignore_sigint() -> None:
+    """In a worker: Ctrl-C (sent to the whole process group) is the parent's to handle."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def stop_workers(executor: Executor) -> None:
+    """Cancel what has not started and end a process pool's workers now (other executors: cancel)."""
+    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    # earlier Pythons have no public way: the pool's own processes (shutdown forgets them: read first)
+    procs = list((getattr(executor, "_processes", None) or {}).values())
+    try:
+        executor.shutdown(wait=False, cancel_futures=True)
+    except TypeError:  # an executor without cancel_futures (dask's): it cancels on shutdown
+        executor.shutdown(wait=False)
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join(5)
+
+
+def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | None = None,
+              new_executor: Callable[[], Executor] | None = None, done: dict[int, R] | None = None,
+              on_result: Callable[[int, R], None] | None = None,
+              on_failure: Callable[[T, BaseException], R] | None = None) -> list[R]:
+    """``[fn(x) for x in items]`` for a long run: the units in ``done`` (index → result, e.g. from a
+    resumed run's journal) are not run again; ``on_result(i, r)`` is called as each one finishes
+    (to record it); with ``executor``, units run in parallel.
+
+    A worker process that dies (killed, out of memory) breaks a process pool: with ``new_executor``
+    the units it had not finished run again on a fresh pool; if that breaks too, each remaining unit
+    runs alone on its own one-worker pool, and a unit that breaks that one too is the cause:
+    ``on_failure(item, error)`` makes its result (without ``on_failure`` the error is raised). A
+    dask executor retries by itself (``Client.get_executor(retries=1)``); a unit that still fails
+    goes to ``on_failure``. Ctrl-C cancels what has not started, ends the workers
+    (:func:`stop_workers`) and re-raises ``KeyboardInterrupt``: what finished was handed over."""
+    results: dict[int, R] = dict(done or {})
+    todo = [i for i in range(len(items)) if i not in results]
+
+    def finish(i: int, r: R) -> None:
+        results[i] = r
+        if on_result is not None:
+            on_result(i, r)
+
+    if executor is None:
+        for i in todo:
+            finish(i, fn(items[i]))
+        return [results[i] for i in range(len(items))]
+    broken = _run_on(executor, fn, items, todo, finish, on_failure)
+    if broken and new_executor is not None:
+        pool = new_executor()
+        try:
+            broken = _run_on(pool, fn, items, broken, finish, on_failure)
+        finally:
+            pool.shutdown(wait=True)
+        for i in broken:  # alone, so that a pool that breaks names its unit
+            solo = process_pool(1)
+            try:
+                if _run_on(solo, fn, items, [i], finish, on_failure):
+                    err = BrokenProcessPool(f"a worker process died twice running unit {i}")
+                    if on_failure is None:
+                        raise err
+                    finish(i, on_failure(items[i], err))
+            finally:
+                solo.shutdown(wait=True)
+    elif broken:
+        raise BrokenProcessPool(f"a worker process died; {len(broken)} unit(s) unfinished (no new_executor to retry)")
+    return [results[i] for i in range(len(items))]
+
+
+def _run_on(executor: Executor, fn, items, todo: list[int], finish, on_failure) -> list[int]:
+    """Run units ``todo`` on ``executor``; returns those a broken process pool left unfinished
+    (every unit that did finish is handed to ``finish`` first)."""
+    futures: dict = {}
+    handled: set[int] = set()
+
+    def take(f) -> None:
+        i = futures[f]
+        try:
+            r = f.result()
+        except BrokenProcessPool:
+            raise
+        except Exception as exc:  # noqa: BLE001  (a dask worker lost twice, …)
+            if on_failure is None or not _is_worker_loss(exc):
+                raise
+            r = on_failure(items[i], exc)
+        handled.add(i)
+        finish(i, r)
+
+    try:
+        try:
+            for i in todo:
+                futures[executor.submit(fn, items[i])] = i
+            pending = set(futures)
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(finished, key=futures.get):
+                    take(f)
+        except BrokenProcessPool:
+            for f in sorted(futures, key=futures.get):  # what finished before the pool broke
+                if futures[f] not in handled and _done_ok(f):
+                    take(f)
+            return [i for i in todo if i not in handled]
+    except KeyboardInterrupt:
+        stop_workers(executor)
+        raise
+    return []
+
+
+def _done_ok(future) -> bool:
+    return future.done() and not future.cancelled() and future.exception() is None
+
+
+def _is_worker_loss(exc: BaseException) -> bool:
+    """A unit's failure that is the worker's, not the unit's (dask's KilledWorker)."""
+    return type(exc).__name__ in ("KilledWorker", "BrokenProcessPool")

@@ -1,0 +1,123 @@
+"""Long runs lose nothing: finished units are journalled atomically, a resumed run ends with the
+same results as an uninterrupted one, a dead worker's unit is retried then recorded as failed,
+Ctrl-C and SIGTERM end a run with its partial table and the resume command, and an output folder
+that cannot be written is refused before the run starts."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mjmanip.util.files import check_output_dir
+from mjmanip.util.journal import RunJournal
+from mjmanip.util.jsonio import read_json, write_json
+from mjmanip.util.parallel import process_pool, run_units
+
+ROOT = Path(__file__).resolve().parents[1]
+SUITE = ["--controllers", "thesis-multirate", "--families", "pixel_noise", "--goals", "1", "--no-throughput",
+         "--no-progress", "--workers", "2"]
+
+
+def test_the_journal_keeps_units_and_refuses_a_resume_with_other_options(tmp_path):
+    j = RunJournal.start(tmp_path, {"goals": 3, "families": ["latency"]})
+    j.record("000001", {"x": float("nan"), "ok": True})
+    assert RunJournal.start(tmp_path, {"goals": 3, "families": ["latency"]}, resume=True).finished() == \
+        {"000001": {"x": pytest.approx(float("nan"), nan_ok=True), "ok": True}}
+    with pytest.raises(ValueError, match=r"--resume .*: the run there was started with other options: goals: was 3, "
+                                         r"now 5"):
+        RunJournal.start(tmp_path, {"goals": 5, "families": ["latency"]}, resume=True)
+    assert RunJournal.start(tmp_path, {"goals": 5}).finished() == {}  # a new run clears the old journal
+    with pytest.raises(ValueError, match="no interrupted run there"):
+        RunJournal.start(tmp_path / "elsewhere", {}, resume=True)
+    with pytest.raises(ValueError, match="plain file name"):
+        j.record("../x", 1)
+
+
+def test_a_file_is_replaced_whole_and_keeps_the_usual_mode(tmp_path):
+    p = write_json(tmp_path / "r.json", {"a": [1, 2]})
+    assert read_json(p) == {"a": [1, 2]} and not list(tmp_path.glob(".*tmp"))
+    umask = os.umask(0)
+    os.umask(umask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_before_the_run(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match=r"--out .*a-file/run: cannot write there"):
+        check_output_dir(blocker / "run")
+    import shutil
+
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(100, 100, 10 * 2**20))
+    with pytest.raises(ValueError, match=r"only 10.0 MiB free on its disk; a run needs at least 50 MiB"):
+        check_output_dir(tmp_path / "full")
+
+
+def test_a_dead_workers_unit_is_retried_once_then_recorded_as_failed(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "tests"))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]))
+    from long_run_units import square_or_die
+
+    seen = []
+    pool = process_pool(2)
+    try:
+        out = run_units(square_or_die, [(x, str(tmp_path)) for x in range(7)], executor=pool,
+                        new_executor=lambda: process_pool(2), on_result=lambda i, r: seen.append(i),
+                        on_failure=lambda item, exc: f"failed: {exc}")
+    finally:
+        pool.shutdown()
+    assert out == [0, 1, 4, 9, 16, "failed: a worker process died twice running unit 5", 36]  # 3 died once: retried
+    assert sorted(seen) == list(range(7))
+    done = {0: "kept", 1: "kept"}  # a resumed run: finished units are not run again
+    assert run_units(lambda x: x[0], [(x, "") for x in range(3)], done=done) == ["kept", "kept", 2]
+
+
+def _suite(out: Path, *extra: str, wait: bool = True):
+    cmd = [sys.executable, "-m", "mjmanip.benchmarks.servo_suite", *SUITE, "--out", str(out), *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    return proc.communicate(timeout=600) + (proc.returncode,) if wait else proc
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("full")
+    _, err, rc = _suite(out)
+    assert rc == 0, err
+    return json.loads((out / "results.json").read_text())
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_suite_keeps_what_finished_and_resumes_to_the_same_results(tmp_path, uninterrupted, sig,
+                                                                                  status):
+    proc = _suite(tmp_path / "cut", wait=False)
+    units = tmp_path / "cut" / "journal" / "units"
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list(units.glob("*.json"))) < 1:
+        time.sleep(0.2)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and "leaked semaphore" not in err, err
+    kept = len(list(units.glob("*.json")))
+    assert f"servo suite interrupted: {kept} of 4 episodes finished" in err
+    assert f"resume with: mjmanip bench servo-suite --resume {tmp_path / 'cut'}" in err
+    assert read_json(tmp_path / "cut" / "results.json")["partial"] is True
+    # its workers are gone
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(tmp_path / "cut") not in ps
+    # resumed (the options come from the journal; one that changes the results is refused)
+    _, err2, rc2 = _suite(tmp_path / "cut", "--resume", str(tmp_path / "cut"), "--goals", "2")
+    assert rc2 == 2 and "goals: was 1, now 2" in err2
+    cmd = [sys.executable, "-m", "mjmanip.benchmarks.servo_suite", "--resume", str(tmp_path / "cut"), "--no-progress"]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr
+    a, b = uninterrupted, json.loads((tmp_path / "cut" / "results.json").read_text())
+    assert a["rows"] == b["rows"]
+    assert [{k: v for k, v in e.items() if k != "wall_s"} for e in a["episodes"]] == \
+        [{k: v for k, v in e.items() if k != "wall_s"} for e in b["episodes"]]
