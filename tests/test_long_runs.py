@@ -121,3 +121,15 @@ def test_an_interrupted_suite_keeps_what_finished_and_resumes_to_the_same_result
     assert a["rows"] == b["rows"]
     assert [{k: v for k, v in e.items() if k != "wall_s"} for e in a["episodes"]] == \
         [{k: v for k, v in e.items() if k != "wall_s"} for e in b["episodes"]]
+
+
+@pytest.mark.parametrize("command", ["pipeline", "design", "servo", "render", "demo"])
+def test_every_long_command_refuses_an_output_folder_it_cannot_write(tmp_path, command, capsys):
+    from mjmanip.cli import main
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    argv = {"pipeline": ["pipeline"], "design": ["design", "--case", "tube-weld"], "servo": ["servo"],
+            "render": ["render", "crs_a465"], "demo": ["demo"]}[command]
+    assert main([*argv, "--out", str(blocker / "out")]) == 2
+    assert "cannot write there" in capsys.readouterr().err

@@ -15,6 +15,7 @@ import sys
 import textwrap
 from typing import Sequence
 
+from ..util.files import check_output_dir
 from ..util.signals import Terminated, interrupt_status, sigterm_as_interrupt
 from .common import (EXIT_BROKEN_PIPE, EXIT_CODES, EXIT_INCOMPLETE, EXIT_OK, EXIT_USAGE, CliError,
                      emit)
@@ -67,6 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
 
 
+#: The subcommands whose ``--out`` is a folder they write results to (``model --out`` is a file).
+OUTPUT_FOLDER_COMMANDS = ("pipeline", "demo", "design", "servo", "render", "calibrate")
+
+
 def _run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
@@ -75,6 +80,8 @@ def _run(argv: Sequence[str] | None) -> int:
             parser.error(f"unrecognized arguments: {' '.join(unknown)}")
         args.extra = [*unknown, *args.extra]  # a benchmark's own options: passed to it
     try:
+        if args.command in OUTPUT_FOLDER_COMMANDS and getattr(args, "out", None) is not None:
+            check_output_dir(args.out)  # before the run: an unwritable or full disk loses nothing
         result = args.func(args)
     except (CliError, ValueError) as exc:  # a bad file, field or parameter (the message names it)
         print(f"mjmanip: error: {exc}", file=sys.stderr)
