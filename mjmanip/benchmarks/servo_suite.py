@@ -194,9 +194,11 @@ def _interrupted(args, journal: RunJournal, episodes, families, goals: int, meas
     return interrupt_status(exc)
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The suite's options (``mjmanip bench servo-suite --help``)."""
     ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("out/servo_suite"))
+    ap.add_argument("--out", type=Path, default=Path("out/servo_suite"),
+                    help="output folder: results.json, results.md, success.png and the journal (default out/servo_suite)")
     ap.add_argument("--quick", action="store_true", help="3 goals per scenario (closed-form: < 10 min on 2 cores)")
     ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} or "
                     "module:callable, a controller factory of your own imported by name in every worker (e.g. "
@@ -217,6 +219,11 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
                     help="continue the interrupted run in DIR (its journal): the episodes it finished are kept, "
                          "the rest run; alone, it takes the options the run was started with")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
     if args.resume is not None:
         args = _resumed_args(ap, args, list(sys.argv[1:] if argv is None else argv))
