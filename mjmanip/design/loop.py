@@ -78,6 +78,33 @@ class DesignResult:
         return feas[pareto_front(F)]
 
 
+def _seeds(space, x0) -> tuple[np.ndarray | None, dict]:
+    """The seeds' decision vectors ("sembrado" [D §3.3.1]) — robots encoded with their parameters
+    clipped into the bounds (and which were clipped), or vectors checked — or None."""
+    clipped: dict = {}
+    if x0 is None:
+        return None, clipped
+    seeds = [x0] if isinstance(x0, DHRobot) else list(x0) if not isinstance(x0, np.ndarray) else None
+    if seeds is not None and all(isinstance(r, DHRobot) for r in seeds):
+        for r in seeds:
+            clipped.update(space.clipped(r))
+        return np.array([space.encode(r, clip=True, strict=False) for r in seeds]), clipped
+    return np.atleast_2d(space.check(x0, "x0")), clipped
+
+
+def _fitness(problem: DesignProblem, fitness, X0: np.ndarray | None):
+    """The fitness object of ``fitness`` (a name or a callable); the weighted sum referenced to the first seed."""
+    if isinstance(fitness, str):
+        choice(fitness, "fitness", ("discriminant", "weighted"))
+        if fitness == "discriminant":
+            return DiscriminantFitness(problem.indices)
+        return (WeightedSumFitness.from_evaluation(evaluate_population(problem, X0[:1]))
+                if X0 is not None else WeightedSumFitness())
+    if callable(fitness):
+        return fitness
+    raise ValueError(f"fitness must be 'discriminant', 'weighted' or a callable, got {fitness!r}")
+
+
 def design(
     problem: DesignProblem,
     *,
@@ -121,27 +148,8 @@ def design(
     if space.dim == 0:
         raise ValueError("problem.space has no free parameter: nothing to design (use evaluate_robot)")
     t_start = time.perf_counter()
-    clipped: dict = {}
-    X0 = None
-    if x0 is not None:
-        seeds = [x0] if isinstance(x0, DHRobot) else list(x0) if not isinstance(x0, np.ndarray) else None
-        if seeds is not None and all(isinstance(r, DHRobot) for r in seeds):
-            for r in seeds:
-                clipped.update(space.clipped(r))
-            X0 = np.array([space.encode(r, clip=True, strict=False) for r in seeds])
-        else:
-            X0 = np.atleast_2d(space.check(x0, "x0"))
-    if isinstance(fitness, str):
-        choice(fitness, "fitness", ("discriminant", "weighted"))
-        if fitness == "discriminant":
-            fit: Any = DiscriminantFitness(problem.indices)
-        else:
-            fit = (WeightedSumFitness.from_evaluation(evaluate_population(problem, X0[:1]))
-                   if X0 is not None else WeightedSumFitness())
-    elif callable(fitness):
-        fit = fitness
-    else:
-        raise ValueError(f"fitness must be 'discriminant', 'weighted' or a callable, got {fitness!r}")
+    X0, clipped = _seeds(space, x0)
+    fit = _fitness(problem, fitness, X0)
     es = EvoNorm(space.bounds, pop_size=pop_size, select_frac=select_frac, seed=seed, x0=X0,
                  sigma_mode=sigma_mode, generations=generations, max_evals=max_evals, target=target)
     warm = None
