@@ -26,6 +26,56 @@ __all__ = ["CameraSensor", "RigSensor"]
 # --------------------------------------------------------------------------------------------
 # sensors
 # --------------------------------------------------------------------------------------------
+def _model_camera(model: mujoco.MjModel, camera: Camera) -> int:
+    """The id of ``camera`` in ``model``, checked to be the same camera (resolution, offscreen
+    buffer, intrinsics, position) — a model built from it (``CameraRig.to_mjcf``)."""
+    cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera.name)
+    if cid < 0:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+        raise ValueError(f"CameraSensor: the model has no camera named {camera.name!r}; it has {names}")
+    W, H = camera.resolution
+    if tuple(model.cam_resolution[cid]) != (W, H):
+        raise ValueError(
+            f"CameraSensor({camera.name}): model camera resolution {tuple(model.cam_resolution[cid])} "
+            f"differs from the Camera's {(W, H)}; build the model from the same Camera"
+        )
+    if W > model.vis.global_.offwidth or H > model.vis.global_.offheight:
+        raise ValueError(
+            f"CameraSensor({camera.name}): resolution {(W, H)} exceeds the offscreen buffer "
+            f"{(model.vis.global_.offwidth, model.vis.global_.offheight)} (use CameraRig.to_mjcf)"
+        )
+    intr = (camera.focal_length, camera.focal_length, *camera.principal_offset())
+    if not np.allclose(model.cam_intrinsic[cid], intr, rtol=1e-5, atol=1e-9) or (
+            model.cam_bodyid[cid] == 0 and not np.allclose(model.cam_pos[cid], camera.position, atol=1e-9)):
+        raise ValueError(
+            f"CameraSensor({camera.name}): the model's camera (pos {model.cam_pos[cid].tolist()}, intrinsic "
+            f"{model.cam_intrinsic[cid].tolist()}) differs from the Camera's (pos {camera.position.tolist()}, "
+            f"intrinsic {list(intr)}); build the model from the same Camera (CameraRig.to_mjcf)"
+        )
+    return cid
+
+
+def _markers(model: mujoco.MjModel, camera: Camera, names: list, given) -> list[tuple[int, float, tuple]]:
+    """(geom id, radius, rgba) of each marker geom ``names``, which must exist and have distinct colours
+    (each is segmented by its own)."""
+    if not names or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"CameraSensor({camera.name}): marker_geom must be a geom name or a non-empty list of "
+                         f"them, got {given!r}")
+    markers = []
+    for name in names:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid < 0:
+            raise ValueError(f"CameraSensor({camera.name}): the model has no marker geom named {name!r}")
+        rgba = tuple(float(v) for v in (model.mat_rgba[model.geom_matid[gid]] if model.geom_matid[gid] >= 0
+                                        else model.geom_rgba[gid]))
+        markers.append((gid, float(model.geom_size[gid, 0]), rgba))
+    colours = [m[2][:3] for m in markers]
+    if len(set(colours)) != len(colours):
+        raise ValueError(f"CameraSensor({camera.name}): the markers {names} must have distinct colours (each is "
+                         f"segmented by its own), got {colours}")
+    return markers
+
+
 class CameraSensor:
     """Marker measurements from one MuJoCo camera, through one persistent renderer.
 
@@ -64,29 +114,8 @@ class CameraSensor:
         self._renderer: mujoco.Renderer | None = None
         if not isinstance(camera, Camera):
             raise ValueError(f"CameraSensor: camera must be a mjmanip.vision.Camera, got {type(camera).__name__}")
-        cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera.name)
-        if cid < 0:
-            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
-            raise ValueError(f"CameraSensor: the model has no camera named {camera.name!r}; it has {names}")
+        cid = _model_camera(model, camera)
         W, H = camera.resolution
-        if tuple(model.cam_resolution[cid]) != (W, H):
-            raise ValueError(
-                f"CameraSensor({camera.name}): model camera resolution {tuple(model.cam_resolution[cid])} "
-                f"differs from the Camera's {(W, H)}; build the model from the same Camera"
-            )
-        if W > model.vis.global_.offwidth or H > model.vis.global_.offheight:
-            raise ValueError(
-                f"CameraSensor({camera.name}): resolution {(W, H)} exceeds the offscreen buffer "
-                f"{(model.vis.global_.offwidth, model.vis.global_.offheight)} (use CameraRig.to_mjcf)"
-            )
-        intr = (camera.focal_length, camera.focal_length, *camera.principal_offset())
-        if not np.allclose(model.cam_intrinsic[cid], intr, rtol=1e-5, atol=1e-9) or (
-                model.cam_bodyid[cid] == 0 and not np.allclose(model.cam_pos[cid], camera.position, atol=1e-9)):
-            raise ValueError(
-                f"CameraSensor({camera.name}): the model's camera (pos {model.cam_pos[cid].tolist()}, intrinsic "
-                f"{model.cam_intrinsic[cid].tolist()}) differs from the Camera's (pos {camera.position.tolist()}, "
-                f"intrinsic {list(intr)}); build the model from the same Camera (CameraRig.to_mjcf)"
-            )
         if isinstance(roi_size, (bool, np.bool_)) or not float(roi_size).is_integer() or not 8 <= roi_size <= min(W, H):
             raise ValueError(
                 f"CameraSensor({camera.name}): roi_size must be an integer number of pixels in "
@@ -100,21 +129,7 @@ class CameraSensor:
         if not (0.0 < min_area_ratio <= 1.0):
             raise ValueError(f"CameraSensor({camera.name}): min_area_ratio must be in (0, 1], got {min_area_ratio}")
         names = [marker_geom] if isinstance(marker_geom, str) else list(marker_geom)
-        if not names or not all(isinstance(n, str) for n in names):
-            raise ValueError(f"CameraSensor({camera.name}): marker_geom must be a geom name or a non-empty list of "
-                             f"them, got {marker_geom!r}")
-        markers = []
-        for name in names:
-            gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-            if gid < 0:
-                raise ValueError(f"CameraSensor({camera.name}): the model has no marker geom named {name!r}")
-            rgba = tuple(float(v) for v in (model.mat_rgba[model.geom_matid[gid]] if model.geom_matid[gid] >= 0
-                                            else model.geom_rgba[gid]))
-            markers.append((gid, float(model.geom_size[gid, 0]), rgba))
-        colours = [m[2][:3] for m in markers]
-        if len(set(colours)) != len(colours):
-            raise ValueError(f"CameraSensor({camera.name}): the markers {names} must have distinct colours (each is "
-                             f"segmented by its own), got {colours}")
+        markers = _markers(model, camera, names, marker_geom)
         self.model = model
         self.camera = camera
         self.cam_id = cid
