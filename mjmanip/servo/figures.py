@@ -23,18 +23,23 @@ def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> li
 
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
-    L = result.log
-    t = L["t"]
-    yg = np.asarray(result.config.y_goal, dtype=float)
-    title = f"test {result.config.test}, {result.summary['sampling']}, {result.config.output}, {result.config.measurement}"
+    cfg = result.config
+    title = f"test {cfg.test}, {result.summary['sampling']}, {cfg.output}, {cfg.measurement}"
+    yg = np.asarray(cfg.y_goal, dtype=float)
     paths = []
-
-    def save(fig, name):
-        p = out / name
-        fig.savefig(p, dpi=dpi, bbox_inches="tight")
+    for name, draw in (("image_coordinates.png", _image_coordinates), ("voltages.png", _voltages),
+                       ("errors.png", _errors), ("screens.png", _screens), ("paths_3d.png", _paths_3d),
+                       ("cartesian.png", _cartesian)):
+        fig = draw(plt, result.log, yg, title, cfg.resolution)
+        fig.savefig(out / name, dpi=dpi, bbox_inches="tight")
         plt.close(fig)
-        paths.append(p)
+        paths.append(out / name)
+    return paths
 
+
+def _image_coordinates(plt, L, yg, title, resolution):
+    """[V Figs. 4.2–4.4]: y, y_d and ŷ per coordinate against time, the goal as a grey line."""
+    t = L["t"]
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(t, L["y"][:, i], "r", label="real")
@@ -45,17 +50,24 @@ def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> li
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t (s)")
-    save(fig, "image_coordinates.png")
+    return fig
 
+
+def _voltages(plt, L, yg, title, resolution):
+    """The control signal: each joint's voltage against time."""
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for i in range(3):
-        ax.plot(t, L["v"][:, i], label=f"joint {i + 1}")
+        ax.plot(L["t"], L["v"][:, i], label=f"joint {i + 1}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("v (V)")
     ax.legend(fontsize=8)
     ax.set_title(f"control signal, {title}")
-    save(fig, "voltages.png")
+    return fig
 
+
+def _errors(plt, L, yg, title, resolution):
+    """‖ỹ‖ to the goal and ‖y − y_d‖ to the reference against time."""
+    t = L["t"]
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     axes[0].plot(t, np.linalg.norm(L["y"] - yg, axis=1))
     axes[0].set_ylabel("‖ỹ‖ (px)")
@@ -63,10 +75,13 @@ def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> li
     axes[1].set_ylabel("‖Δy‖ (px)")
     axes[1].set_xlabel("t (s)")
     axes[0].set_title(title)
-    save(fig, "errors.png")
+    return fig
 
+
+def _screens(plt, L, yg, title, resolution):
+    """The marker's path on each camera's screen (image axes as the camera sees them)."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    W, H = result.config.resolution
+    W, H = resolution
     axes[0].plot(L["y"][:, 0], L["y"][:, 1], "r", label="y")
     axes[0].plot(L["y_d"][:, 0], L["y_d"][:, 1], "k--", label="y_d")
     axes[0].plot(*yg[:2], "bo")
@@ -76,8 +91,11 @@ def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> li
     axes[1].plot(L["y1p"][[0, -1]], L["y"][[0, -1], 2], "bo")
     axes[1].set(xlim=(0, W), ylim=(H, 0), xlabel="y'1 (px)", ylabel="y3 (px)", title="screen two")
     axes[0].legend(fontsize=8)
-    save(fig, "screens.png")
+    return fig
 
+
+def _paths_3d(plt, L, yg, title, resolution):
+    """The path in image space (y and y_d) and in Cartesian space."""
     fig = plt.figure(figsize=(10, 4.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.plot(*L["y_d"].T, "k", label="y_d")
@@ -87,15 +105,17 @@ def plot_figures(result: "ServoRun", outdir: str | Path, *, dpi: int = 80) -> li
     ax = fig.add_subplot(1, 2, 2, projection="3d")
     ax.plot(*L["x"].T, "b")
     ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)", title="Cartesian path")
-    save(fig, "paths_3d.png")
+    return fig
 
+
+def _cartesian(plt, L, yg, title, resolution):
+    """The end-effector's Cartesian coordinates against time."""
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for i, n in enumerate("xyz"):
-        ax.plot(t, L["x"][:, i], label=n)
+        ax.plot(L["t"], L["x"][:, i], label=n)
     ax.set(xlabel="t (s)", ylabel="m", title="end-effector Cartesian coordinates")
     ax.legend(fontsize=8)
-    save(fig, "cartesian.png")
-    return paths
+    return fig
 
 
 def write_outputs(result: "ServoRun", outdir: str | Path, *, figures: bool = True) -> Path:
