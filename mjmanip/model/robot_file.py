@@ -160,6 +160,66 @@ def field_base(where: str, value: Any) -> np.ndarray:
     return T
 
 
+def _link(row, w: str, ka: float, kl: float) -> Link:
+    """One ``[[link]]`` table as a :class:`Link` (``w`` names it in errors; ``ka``, ``kl``: the file's
+    angle and length units in rad and m)."""
+    if not isinstance(row, Mapping):
+        raise RobotFileError(f"{w}: must be a table of fields, got {row!r}")
+    check_fields(f"{w}.", row, LINK_FIELDS)
+    if "type" not in row:
+        raise RobotFileError(f"{w}.type: missing; give \"R\" (revolute) or \"P\" (prismatic)")
+    kind = _TYPES[field_choice(f"{w}.type", row["type"], tuple(_TYPES))]
+    rev = kind == "revolute"
+    var = "theta" if rev else "d"  # the joint variable's DH parameter: no constant value
+    if var in row and field_number(f"{w}.{var}", row[var]) != 0.0:
+        raise RobotFileError(f"{w}.{var}: must be 0 on a {kind} joint (its {'θ' if rev else 'd'} is the joint "
+                             f"variable q), got {_plain(row[var])}; use offset for a constant added to q")
+    kw: dict[str, Any] = {}
+    for key, scale in (("d", kl), ("a", kl), ("alpha", ka), ("offset", ka if rev else kl),
+                       ("theta", ka), ("mass", 1.0), ("armature", 1.0), ("damping", 1.0),
+                       ("frictionloss", 1.0), ("gear", 1.0)):
+        if key in row:
+            kw[key] = field_number(f"{w}.{key}", row[key]) * scale
+    if "flip" in row:
+        kw["flip"] = flag(row["flip"], "", where=f"{w}.flip", error=RobotFileError)
+    if "qlim" in row:
+        lim = field_vector(f"{w}.qlim", row["qlim"], 2) * (ka if rev else kl)
+        if lim[0] >= lim[1]:
+            raise RobotFileError(f"{w}.qlim: lower must be < upper, got {row['qlim']!r}"
+                                 + (" (equal limits would make a fixed joint; every [[link]] is a moving joint)"
+                                    if lim[0] == lim[1] else ""))
+        kw["qlim"] = tuple(lim)
+    if "ctrlrange" in row:
+        cr = field_vector(f"{w}.ctrlrange", row["ctrlrange"], 2)
+        if cr[0] >= cr[1]:
+            raise RobotFileError(f"{w}.ctrlrange: lower must be < upper, got {row['ctrlrange']!r}")
+        kw["ctrlrange"] = tuple(cr)
+    if "com" in row:
+        kw["com"] = field_vector(f"{w}.com", row["com"], 3) * kl
+    if "inertia" in row:  # kg·(length unit)²
+        val = row["inertia"]
+        if isinstance(val, list) and val and isinstance(val[0], list):
+            kw["inertia"] = np.array([field_vector(f"{w}.inertia[{r}]", v, 3) for r, v in enumerate(val)]) * kl ** 2
+        else:
+            kw["inertia"] = field_vector(f"{w}.inertia", val, 6) * kl ** 2
+    if "name" in row:
+        if not isinstance(row["name"], str) or not row["name"]:
+            raise RobotFileError(f"{w}.name: must be a non-empty string, got {row['name']!r}")
+        kw["name"] = row["name"]
+    for key in ("mass", "armature", "damping", "frictionloss"):
+        if key in kw and kw[key] < 0:
+            raise fail(f"{w}.{key}", "", ">= 0", row[key], error=RobotFileError)
+    try:
+        return Link(kind, **kw)
+    except (TypeError, ValueError) as exc:
+        # Link's own checks (inertia not physical, gear 0, ...)
+        msg = str(exc).split(": ", 1)[-1].replace(" (pass repair_inertia=True to repair it explicitly)", "")
+        head = re.match(r"(\w+)(?:: | (?=must |is |breaks ))(.*)", msg)  # "inertia is not symmetric", ...
+        if head and head[1] in LINK_FIELDS:
+            raise RobotFileError(f"{w}.{head[1]}: {head[2]}") from None
+        raise RobotFileError(f"{w}: {msg}") from None
+
+
 def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
     """Build a :class:`DHRobot` from a parsed robot file (see the module docstring).
 
@@ -175,64 +235,7 @@ def robot_from_mapping(doc: Mapping, *, source: str = "robot") -> DHRobot:
     links_doc = doc.get("link")
     if not isinstance(links_doc, list) or not links_doc:
         raise RobotFileError(f"{source}: link: needs at least one [[link]] table (one per joint), got {links_doc!r}")
-    links = []
-    for i, row in enumerate(links_doc, start=1):
-        w = f"{source}: link[{i}]"
-        if not isinstance(row, Mapping):
-            raise RobotFileError(f"{w}: must be a table of fields, got {row!r}")
-        check_fields(f"{w}.", row, LINK_FIELDS)
-        if "type" not in row:
-            raise RobotFileError(f"{w}.type: missing; give \"R\" (revolute) or \"P\" (prismatic)")
-        kind = _TYPES[field_choice(f"{w}.type", row["type"], tuple(_TYPES))]
-        rev = kind == "revolute"
-        var = "theta" if rev else "d"  # the joint variable's DH parameter: no constant value
-        if var in row and field_number(f"{w}.{var}", row[var]) != 0.0:
-            raise RobotFileError(f"{w}.{var}: must be 0 on a {kind} joint (its {'θ' if rev else 'd'} is the joint "
-                                 f"variable q), got {_plain(row[var])}; use offset for a constant added to q")
-        kw: dict[str, Any] = {}
-        for key, scale in (("d", kl), ("a", kl), ("alpha", ka), ("offset", ka if rev else kl),
-                           ("theta", ka), ("mass", 1.0), ("armature", 1.0), ("damping", 1.0),
-                           ("frictionloss", 1.0), ("gear", 1.0)):
-            if key in row:
-                kw[key] = field_number(f"{w}.{key}", row[key]) * scale
-        if "flip" in row:
-            kw["flip"] = flag(row["flip"], "", where=f"{w}.flip", error=RobotFileError)
-        if "qlim" in row:
-            lim = field_vector(f"{w}.qlim", row["qlim"], 2) * (ka if rev else kl)
-            if lim[0] >= lim[1]:
-                raise RobotFileError(f"{w}.qlim: lower must be < upper, got {row['qlim']!r}"
-                                     + (" (equal limits would make a fixed joint; every [[link]] is a moving joint)"
-                                        if lim[0] == lim[1] else ""))
-            kw["qlim"] = tuple(lim)
-        if "ctrlrange" in row:
-            cr = field_vector(f"{w}.ctrlrange", row["ctrlrange"], 2)
-            if cr[0] >= cr[1]:
-                raise RobotFileError(f"{w}.ctrlrange: lower must be < upper, got {row['ctrlrange']!r}")
-            kw["ctrlrange"] = tuple(cr)
-        if "com" in row:
-            kw["com"] = field_vector(f"{w}.com", row["com"], 3) * kl
-        if "inertia" in row:  # kg·(length unit)²
-            val = row["inertia"]
-            if isinstance(val, list) and val and isinstance(val[0], list):
-                kw["inertia"] = np.array([field_vector(f"{w}.inertia[{r}]", v, 3) for r, v in enumerate(val)]) * kl ** 2
-            else:
-                kw["inertia"] = field_vector(f"{w}.inertia", val, 6) * kl ** 2
-        if "name" in row:
-            if not isinstance(row["name"], str) or not row["name"]:
-                raise RobotFileError(f"{w}.name: must be a non-empty string, got {row['name']!r}")
-            kw["name"] = row["name"]
-        for key in ("mass", "armature", "damping", "frictionloss"):
-            if key in kw and kw[key] < 0:
-                raise fail(f"{w}.{key}", "", ">= 0", row[key], error=RobotFileError)
-        try:
-            links.append(Link(kind, **kw))
-        except (TypeError, ValueError) as exc:
-            # Link's own checks (inertia not physical, gear 0, ...)
-            msg = str(exc).split(": ", 1)[-1].replace(" (pass repair_inertia=True to repair it explicitly)", "")
-            head = re.match(r"(\w+)(?:: | (?=must |is |breaks ))(.*)", msg)  # "inertia is not symmetric", ...
-            if head and head[1] in LINK_FIELDS:
-                raise RobotFileError(f"{w}.{head[1]}: {head[2]}") from None
-            raise RobotFileError(f"{w}: {msg}") from None
+    links = [_link(row, f"{source}: link[{i}]", ka, kl) for i, row in enumerate(links_doc, start=1)]
     kw = {}
     if "name" in doc:
         if not _valid_name(doc["name"]):
