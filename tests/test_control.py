@@ -418,6 +418,8 @@ def test_the_loop_checks_its_parts_and_names_what_is_missing():
         ServoLoop(model, data, control, Blind())
     with pytest.raises(TypeError, match="the servo \\(object\\) is not a LoopServo: it has no determined, frame_due"):
         ServoLoop(model, data, object(), sensor)
+    with pytest.raises(TypeError, match="the goal schedule \\(list\\) is not a LoopGoals: it has no advance_goals"):
+        ServoLoop(model, data, control, sensor, [])
     with pytest.raises(TypeError, match="the observer \\(int\\) is not a LoopObserver"):
         ServoLoop(model, data, control, sensor, observers=[3])
     assert VideoObserver(None, 5.0).renders

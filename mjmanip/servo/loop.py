@@ -35,7 +35,7 @@ import numpy as np
 from ..control.frames import LatestFrame
 from ..control.sampling import Clock
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
-from .protocols import LoopObserver, LoopSensor, LoopServo, check_part
+from .protocols import LoopGoals, LoopObserver, LoopSensor, LoopServo, check_part
 
 __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
            "SimulationDiverged", "PhysicsStepper", "step_physics"]
@@ -276,6 +276,8 @@ class ServoLoop:
             raise ValueError(f"ServoLoop: log_every must be an integer >= 0, got {log_every!r}")
         check_part(servo, LoopServo, "servo")
         check_part(sensor, LoopSensor, "sensor")
+        if goals is not None:
+            check_part(goals, LoopGoals, "goal schedule")
         for obs in observers:
             check_part(obs, LoopObserver, "observer")
         self.model, self.data, self.servo, self.sensor, self.goals = model, data, servo, sensor, goals

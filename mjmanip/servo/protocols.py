@@ -1,5 +1,5 @@
 """What :class:`~mjmanip.servo.loop.ServoLoop` needs of its parts, as :class:`typing.Protocol` s:
-a sensor, a servo and an observer. The loop checks them when it is built (a missing member is
+a sensor, a servo, a goal schedule and an observer. The loop checks them when it is built (a missing member is
 named) and then uses them as declared, without guessing.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 
 from ..vision.features import ImageFeatures
 
-__all__ = ["LoopSensor", "LoopServo", "LoopObserver", "check_part"]
+__all__ = ["LoopSensor", "LoopServo", "LoopGoals", "LoopObserver", "check_part"]
 
 
 @runtime_checkable
@@ -46,6 +46,33 @@ class LoopServo(Protocol):
     def frame_due(self, t: float) -> bool: ...
 
     def step(self, t: float, q, frame: tuple | None = None) -> np.ndarray: ...
+
+
+@runtime_checkable
+class LoopGoals(Protocol):
+    """The goals a run pursues, in order (:class:`~mjmanip.servo.goals.GoalSchedule`): ``current``
+    goal and its ``index`` (+ ``offset`` in the task), when it began (``t_start``), whether it moves on
+    to the next goal when one is reached (``advance_goals``) and whether every goal is ``done``;
+    ``update`` judges a frame (``"reached"``, ``"timeout"`` or None), ``next`` moves on."""
+
+    current: object
+    index: int
+    offset: int
+    t_start: float
+    advance_goals: bool
+    done: bool
+
+    def begin(self, t: float) -> None: ...
+
+    def update(self, t: float, frame_time: float, y, usable: bool, rotation=None, *, error=None): ...
+
+    def next(self, t: float): ...
+
+    def reached(self, t: float) -> bool: ...
+
+    def steps_px(self, y_start) -> np.ndarray: ...
+
+    def error(self, y, goal) -> float: ...
 
 
 @runtime_checkable
