@@ -235,6 +235,11 @@ def test_scripts_are_thin_wrappers_that_still_work(tmp_path):
     assert (tmp_path / "r" / "views_home.png").is_file()
     r = run("scripts/design.py", "--case", "predefined-weld-line", "--seed", "-1", "--out", str(tmp_path / "e"))
     assert r.returncode == 2 and "--seed must be >= 0" in r.stderr
+    far = tmp_path / "far.toml"  # the exit statuses of mjmanip design: 3 when a waypoint is out of reach
+    far.write_text("name = 'far'\nwaypoints = [[100, 100, 100], [101, 100, 100]]\n")
+    r = run("scripts/design.py", "--task", str(far), "--quick", "--no-render", "--no-progress", "--out",
+            str(tmp_path / "f"))
+    assert r.returncode == 3 and "mjmanip: incomplete: design: " in r.stderr, r.stderr
 
 
 def test_console_entry_point_runs_as_module():

@@ -10,11 +10,11 @@ from ..design import case_studies
 from ..design.task_file import load_task
 from .common import CliError, add_json
 
-__all__ = ["add_arguments", "check_arguments", "add_parser", "cmd_design", "design_outcome", "main"]
+__all__ = ["add_arguments", "check_arguments", "add_parser", "cmd_design", "design_outcome"]
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The options of ``mjmanip design`` / ``scripts/design.py``."""
+    """The options of ``mjmanip design`` (and ``scripts/design.py``, which runs it)."""
     what = ap.add_mutually_exclusive_group(required=True)
     what.add_argument("--case", choices=sorted(case_studies.CASES), help="a case study of [D] ch. 4")
     what.add_argument("--task", help="design for a task: weld-line, tube-weld or a task file (.toml)")
@@ -73,15 +73,3 @@ def add_parser(sub) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bars on standard error")
     add_json(g)
     g.set_defaults(func=cmd_design, outcome=design_outcome)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``scripts/design.py``'s entry point."""
-    ap = argparse.ArgumentParser(description=case_studies.__doc__.split("\n\n")[0])
-    add_arguments(ap)
-    args = ap.parse_args(argv)
-    problem = check_arguments(args)
-    if problem:
-        ap.error(problem)
-    case_studies.run(args)
-    return 0
