@@ -73,7 +73,6 @@ def test_model_from_a_robot_file(tmp_path, capsys):
         (["pipeline", "--out", "x", "--seed", "-3"], "--seed: must be >= 0"),
         (["pipeline", "--out", "x", "--time-limit", "0"], "--time-limit: must be a finite number > 0"),
         (["servo", "--out", "x", "--start", "0", "1"], "--start: expected 3 arguments"),
-        (["design", "--out", "x"], "one of the arguments --case --task is required"),
         ([], "the following arguments are required: command"),
     ],
 )
@@ -82,6 +81,13 @@ def test_argument_errors(argv, message, capsys):
         main(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_design_needs_a_case_or_a_task_or_a_run_to_resume(tmp_path, capsys):
+    assert main(["design", "--out", str(tmp_path / "x")]) == 2
+    assert "mjmanip: error: give --case or --task (or --resume DIR)" in capsys.readouterr().err
+    assert main(["design", "--resume", str(tmp_path / "nothing")]) == 2
+    assert "--resume " in capsys.readouterr().err
 
 
 def _bad_files(tmp_path: Path) -> dict[str, Path]:

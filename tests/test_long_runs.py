@@ -133,3 +133,59 @@ def test_every_long_command_refuses_an_output_folder_it_cannot_write(tmp_path, c
             "render": ["render", "crs_a465"], "demo": ["demo"]}[command]
     assert main([*argv, "--out", str(blocker / "out")]) == 2
     assert "cannot write there" in capsys.readouterr().err
+
+
+def test_a_design_resumed_from_its_checkpoint_ends_where_an_uninterrupted_one_does(tmp_path):
+    import numpy as np
+
+    from mjmanip import design as D
+    from mjmanip.model import robots, tasks
+
+    space = D.DesignSpace(robots.angular3(), {"a2": (1.0, 4.0), "a3": (1.0, 4.0), "m2": (0.5, 5.0)})
+    problem = D.DesignProblem(space, tasks.WELD_LINE, n_starts=4)
+    kw = dict(fitness="weighted", pop_size=12, generations=6, seed=3, x0=robots.angular3())
+    whole = D.design(problem, **kw)
+    ck = tmp_path / "design.pkl"
+    cut = D.design(problem, **kw, checkpoint=ck, callback=lambda es, ev, best: es.generation == 3)  # "interrupted"
+    assert cut.stop_reason == "callback" and cut.nit == 3 and ck.is_file()
+    resumed = D.design(problem, **kw, checkpoint=ck)
+    assert resumed.nit == whole.nit and resumed.nfev == whole.nfev
+    np.testing.assert_array_equal(resumed.x, whole.x)
+    assert resumed.fun == whole.fun
+    np.testing.assert_array_equal(resumed.history.best_f, whole.history.best_f)
+    np.testing.assert_array_equal(resumed.archive_x, whole.archive_x)
+    with pytest.raises(ValueError, match="written by a design of another problem or settings \\(different: run\\)"):
+        D.design(problem, **(kw | {"seed": 4}), checkpoint=ck)
+
+
+def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
+    task = str(ROOT / "assets" / "examples" / "position_task.toml")
+    base = [sys.executable, "-m", "mjmanip", "design", "--task", task, "--quick", "--no-render", "--no-progress",
+            "--workers", "1"]
+    full = subprocess.run([*base, "--out", str(tmp_path / "full")], capture_output=True, text=True, cwd=ROOT,
+                          timeout=600)
+    assert full.returncode == 0, full.stderr
+    proc = subprocess.Popen([*base, "--out", str(tmp_path / "cut")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT)
+    units = tmp_path / "cut" / "journal" / "units"
+    deadline = time.time() + 300
+    while time.time() < deadline and not list(units.glob("*.pkl")) and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # finished before the signal arrived: nothing to resume
+        pytest.skip("the design finished before it could be interrupted")
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert f"resume with: mjmanip design --resume {tmp_path / 'cut'}" in err
+    refused = subprocess.run([sys.executable, "-m", "mjmanip", "design", "--resume", str(tmp_path / "cut"), "--seed",
+                              "7"], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert refused.returncode == 2 and "seed: was '0', now '7'" in refused.stderr, refused.stderr
+    res = subprocess.run([sys.executable, "-m", "mjmanip", "design", "--resume", str(tmp_path / "cut")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr
+    a, b = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("full", "cut"))
+    for doc in (a, b):  # everything but wall times
+        doc.pop("seconds")
+        for r in doc["robots"]:
+            r.pop("seconds", None)
+    assert a == b

@@ -75,6 +75,8 @@ OUTPUT_FOLDER_COMMANDS = ("pipeline", "demo", "design", "servo", "render", "cali
 def _run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # as given (a resumed run reads it again)
+    args.reparse = parser.parse_args
     if unknown:
         if args.command != "bench":
             parser.error(f"unrecognized arguments: {' '.join(unknown)}")

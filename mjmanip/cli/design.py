@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from ..design import case_studies
 from ..design.task_file import load_task
+from ..util.journal import RunJournal
+from ..util.jsonio import read_json
 from .common import CliError, add_json
 
 __all__ = ["add_arguments", "check_arguments", "add_parser", "cmd_design", "design_outcome"]
@@ -15,7 +18,7 @@ __all__ = ["add_arguments", "check_arguments", "add_parser", "cmd_design", "desi
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The options of ``mjmanip design`` (and ``scripts/design.py``, which runs it)."""
-    what = ap.add_mutually_exclusive_group(required=True)
+    what = ap.add_mutually_exclusive_group()
     what.add_argument("--case", choices=sorted(case_studies.CASES), help="a case study of [D] ch. 4")
     what.add_argument("--task", help="design for a task: weld-line, tube-weld or a task file (.toml)")
     ap.add_argument("--seed", type=int, default=0, help="EvoNorm seed (the IK starts use a fixed seed)")
@@ -26,12 +29,19 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                     help="worker processes for the population evaluation (<= 1: serial)")
     ap.add_argument("--no-render", action="store_true", help="skip the MuJoCo renders")
-    ap.add_argument("--out", required=True, type=Path,
-                    help="output folder (results.json, tables.md, figures, the designed MJCF)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (results.json, tables.md, figures, the designed MJCF, the journal)")
+    ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue the interrupted design in DIR from its last generation (the options it was "
+                         "started with, unless given again: those that change the result must match)")
 
 
 def check_arguments(args) -> str | None:
     """Why the parsed options cannot run (a message naming the option), or None."""
+    if args.case is None and args.task is None:
+        return "give --case or --task (or --resume DIR)"
+    if args.out is None:
+        return "--out is required (or --resume DIR)"
     if args.seed < 0:
         return f"--seed must be >= 0, got {args.seed}"
     if args.task is not None:
@@ -42,11 +52,40 @@ def check_arguments(args) -> str | None:
     return None
 
 
+#: The options that decide a design's result: a resumed run must have the same.
+RESULT_OPTIONS = ("case", "task", "seed", "quick", "fitness")
+
+
 def cmd_design(args: argparse.Namespace) -> dict:
+    if args.resume is not None:
+        args = _resumed(args)
     problem = check_arguments(args)
     if problem:
         raise CliError(problem)
-    return case_studies.run(args)
+    config = {k: (None if getattr(args, k) is None else str(getattr(args, k))) for k in RESULT_OPTIONS}
+    if args.resume is None:
+        journal = RunJournal.start(args.out, config | {"argv": [a for a in args.argv if a != "design"]})
+    else:
+        journal = RunJournal.start(args.out, config | {"argv": args.recorded_argv}, resume=True)
+    args.checkpoints = journal.units
+    try:
+        return case_studies.run(args)
+    except KeyboardInterrupt:
+        print(f"design interrupted: every finished generation is kept in {journal.directory}; resume with: "
+              f"mjmanip design --resume {args.out}", file=sys.stderr, flush=True)
+        raise
+
+
+def _resumed(args: argparse.Namespace) -> argparse.Namespace:
+    """``--resume DIR``: the options the run in DIR was started with, then the ones given now."""
+    run = args.resume / "journal" / "run.json"
+    if not run.is_file():
+        raise CliError(f"--resume {args.resume}: no interrupted design there (no journal/run.json)")
+    recorded = read_json(run)["config"]["argv"]
+    given = [a for a in args.argv if a != "design"]
+    new = args.reparse(["design", *recorded, *given])
+    new.argv, new.recorded_argv, new.resume, new.out = args.argv, recorded, args.resume, args.resume
+    return new
 
 
 def design_outcome(doc: dict) -> str | None:

@@ -366,9 +366,11 @@ def default_design(task: Task) -> DesignSpec:
 
 def run_design(spec: DesignSpec, waypoints: np.ndarray, *, fitness: str | None = None, pop_size: int = 100,
                generations: int = 100, seed: int = 0, executor=None, name: str | None = None,
-               progress: bool = True, label: str = "design") -> DesignResult:
+               progress: bool = True, label: str = "design", checkpoints: Path | None = None) -> DesignResult:
     """EvoNorm on ``spec`` for ``waypoints`` (seeded with the template), with a progress bar over the
-    generations on standard error. Returns the :class:`mjmanip.design.DesignResult`."""
+    generations on standard error. Returns the :class:`mjmanip.design.DesignResult`. ``checkpoints``:
+    a folder for the run's state after every generation (``NAME.pkl``; a run finds its own there and
+    continues it, :func:`mjmanip.design.design`)."""
     space = DesignSpace(spec.template, spec.free, pin=spec.pin, name=name or f"{spec.template.name}_design")
     problem = DesignProblem(space, waypoints)
     bar = progress_bar(generations, label, unit="gen", enabled=progress)
@@ -376,9 +378,10 @@ def run_design(spec: DesignSpec, waypoints: np.ndarray, *, fitness: str | None =
     def callback(es, ev, best) -> None:  # the best design so far: the QEP the result reports
         advance(bar, es.generation, note=f"best design's QEP {float(best.qep[0]):.2g} m²")
 
+    checkpoint = None if checkpoints is None else Path(checkpoints) / f"{space.name}.pkl"
     try:
         return design(problem, fitness=fitness or spec.fitness, pop_size=pop_size, generations=generations,
-                        seed=seed, x0=spec.template, executor=executor, callback=callback)
+                      seed=seed, x0=spec.template, executor=executor, callback=callback, checkpoint=checkpoint)
     finally:
         bar.close()
 
@@ -394,7 +397,7 @@ def _design_one(args, name, robot, task, free, executor, fitness, verdict, *, pi
     spec = DesignSpec(robot, free, dict(pin or {}), fitness, name)
     res = run_design(spec, task, pop_size=pop, generations=gens, seed=args.seed, executor=executor,
                      name=f"{name}_evonorm_{fitness[:4]}", progress=not getattr(args, "no_progress", False),
-                     label=f"  {label} ({fitness})")
+                     label=f"  {label} ({fitness})", checkpoints=getattr(args, "checkpoints", None))
     space = res.problem.space
     rows = task_rows_of(task)
     ev = evaluate_population(report_problem(space, task, args.quick, verdict), res.x[None])

@@ -4,9 +4,11 @@ population evaluation through any ``concurrent.futures.Executor``."""
 from __future__ import annotations
 
 import math
+import pickle
 import time
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -15,6 +17,7 @@ from ..kinematics.indices import INDICES
 from ..model.dh import DHRobot
 from ..optim.evonorm import EvoNorm, EvoNormHistory
 from ..util.checks import choice
+from ..util.files import atomic_write_bytes
 from .evaluator import DesignProblem, Evaluation, evaluate_population
 from .fitness import DiscriminantFitness, WeightedSumFitness, pareto_front
 from .reach import REACH_TOLERANCE_M
@@ -78,6 +81,26 @@ class DesignResult:
         return feas[pareto_front(F)]
 
 
+def _settings(problem: DesignProblem, fitness, *rest) -> dict:
+    """What a checkpoint must have been written with to be continued: the problem and the settings."""
+    pr = problem
+    return {"task": pr.task.tolist(), "space": [(p.name, p.lower, p.upper) for p in pr.space.parameters if p.free]
+            + [repr(pr.space.template), pr.space.inertia],
+            "indices": list(pr.indices), "ik": (pr.ik, pr.branch, pr.n_starts, pr.ik_seed, pr.aggregate),
+            "fitness": fitness if isinstance(fitness, str) else getattr(fitness, "name", repr(fitness)),
+            "run": [None if r is None else (r.tolist() if isinstance(r, np.ndarray) else r) for r in rest]}
+
+
+def _restore(checkpoint, settings: dict):
+    with open(checkpoint, "rb") as f:
+        saved = pickle.load(f)  # a file this loop wrote (the run's own output folder)
+    if saved["settings"] != settings:
+        diff = [k for k in settings if saved["settings"].get(k) != settings[k]]
+        raise ValueError(f"checkpoint {checkpoint}: written by a design of another problem or settings "
+                         f"(different: {', '.join(diff)}); remove it or run with the same settings")
+    return saved["state"]
+
+
 def _seeds(space, x0) -> tuple[np.ndarray | None, dict]:
     """The seeds' decision vectors ("sembrado" [D §3.3.1]) — robots encoded with their parameters
     clipped into the bounds (and which were clipped), or vectors checked — or None."""
@@ -120,6 +143,7 @@ def design(
     executor: Executor | None = None,
     n_chunks: int | None = None,
     callback: Callable[[EvoNorm, Evaluation, Evaluation], bool | None] | None = None,
+    checkpoint: str | Path | None = None,
 ) -> DesignResult:
     """Design a robot with EvoNorm [D §3.3] on ``problem``.
 
@@ -135,6 +159,10 @@ def design(
     executor, n_chunks : evaluate each population through an Executor (:func:`evaluate_population`).
     callback : ``callback(es, evaluation, best)`` after every generation, with the generation's
         evaluation and the best design so far (a one-design :class:`Evaluation`); True stops the run.
+    checkpoint : a file the loop's whole state is written to after every generation (atomically);
+        when it exists at the start, the run continues from it — to the result an uninterrupted run
+        gives (the optimiser's generator is part of the state) — provided it was written by a run of
+        the same problem and settings (else ValueError naming what differs).
 
     Notes
     -----
@@ -155,6 +183,9 @@ def design(
     warm = None
     best_f, best_ev = math.inf, None
     arch_x, arch_q, arch_a, arch_f, best_qep = [], [], [], [], []
+    settings = _settings(problem, fitness, pop_size, generations, max_evals, target, seed, X0, sigma_mode, select_frac)
+    if checkpoint is not None and Path(checkpoint).is_file():
+        es, fit, warm, best_f, best_ev, (arch_x, arch_q, arch_a, arch_f, best_qep) = _restore(checkpoint, settings)
     reason = ""
     while not (reason := es.stop()):
         X = es.ask()
@@ -175,6 +206,9 @@ def design(
         arch_a.append(ev.aggregate)
         arch_f.append(f)
         best_qep.append(float(best_ev.qep[0]))
+        if checkpoint is not None:
+            atomic_write_bytes(checkpoint, pickle.dumps({"settings": settings, "state": (
+                es, fit, warm, best_f, best_ev, (arch_x, arch_q, arch_a, arch_f, best_qep))}))
         if callback is not None and callback(es, ev, best_ev):
             reason = "callback"
             break

@@ -7,7 +7,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "check_output_dir", "MIN_FREE_BYTES"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "check_output_dir", "MIN_FREE_BYTES"]
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)  # read once: a replaced file gets the mode a plain open() would give it
@@ -19,13 +19,18 @@ MIN_FREE_BYTES = 50 * 2**20
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder, flushed to disk and
     renamed over ``path``: a reader (or a resumed run) sees the old file or the new one, never half."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """:func:`atomic_write_text` for bytes."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
