@@ -1,33 +1,8 @@
 """The design thesis' case studies [D ch. 4] — predefined and EvoNorm-designed robots on its
-tasks — and the design of a robot for any task (``mjmanip design``, ``scripts/design.py``).
-
-    mjmanip design --case predefined-weld-line | evonorm-weld-line | tube-weld
-                   [--seed N] [--quick] [--fitness both|discriminant|weighted]
-                   [--workers N] [--no-render] --out DIR
-    mjmanip design --task weld-line | tube-weld | FILE [...] --out DIR
-
-Cases:
-
-* ``predefined-weld-line`` — the 3-DOF angular arm, the SCARA and the 6-DOF angular arm of
-  [D Tables 4.2.2–4.2.4] (as built by :mod:`mjmanip.model.robots`: thesis COM convention, bases 3 m up)
-  on the weld line [D Table 4.2.1] → the layout of [D Table 4.2.11].
-* ``evonorm-weld-line`` — EvoNorm-designed RRR, SCARA (RRRP) and 6-DOF robots, each seeded with
-  its predefined robot ("sembrado"), on the weld line → [D Table 4.3.21].
-* ``tube-weld`` — the FANUC Arc Mate 100 [D Table 4.4.23] against an EvoNorm-designed 6-DOF robot
-  seeded with it, on the tube weld [D Table 4.4.22] → [D Table 4.4.29].
-* ``--task`` — one design for a task (a thesis task or a task file, :func:`mjmanip.design.task_file.load_task`)
-  from the file's ``[design]`` table, or by default the thesis' seed and bounds for the task kind
-  (:func:`default_design`): the 3-DOF angular arm for a position task, the FANUC for a pose task.
-
-Writes DIR/results.json (every robot: DH table, whether it reaches the task and its miss per
-waypoint, QEP per pose and total, the indices per pose — raw and homogenised — with the lengths L
-used, the IK solutions, and for designed robots the fitness history and evaluation count),
-DIR/tables.md (thesis layout, best per pose in bold), DIR/*.png (fitness history, index bars, each
-robot rendered at every task pose) and DIR/mjcf/*.xml (every designed robot; each is reloaded with
-MuJoCo). All robots of a comparison are reported at their best IK branch per pose (the thesis'
-choice), by the same six indices: the raw ones when units are homogeneous, else the homogenised
-ones (:func:`comparison_indices`). Indices at a waypoint a robot does not reach are never shown as
-numbers or ranked, and standard error warns of every waypoint no robot reaches.
+tasks (``predefined-weld-line`` → [D Table 4.2.11], ``evonorm-weld-line`` → [D Table 4.3.21],
+``tube-weld`` → [D Table 4.4.29]) — and the design of a robot for any task: ``mjmanip design``
+(:func:`run`). docs/design.md says what each case compares, how the robots are evaluated and what
+DIR/results.json, DIR/tables.md, the figures and DIR/mjcf/ hold.
 """
 from __future__ import annotations
 

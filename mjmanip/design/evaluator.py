@@ -1,25 +1,9 @@
 """Evaluating designs on a task: :class:`DesignProblem` (a design space on a task, with the
 evaluation settings), :class:`DesignEvaluator` and :func:`evaluate_population` (any
-``concurrent.futures.Executor``; a dask cluster through ``Client.get_executor()``).
-
-Per batch of designs: IK for every task pose (:func:`mjmanip.kinematics.dls.dls_solve` over
-designs × poses × starts at once, on :class:`~mjmanip.design.editor.SlotModel` s, or the thesis'
-EvoNorm IK through :meth:`mjmanip.kinematics.ik.IKSolver.solve_evonorm` on the edited model), then
-the indices at the solutions from MuJoCo's J and M
-(:meth:`mjmanip.kinematics.index_evaluator.IndexEvaluator.values_from`), and the QEP.
-
-Decisions (see ``docs/design.md``):
-
-* IK branch: ``branch="first"`` (default in the design loop) keeps the branch reached from the warm
-  start — the best design so far's solution — and falls back to random starts, taking the
-  least-residual converged one; ``branch="best"`` runs every start and keeps, per pose, the converged
-  solution with the best index score (what the thesis reports: "la cinemática inversa con los
-  mejores índices de desempeño"); the case-study tables use ``"best"``.
-* QEP = Σ_poses ‖p* − p‖² (+ (w_o·φ)² for pose tasks, φ the rotation angle of R* Rᵀ, w_o = 1 m/rad).
-* Index aggregate over the poses (the AV/BV of the thesis): the arithmetic mean by default.
-* Units: by default the thesis' six indices, on the homogenised J̄ and M̄ (``cn_h`` … ``wi_h``,
-  L fitted per design over the task) wherever the task rows or the template's joints mix units
-  (:func:`mjmanip.kinematics.indices.verdict_indices`), so no fitness depends on the unit of length.
+``concurrent.futures.Executor``). Per batch of designs: IK for every task pose (damped least
+squares over designs × poses × starts at once, or the thesis' EvoNorm IK), the indices at the
+solutions from MuJoCo's J and M, and the QEP; docs/design.md gives the decisions (IK branch, QEP,
+aggregate, units).
 """
 from __future__ import annotations
 
