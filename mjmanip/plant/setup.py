@@ -429,17 +429,40 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     W_ik = W if s.orientation else W[:, :3]
     if pose_task and not s.orientation:
         s.task_note["orientation"] = f"not controlled: {robot.n} joints cannot follow the tool orientation (positions only)"
+    ev = _check_reach(s, robot, W_ik, n_starts)
+    if ev is None:
+        return s
+    chosen = _choose_chain(s, robot, W, W_ik, ev, measurement, n_starts, cameras)
+    if chosen is None:
+        return s
+    s.branch, s.Q, s.ik_error = chosen
+    s.measurement = measurement
+    _motors_and_gains(s, robot, W, own_motors)
+    _task_indices(s, robot)
+    return s
+
+
+def _check_reach(s: RobotSetup, robot: DHRobot, W_ik: np.ndarray, n_starts: int):
+    """The robot's evaluation on the task (best-index IK branch per waypoint), or None with
+    ``s.refused`` saying which waypoints are out of reach (:mod:`mjmanip.design.reach`)."""
     ev = evaluate_robot(robot, W_ik, branch="best", n_starts=n_starts)
     s.reached_per_pose, s.miss_m = ev.reached[0].copy(), ev.position_error[0].copy()
     s.reached = bool(np.all(s.reached_per_pose))
-    if not s.reached:
-        bad = np.flatnonzero(~s.reached_per_pose)
-        s.refused = (f"out of reach (tolerance {REACH_TOLERANCE_M:g} m, {REACH_TOLERANCE_RAD:g} rad): the IK misses " + ", ".join(
-            f"waypoint {int(i) + 1} by {s.miss_m[i]:.3g} m" + (f" and {ev.orientation_error[0, i]:.3g} rad"
-                                                              if s.orientation and ev.orientation_error[0, i] > 0 else "")
-            for i in bad))
-        return s
-    # the design's best-index branch at the first waypoint, then warm-started along the task
+    if s.reached:
+        return ev
+    bad = np.flatnonzero(~s.reached_per_pose)
+    s.refused = (f"out of reach (tolerance {REACH_TOLERANCE_M:g} m, {REACH_TOLERANCE_RAD:g} rad): the IK misses " + ", ".join(
+        f"waypoint {int(i) + 1} by {s.miss_m[i]:.3g} m" + (f" and {ev.orientation_error[0, i]:.3g} rad"
+                                                          if s.orientation and ev.orientation_error[0, i] > 0 else "")
+        for i in bad))
+    return None
+
+
+def _choose_chain(s: RobotSetup, robot: DHRobot, W, W_ik, ev, measurement: str, n_starts: int, cameras):
+    """The cameras (:func:`fit_rig`), the tool's markers for a pose task, and the IK chain through the
+    waypoints: the design's best-index branch at waypoint 1, warm-started along the task — with
+    rendered cameras the first of the branches whose marker(s) both cameras see at every waypoint
+    (None, with ``s.refused`` set, when none does). Returns (branch note, Q, IK errors)."""
     chains = [("best-index IK branch at waypoint 1 (as the design evaluates it), warm-started along the task",
                ik_chain(robot, W_ik, ev.q[0, 0]))]
     s.marker_r = marker_radius(robot)
@@ -448,7 +471,6 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
     if s.orientation:  # the tool's pose from the images: three markers (the untilted triad unless pose_chain mounts it)
         s.markers, s.camera["marker_mounting"] = pose_markers(s.marker_r)[0]
         s.features = ImageFeatures(s.markers.k, 2)
-    chosen = None
     if measurement == "rendered":  # the marker(s) must be seen at every waypoint: try the other branches
         others = [sol for sol in IKSolver(robot).solve(W_ik[0], n_starts=n_starts, all_branches=True).solutions
                   if not np.allclose(sol.q, chains[0][1][0][0], atol=1e-4)]
@@ -458,16 +480,16 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
             chains.append((f"IK branch {k + 1} of the {len(others)} other branches at waypoint 1 (least residual "
                            f"first; {why}), warm-started along the task", None, sol.q))
         if s.markers is not None:
-            chosen = pose_chain(s, robot, lambda m: mujoco.MjModel.from_xml_string(
+            return pose_chain(s, robot, lambda m: mujoco.MjModel.from_xml_string(
                 scene_xml(robot, s.rig, s.marker_r, markers=m)), chains, W_ik, ik_chain)
-        else:
-            chosen = _point_chain(s, mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r)), chains, W_ik)
-        if chosen is None:
-            return s
-    else:
-        chosen = (chains[0][0], *chains[0][1])
-    s.branch, s.Q, s.ik_error = chosen
-    s.measurement = measurement
+        return _point_chain(s, mujoco.MjModel.from_xml_string(scene_xml(robot, s.rig, s.marker_r)), chains, W_ik)
+    return (chains[0][0], *chains[0][1])
+
+
+def _motors_and_gains(s: RobotSetup, robot: DHRobot, W, own_motors: bool) -> None:
+    """The motor terms (the robot's own, or the CRS A465's scaled, :func:`scaled_crs_motors`), the
+    scene, the gains (the transfer to test one's loop gain; per joint for the markers' law) with the
+    null-space hold, and the image goals."""
     if own_motors:
         s.robot_m, s.motors = robot, crs_motors(robot)
     else:
@@ -489,8 +511,11 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
         s.d_null = np.maximum(0.0, 2.0 * np.sqrt(s.k_null * np.diag(SiteKinematics(s.robot_m).mass_matrix(s.Q[0])))
                               - D)
         s.goals_px = image_goals(s.rig, W)
+
+
+def _task_indices(s: RobotSetup, robot: DHRobot) -> None:
+    """The indices at the chosen configurations, raw and homogenised."""
     rows = "pose" if s.orientation else "position"
     rep = IndexEvaluator(robot, rows=rows, indices=THESIS_INDICES + HOMOGENIZED_INDICES).evaluate(s.Q)
     s.indices, s.rows_label, s.mixed_units = rep.as_dict(), rep.rows_label, rep.mixed_units
     s.index_lengths = {"cn_h": rep.lengths["cn_h"].describe(), "J_bar": rep.lengths["km_h"].describe()}
-    return s
