@@ -254,3 +254,36 @@ def test_pipeline_compares_a_co_designed_robot(tmp_path):
         assert (tmp_path / f).is_file(), f
     md = (tmp_path / "report.md").read_text()
     assert "Co-design: evonorm" in md and "Spearman" in md and "Co-designed (RRR" in md
+
+
+def test_a_candidate_scored_with_its_own_nested_gains(problem, seed_scores):
+    """``nested_budget``: the candidate's Kp and k1 searched on its own closed loop over the horizon;
+    the score is the run with the chosen gains, no slower than with the transferred ones."""
+    import dataclasses
+
+    x0, short, _ = seed_scores
+    nested = evaluate_candidate(dataclasses.replace(problem, nested_budget=3), x0, "short")
+    g = nested.gains
+    assert g["runs"] == 3 and set(g["log2_factors"]) == {"k_p", "k1"} and g["chosen_feasible"]
+    assert g["transferred_time_s"] == pytest.approx(short.time_per_waypoint_s)
+    assert nested.all_reached and nested.time_per_waypoint_s <= short.time_per_waypoint_s
+    assert nested.peak_v <= 0.9 * 70.0 and short.gains == {}
+    with pytest.raises(ValueError, match="nested_budget"):
+        dataclasses.replace(problem, nested_budget=-1)
+
+
+def test_ablation_arms_and_interval():
+    from mjmanip.codesign.ablation import arm_space, interval, summarise
+
+    free = {"a2": (0.5, 2.0)}
+    assert arm_space("cameras", SEED, free).names == ("clearance", "lens_fraction")
+    assert arm_space("body", SEED, free).names == ("a2",)
+    assert arm_space("joint", SEED, free).names == ("a2", "clearance", "lens_fraction")
+    iv = interval([1.0, 2.0, 3.0])
+    assert iv["mean"] == 2.0 and iv["lo"] == pytest.approx(2.0 - 4.302653 / math.sqrt(3), rel=1e-5)
+    rows = [{"arm": a, "seed": s, "time_per_waypoint_s": t, "worst_cartesian_mm": 1.0, "peak_v": 1.0,
+             "all_reached": True} for a, s, t in (("cameras", 1, 1.0), ("joint", 1, 0.8), ("cameras", 2, 1.2),
+                                                   ("joint", 2, 0.9), ("body", 1, 1.5), ("body", 2, 1.5))]
+    summ = summarise(rows)
+    assert summ["body_contribution_s"]["mean"] == pytest.approx(0.25)
+    assert summ["cameras_contribution_s"]["mean"] == pytest.approx(0.65)

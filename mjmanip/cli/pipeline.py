@@ -42,13 +42,16 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
                               optimizer=getattr(args, "optimizer", "evonorm"),
                               scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1),
                               co_population=getattr(args, "co_population", None),
-                              co_generations=getattr(args, "co_generations", None))
+                              co_generations=getattr(args, "co_generations", None),
+                              nested_gains=getattr(args, "nested_gains", False),
+                              nested_budget=getattr(args, "nested_budget", None),
+                              co_nested_budget=getattr(args, "co_nested_budget", 0))
     except ValueError as exc:  # a bad task file names its field; a bad option names itself
         msg = str(exc)
         if msg.startswith("co-design"):
             raise CliError(f"--co-design: {msg}") from None
         for opt in ("robots", "fitness", "measurement", "co_population", "co_generations", "population", "generations",
-                    "seed", "optimizer", "workers"):
+                    "seed", "optimizer", "workers", "nested_budget", "co_nested_budget"):
             if msg.startswith(opt):
                 raise CliError(f"--{opt.replace('_', '-')}: {msg}") from None
         if msg.startswith("time_limit_s"):
@@ -105,5 +108,13 @@ def add_parser(sub) -> None:
                     help="the co-design's surrogate generations (quick 10, else 25; at least 1)")
     pp.add_argument("--workers", type=int, default=2,
                     help="local worker processes for co-design candidates (default 2, as bench servo-suite; 1: serial)")
+    pp.add_argument("--nested-gains", action="store_true",
+                    help="also servo every robot with its own gains (Kp, k1 searched on its closed loop under the "
+                         "same voltage/overshoot/visibility constraints) beside the transferred ones")
+    pp.add_argument("--nested-budget", type=int, default=None,
+                    help="closed-loop runs of the nested gain search per robot (quick 12, else 16)")
+    pp.add_argument("--co-nested-budget", type=int, default=0,
+                    help="with --co-design: score every candidate with its own nested gains from this many runs "
+                         "(default 0: the transferred gains)")
     add_json(pp)
     pp.set_defaults(func=cmd_pipeline, outcome=pipeline_outcome)

@@ -10,6 +10,8 @@ cameras' placement is part of the design.
 * :mod:`~mjmanip.codesign.fitness` — servo terms + the design thesis' index terms;
 * :mod:`~mjmanip.codesign.optimizers` — EvoNorm and CMA-ES behind one ask/tell interface;
 * :mod:`~mjmanip.codesign.search` — the search, validation and the surrogate's rank correlation.
+* :mod:`~mjmanip.codesign.ablation` — cameras only / body only / joint, each candidate with its own
+  nested gains (:mod:`mjmanip.plant.gains`): the body's own contribution.
 """
 from .evaluate import CoDesignProblem, ServoScore, evaluate_candidate
 from .fitness import CoDesignFitness

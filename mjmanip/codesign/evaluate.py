@@ -14,6 +14,12 @@ transfer) and is servoed with the thesis law on the servo loop
   exactly as the pipeline's comparison does it (``validation_starts`` IK starts, the rendered
   set-up's marker-visibility check): the validation whose numbers are results.
 
+With ``nested_budget`` > 0 every candidate is servoed with its own gains
+(:func:`mjmanip.plant.gains.nested_gains`: Kp and k1 searched on the candidate's closed loop over
+the same horizon, closed-form cameras, under the same constraints for every candidate — no
+saturation, overshoot ≤ 10 px, every step reached, the marker in view), so that a body is scored
+by the best loop it allows rather than by the gain transfer's common loop.
+
 Nothing here is new control code: the score is what the pipeline would measure.
 """
 from __future__ import annotations
@@ -26,10 +32,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics.indices import INDICES
+from ..plant.gains import nested_gains, visibility_margin
 from ..plant.servo import servo_waypoints
 from ..plant.setup import RobotSetup, prepare
 from ..util.checks import choice, number
-from ..vision.features import frame_margin
 from .space import CoDesignSpace
 
 __all__ = ["CoDesignProblem", "ServoScore", "evaluate_candidate", "HORIZONS"]
@@ -54,6 +60,8 @@ class CoDesignProblem:
     validation_starts : IK random starts per waypoint of the ``"rendered"`` horizon: the
         pipeline's own (16 with ``--quick``, else 32), so that its run of the chosen design is the
         one that was validated.
+    nested_budget : 0 — the transferred gains; > 0 — each candidate's own nested gains from that
+        many closed-loop runs over the horizon (closed-form cameras; module docstring).
     """
 
     space: CoDesignSpace
@@ -65,6 +73,7 @@ class CoDesignProblem:
     n_starts: int = 8
     short_steps: int = 2
     validation_starts: int = 16
+    nested_budget: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.space, CoDesignSpace):
@@ -84,6 +93,7 @@ class CoDesignProblem:
         number(self.n_starts, "n_starts", integer=True, minimum=1)
         number(self.validation_starts, "validation_starts", integer=True, minimum=1)
         number(self.short_steps, "short_steps", integer=True, minimum=1)
+        number(self.nested_budget, "nested_budget", integer=True, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -106,6 +116,8 @@ class ServoScore:
     stop_reason : the servo loop's safety stop, or None.
     indices : mean of each index of ``problem.indices`` over the task poses.
     camera : the fitted lens and camera positions.
+    gains : with nested gains, their log₂ factors on the transferred ones and the search's
+        transferred / chosen times (empty: the transferred gains).
     wall_s : wall time of the evaluation.
     """
 
@@ -126,6 +138,7 @@ class ServoScore:
     indices: dict = field(default_factory=dict)
     camera: dict = field(default_factory=dict)
     wall_s: float = 0.0
+    gains: dict = field(default_factory=dict)
 
     @property
     def all_reached(self) -> bool:
@@ -142,18 +155,6 @@ def _truncate(s: RobotSetup, steps: int) -> RobotSetup:
     k = steps + 1
     return dataclasses.replace(s, waypoints=s.waypoints[:k], Q=s.Q[:k], ik_error=s.ik_error[:k],
                                goals_px=s.goals_px[:k])
-
-
-def _visibility_margin(setup: RobotSetup, x: np.ndarray) -> float:
-    """Smallest distance (px) from the marker's disc to an image border over the logged positions."""
-    if len(x) == 0:
-        return math.nan
-    worst = math.inf
-    for cam in setup.rig:
-        uv = cam.project(x)
-        r = cam.focal_pixels * setup.marker_r / cam.depth(x)
-        worst = min(worst, float(np.nanmin(frame_margin(uv[:, 0], uv[:, 1], r, *cam.resolution))))
-    return worst
 
 
 def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> ServoScore:
@@ -173,6 +174,14 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     steps = min(problem.short_steps, len(problem.task) - 1)
     run_setup, limit = ((_truncate(s, steps), problem.short_time_limit_s) if horizon == "short"
                         else (s, problem.time_limit_s))
+    gains = {}
+    if problem.nested_budget:
+        g, rec = nested_gains(run_setup, budget=problem.nested_budget, measurement="closed-form",
+                              sampling=problem.sampling, time_limit_s=limit)
+        run_setup = dataclasses.replace(run_setup, gains=g)
+        gains = {"log2_factors": rec.log2_factors, "k_p": list(g.k_p), "k1": g.k1, "runs": len(rec.evaluations),
+                 "transferred_time_s": rec.transferred.time_per_waypoint_s,
+                 "chosen_time_s": rec.chosen.time_per_waypoint_s, "chosen_feasible": rec.chosen.feasible}
     run = servo_waypoints(run_setup, measurement=measurement, sampling=problem.sampling, time_limit_s=limit,
                           log_every=10)
     ws = run.goals
@@ -184,9 +193,9 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
         True, horizon, qep=qep, goals=goals, waypoints_reached=int(sum(w.reached for w in ws)),
         time_per_waypoint_s=float(np.mean(times)) if times else math.nan,
         worst_overshoot_px=max((max(w.overshoot_px) for w in ws), default=math.nan), peak_v=float(peak),
-        saturated=bool(peak >= 0.999 * vmax), visibility_margin_px=_visibility_margin(s, run.log["x"]),
+        saturated=bool(peak >= 0.999 * vmax), visibility_margin_px=visibility_margin(s, run.log["x"]),
         worst_cartesian_mm=1e3 * max((w.cartesian_error_m for w in ws), default=math.nan),
         mean_step_px=float(np.mean([w.step_px for w in ws])) if ws else math.nan,
         stop_reason=run.summary["stop_reason"], indices=indices,
         camera={k: s.camera[k] for k in ("focal_length_mm", "positions_m", "lens_fraction", "clearance_m")},
-        wall_s=time.perf_counter() - t0)
+        wall_s=time.perf_counter() - t0, gains=gains)

@@ -53,13 +53,15 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                   optimizer: str = "evonorm", seed: int = 0, quick: bool = True, time_limit_s: float = 10.0,
                   population: int | None = None, generations: int | None = None,
                   executor: Executor | None = None, render_finalists: bool = False,
-                  progress: bool = True) -> CoDesignResult:
+                  progress: bool = True, nested_budget: int = 0) -> CoDesignResult:
     """Co-design a robot for a position task from ``spec`` (template, bounds, pins): the search of
     :func:`mjmanip.codesign.search.co_design` on the template's design space plus the cameras,
     seeded with the template (and ``designed``, the index-designed robot), its index terms and
     its Cartesian accuracy referenced to the template's (with the placement rule's cameras, over
     the whole task). ``render_finalists``: choose among the finalists on rendered runs set up as
-    the pipeline sets up its comparison (its IK starts: 16 with ``quick``, else 32)."""
+    the pipeline sets up its comparison (its IK starts: 16 with ``quick``, else 32). ``nested_budget``
+    > 0: every candidate (and the reference) is servoed with its own nested gains from that many
+    closed-loop runs (:class:`~mjmanip.codesign.evaluate.CoDesignProblem`)."""
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: its surrogate runs the one-marker law, and a pose task "
@@ -67,7 +69,8 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                          "yet; use a position task")
     space = CoDesignSpace(DesignSpace(spec.template, spec.free, pin=spec.pin, name=f"{spec.template.name}_codesign"))
     indices = verdict_indices("position", [k == "P" for k in spec.template.kinds])
-    problem = CoDesignProblem(space, W, indices, time_limit_s=time_limit_s, validation_starts=16 if quick else 32)
+    problem = CoDesignProblem(space, W, indices, time_limit_s=time_limit_s, validation_starts=16 if quick else 32,
+                              nested_budget=nested_budget)
     # seeds: the template and the index-designed robot, each with the rule's cameras and with the
     # widest lens allowed (the two ends of the image-scale trade-off)
     wide = {"lens_fraction": float(space.bounds[-1, 0])} if "lens_fraction" in space.camera_free else {}

@@ -70,6 +70,34 @@ def comparison_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def nested_gains_table(report: dict) -> list[str]:
+    """``--nested-gains``: each robot with the transferred gains (the comparison above) beside its own
+    (:func:`mjmanip.plant.gains.nested_gains`)."""
+    lines = ["### Nested gains", "",
+             "Each robot's own Kp and k1 (log₂ factors on the transferred ones), searched on its closed loop over the "
+             "whole task with closed-form cameras under the same constraints for every robot (every waypoint reached, "
+             "no safety stop, the marker in both images, peak |v| ≤ 0.9 of the motors' range, overshoot ≤ 10 px), "
+             "then servoed with the pipeline's measurement.", "",
+             "| robot | time / waypoint, transferred (s) | time / waypoint, nested (s) | nested / transferred | "
+             "Kp × transfer | k1 (1/s) | reached | max overshoot (px) | worst Cartesian error (mm) | peak \\|v\\| (V) | "
+             "search runs | search wall (s) |", "|" + "---|" * 12]
+    for r in report["robots"]:
+        if "nested_gains" not in r:
+            continue
+        ng, ws = r["nested_gains"], r["nested_gains"]["servo"]["waypoints"]
+        sm, t0 = ng["servo"]["summary"], r["servo"]["summary"]["time_per_waypoint_s"]
+        t1 = sm["time_per_waypoint_s"]
+        cart = max((w["cartesian_error_m"] for w in ws if w["cartesian_error_m"] is not None), default=None)
+        lines.append("| " + " | ".join([
+            r["label"], _fmt(t0), _fmt(t1), _fmt(None if not (t0 and t1) else t1 / t0),
+            _fmt(ng["gains"]["k_p_factor_vs_transfer"]), _fmt(ng["gains"]["k1"]),
+            f"{sm['waypoints_reached']}/{sm['goals']}" + ("" if sm["stop_reason"] is None else " (stopped)"),
+            _fmt(max((max(w["overshoot_px"]) for w in ws), default=None)),
+            _fmt(None if cart is None else 1e3 * cart), _fmt(max((max(w["peak_control"]) for w in ws), default=None)),
+            str(len(ng["search"]["evaluations"])), _fmt(ng["search"]["seconds"], ".0f")]) + " |")
+    return lines + [""]
+
+
 def _co_design_section(c: dict) -> list[str]:
     full = c["full"]
     sp = c["spearman"]
@@ -162,6 +190,8 @@ def report_markdown(report: dict) -> str:
               "so it is not pure visual servoing. "
               "Servo: the run starts at waypoint 1; time, overshoot, final and Cartesian "
               "errors per goal (waypoints 2…), peaks over the run.", "", comparison_table(report), ""]
+    if any("nested_gains" in r for r in report["robots"]):
+        lines += nested_gains_table(report)
     for r in report["robots"]:
         lines += [f"### {r['label']}", ""]
         if r["refused"]:

@@ -30,6 +30,7 @@ Steps (docs/pipeline.md explains every decision):
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -50,6 +51,7 @@ from ..util.jsonio import to_builtin, write_json
 from ..util.progress import progress_bar
 from ..vision.sensors import MEASUREMENTS
 from ..control.gains import THESIS_GAINS
+from ..plant.gains import nested_gains
 from ..plant.servo import servo_waypoints
 from ..plant.setup import _CRS as CRS_REFERENCE
 from ..plant.setup import PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare, reference_loop_gain
@@ -83,6 +85,11 @@ class PipelineConfig:
     scheduler : a dask scheduler address to evaluate the co-design's candidates on (else local).
     workers : local worker processes for the co-design's candidates (1: serial).
     co_population, co_generations : the co-design's surrogate budget (quick 16 × 10, else 32 × 25).
+    nested_gains : also servo every robot with its own nested gains (:func:`mjmanip.plant.gains.nested_gains`,
+        tuned with closed-form cameras, run with the pipeline's measurement) beside the transferred ones.
+    nested_budget : the nested search's closed-loop runs per robot (quick 12, else 16).
+    co_nested_budget : the co-design scores each candidate with its own nested gains from this many
+        runs (0: the transferred gains, as before).
     """
 
     task: Task | str = "weld-line"
@@ -106,6 +113,9 @@ class PipelineConfig:
     workers: int = 1
     co_population: int | None = None
     co_generations: int | None = None
+    nested_gains: bool = False
+    nested_budget: int | None = None
+    co_nested_budget: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.task, Task):
@@ -118,7 +128,8 @@ class PipelineConfig:
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         # co_population: the search starts from 4 seeds (template and designed robot, each with two lenses)
-        for key, lo in (("population", 8), ("generations", 1), ("co_population", 4), ("co_generations", 1)):
+        for key, lo in (("population", 8), ("generations", 1), ("co_population", 4), ("co_generations", 1),
+                        ("nested_budget", 1), ("co_nested_budget", 0)):
             v = getattr(self, key)
             if v is not None and not (isinstance(v, int) and v >= lo):
                 raise ValueError(f"{key} must be an integer >= {lo}, got {v!r}")
@@ -206,7 +217,8 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                                "fitness": config.fitness or spec.fitness, "measurement": config.measurement,
                                "sampling": config.sampling, "time_limit_s": config.limit,
                                "tolerance_px": config.tolerance_px, "hold_s": config.hold_s,
-                               "reference_loop_gain": reference_loop_gain()},
+                               "reference_loop_gain": reference_loop_gain(), "nested_gains": config.nested_gains,
+                               "co_nested_budget": config.co_nested_budget},
                     "robots": []}
     designed = None
     if "designed" in config.selected():
@@ -216,12 +228,18 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
         report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
     runs: dict[str, ServoRun] = {}
+    nested: dict[str, dict] = {}
     for contender in _contenders(config, designed, spec.template, None if co is None else co.candidate):
         s, run = _prepare_and_servo(config, contender, out, say)
         setups.append(s)
         if run is not None:
             runs[s.name] = run
+            if config.nested_gains:
+                nested[s.name] = _nested_servo(config, s, say)
     report["robots"] = [_robot_record(s, runs.get(s.name)) for s in setups]
+    for r in report["robots"]:
+        if r["name"] in nested:
+            r["nested_gains"] = nested[r["name"]]
     # one set of indices for every robot: homogenised if any robot's rows or joints mix units
     mixed = any(s.mixed_units for s in setups if s.indices)
     report["indices"] = list(HOMOGENIZED_INDICES if mixed else THESIS_INDICES)
@@ -269,7 +287,8 @@ def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say):
         return run_co_design(spec, config.task.waypoints, designed=designed, optimizer=config.optimizer,
                              seed=config.seed, quick=config.quick, time_limit_s=config.limit, executor=executor,
                              population=config.co_population, generations=config.co_generations,
-                             render_finalists=config.measurement == "rendered", progress=config.progress)
+                             render_finalists=config.measurement == "rendered", progress=config.progress,
+                             nested_budget=config.co_nested_budget)
 
 
 def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say) -> tuple[RobotSetup, ServoRun | None]:
@@ -299,6 +318,24 @@ def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say)
                         + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
     bar.close()
     return s, run
+
+
+def _nested_servo(config: PipelineConfig, s: RobotSetup, say) -> dict:
+    """``--nested-gains``: ``s``'s own gains (:func:`mjmanip.plant.gains.nested_gains`, closed-form
+    cameras) and its servo run with them at the pipeline's measurement."""
+    budget = config.nested_budget or (12 if config.quick else 16)
+    say(f"  {s.name}: nested gains ({budget} closed-loop runs, closed-form cameras)")
+    gains, rec = nested_gains(s, budget=budget, measurement="closed-form", sampling=config.sampling,
+                              time_limit_s=config.limit)
+    run = servo_waypoints(dataclasses.replace(s, gains=gains), measurement=s.measurement, sampling=config.sampling,
+                          time_limit_s=config.limit, tolerance_px=config.tolerance_px, hold_s=config.hold_s)
+    say(f"  {s.name}: nested gains {rec.log2_factors} (log2 factors) → "
+        f"{run.summary['time_per_waypoint_s']:.3f} s per waypoint ({s.measurement})")
+    search = rec.summary()
+    search["evaluations"] = [e.as_dict() for e in rec.evaluations]
+    return {"gains": {"k_p": list(gains.k_p), "k1": gains.k1, "k_p_factor_vs_transfer": 2.0 ** rec.log2_factors.get(
+                "k_p", 0.0), "k1_factor": 2.0 ** rec.log2_factors.get("k1", 0.0)},
+            "search": search, "servo": {"summary": run.summary, "waypoints": [w.__dict__ for w in run.goals]}}
 
 
 def _warn_unreached(setups: list[RobotSetup], n_waypoints: int) -> None:

@@ -4,6 +4,7 @@ benchmark (which import it, not each other).
 * :mod:`~mjmanip.plant.setup` — one robot made ready: IK, motors, cameras, scene, gains, goals;
 * :mod:`~mjmanip.plant.pose` — the three-marker tool and the pose task's features and gains;
 * :mod:`~mjmanip.plant.servo` — one robot through its waypoints on the servo loop.
+* :mod:`~mjmanip.plant.gains` — a robot's own gains for its task (the nested gain search).
 """
 from .servo import servo_plant, servo_waypoints
 from .setup import (NULL_SAG, PREDEFINED, TOLERANCE_PX, TOLERANCE_RAD, MotorScaling, RobotSetup,
