@@ -78,9 +78,16 @@ def test_a_dead_workers_unit_is_retried_once_then_recorded_as_failed(tmp_path, m
     assert run_units(lambda x: x[0], [(x, "") for x in range(3)], done=done) == ["kept", "kept", 2]
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as in a terminal (a shell starts a background job with SIGINT ignored,
+    and Python then never turns it into KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _suite(out: Path, *extra: str, wait: bool = True):
     cmd = [sys.executable, "-m", "mjmanip.benchmarks.servo_suite", *SUITE, "--out", str(out), *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            preexec_fn=_default_sigint)
     return proc.communicate(timeout=600) + (proc.returncode,) if wait else proc
 
 
@@ -166,7 +173,7 @@ def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
                           timeout=600)
     assert full.returncode == 0, full.stderr
     proc = subprocess.Popen([*base, "--out", str(tmp_path / "cut")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT)
+                            text=True, cwd=ROOT, preexec_fn=_default_sigint)
     units = tmp_path / "cut" / "journal" / "units"
     deadline = time.time() + 300
     while time.time() < deadline and not list(units.glob("*.pkl")) and proc.poll() is None:
