@@ -23,7 +23,7 @@ from mjmanip.control.laws import motor_constants
 from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number
 
-__all__ = ["BroydenIBVS"]
+__all__ = ["BroydenIBVS", "RLSIBVS"]
 
 
 def _per_joint(value, name: str, n: int, *, positive: bool) -> np.ndarray:
@@ -118,6 +118,16 @@ class BroydenIBVS:
         self.integral[sat] -= err[sat] * self.dt
         return v
 
+    def _command(self, y: np.ndarray | None) -> None:
+        """The joint-speed reference of the frame y: −gain Ĵ⁺ (y − y*), scaled into the speed limit
+        (zero until Ĵ has been estimated, and while the marker is not seen)."""
+        if y is None or not np.any(self.J):
+            self.qd_ref = np.zeros(self.n)
+            return
+        cmd = -self.gain * (np.linalg.pinv(self.J, rcond=1e-3) @ (y - self.goal))
+        peak = float(np.max(np.abs(cmd)))
+        self.qd_ref = cmd * (self.max_speed / peak) if peak > self.max_speed else cmd
+
     def _on_frame(self, y: np.ndarray | None, q: np.ndarray, exploring: int) -> None:
         if self.frame_y is not None and y is not None:
             dy, dq = y - self.frame_y, q - self.frame_q
@@ -125,11 +135,83 @@ class BroydenIBVS:
                 self.J += np.outer(dy - self.J @ dq, dq) / (dq @ dq)
         if y is not None:
             self.frame_y, self.frame_q = y.copy(), q.copy()
-        if exploring >= 0:
-            return
-        if y is None or not np.any(self.J):
-            self.qd_ref = np.zeros(self.n)
-            return
-        cmd = -self.gain * (np.linalg.pinv(self.J, rcond=1e-3) @ (y - self.goal))
-        peak = float(np.max(np.abs(cmd)))
-        self.qd_ref = cmd * (self.max_speed / peak) if peak > self.max_speed else cmd
+        if exploring < 0:
+            self._command(y)
+
+
+class RLSIBVS(BroydenIBVS):
+    """Uncalibrated IBVS with the image Jacobian estimated by recursive least squares with a
+    forgetting factor and a motion threshold — the dynamic quasi-Newton estimator of Piepmeier,
+    McMurray & Lipkin (IEEE T-RA 20(1), 2004) for a static goal (its ∂y/∂t term is zero here) — in
+    place of :class:`BroydenIBVS`'s per-frame Broyden step. Exploration, the servo law and the
+    inner loop are :class:`BroydenIBVS`'s.
+
+    The estimator, at a new frame (a ``frame_age`` that did not grow):
+
+    * the frame's joint position is the encoders' ``frame_age`` ago (from the encoder history; the
+      environment's ``frame_age`` counts from a frame's delivery, so under latency the image is
+      still older than its joints — the latency family is this estimator's limit too);
+    * the update waits until the joints have moved at least ``min_motion`` rad (2-norm) from the
+      last update's frame, then uses the whole change Δq, Δy since then: the pixel noise enters
+      Δy once per ``min_motion`` of motion instead of once per frame;
+    * Ĵ ← Ĵ + (Δy − Ĵ Δq) Δqᵀ P / (μ + Δqᵀ P Δq),  P ← (P − P Δq Δqᵀ P / (μ + Δqᵀ P Δq)) / μ,
+      P₀ = ``p0`` I (from Ĵ = 0 the first one-joint motion gives that joint's column, as Broyden), the
+      forgetting factor μ = ``forgetting``, and P's eigenvalues capped at ``p0`` (no wind-up along
+      directions the motion does not excite).
+
+    Parameters (beyond :class:`BroydenIBVS`'s): ``forgetting`` μ ∈ (0, 1]; ``min_motion`` rad;
+    ``p0`` (rad⁻²).
+    """
+
+    name = "ibvs-rls"
+
+    def __init__(self, robot: DHRobot, control_period: float, *, forgetting: float = 0.95, min_motion: float = 0.02,
+                 p0: float = 1e4, explore_s: float = 0.3, **kwargs) -> None:
+        self.forgetting = number(forgetting, "forgetting", positive=True)
+        if self.forgetting > 1:
+            raise ValueError(f"RLSIBVS: forgetting must be in (0, 1], got {forgetting!r}")
+        self.min_motion = number(min_motion, "min_motion", positive=True)
+        self.p0 = number(p0, "p0", positive=True)
+        super().__init__(robot, control_period, explore_s=explore_s, **kwargs)
+
+    def reset_state(self) -> None:
+        super().reset_state()
+        self.P = self.p0 * np.eye(self.n)
+        self.q_hist: list[np.ndarray] = []
+        self.last_age = np.inf
+
+    def reset(self, obs: dict) -> None:
+        super().reset(obs)
+        self.q_hist = [self.q_prev.copy()]
+        self.last_age = float(obs["frame_age"][0])
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        q = np.asarray(obs["qpos"], float)
+        self.q_hist.append(q.copy())
+        if len(self.q_hist) > 2000:
+            del self.q_hist[:1000]
+        age = float(obs["frame_age"][0])
+        new = age < self.last_age + 0.5 * self.dt  # a new frame arrived (its age did not grow)
+        self.last_age = age
+        self._frame_q_now = self.q_hist[-1 - min(int(round(age / self.dt)), len(self.q_hist) - 1)]
+        # BroydenIBVS.__call__ calls _on_frame only for frames taken this period: pass the test's verdict
+        obs = dict(obs)
+        obs["frame_age"] = np.array([0.0 if new else np.inf])
+        return super().__call__(obs)
+
+    def _on_frame(self, y: np.ndarray | None, q: np.ndarray, exploring: int) -> None:
+        qf = self._frame_q_now
+        if y is not None and self.frame_y is not None:
+            dy, dq = y - self.frame_y, qf - self.frame_q
+            if np.linalg.norm(dq) >= self.min_motion:
+                Pdq = self.P @ dq
+                den = self.forgetting + dq @ Pdq
+                self.J += np.outer(dy - self.J @ dq, Pdq) / den
+                P = (self.P - np.outer(Pdq, Pdq) / den) / self.forgetting
+                w, V = np.linalg.eigh(0.5 * (P + P.T))
+                self.P = (V * np.clip(w, 1e-9, self.p0)) @ V.T
+                self.frame_y, self.frame_q = y.copy(), qf.copy()
+        elif y is not None:
+            self.frame_y, self.frame_q = y.copy(), qf.copy()
+        if exploring < 0:
+            self._command(y)

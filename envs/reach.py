@@ -13,6 +13,11 @@ target joint positions within the joint limits, tracked by MuJoCo-side PD servos
 damped at ``servo_hz`` about the home configuration, force-limited at ``torque_limit``) with
 gravity compensation (MuJoCo ``gravcomp``), as an industrial position-controlled arm behaves.
 ``normalize_action=True`` maps [−1, 1] onto either range (what SAC and PPO expect).
+``action="joint_velocity"`` or ``"delta_q"`` — set-points in [−1, 1] (``max_joint_speed`` rad/s,
+``max_delta_q`` rad per step) tracked at the physics rate by the robot's servo amplifier on the
+motors (:mod:`mjmanip.envs.actuation`: a PD with the model's ``qfrc_bias`` fed forward, clipped to
+the controls' range above; no MuJoCo ``gravcomp``). ``action_mode`` names the same choice as
+VisualServo-v0 does (``"voltage"`` is ``"torque"``) and wins over ``action`` when given.
 Reward: −‖goal − tool‖ (m); ``terminated`` when within ``goal_tolerance`` (if
 ``terminate_on_success``); truncation by the registered time limit.
 """
@@ -29,6 +34,7 @@ from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number, vector
 from mjmanip.util.compat import full_inertia
 
+from .actuation import DEFAULT_MAX_DELTA_Q, DEFAULT_MAX_JOINT_SPEED, DEFAULT_SERVO_HZ, SETPOINT_MODES, JointServo
 from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, workspace_bounds, wrap_hinges, wrapped_joints
 
 __all__ = ["ReachEnv"]
@@ -42,7 +48,9 @@ class ReachEnv(MjManipEnv):
     robot : a :class:`~mjmanip.DHRobot`, a predefined robot's name or a robot file
         (:func:`mjmanip.model.robots.resolve`); default the CRS A465 at 9.81 m/s²
         (``"crs_a465_physical"``).
-    action : ``"torque"`` or ``"position"``.
+    action : ``"torque"``, ``"position"``, ``"joint_velocity"`` or ``"delta_q"``.
+    action_mode : ``"voltage"`` (= ``"torque"``), ``"joint_velocity"`` or ``"delta_q"``; overrides ``action``.
+    max_joint_speed, max_delta_q : the set-point modes' scales (rad/s; rad per step).
     frame_skip : physics steps per environment step (default 20: 0.02 s, as Gymnasium's Reacher-v5).
     torque_limit : per-joint torque bound for unlimited actuators and position servos, N·m (default:
         twice the largest gravity torque over random configurations plus the servo's torque at a
@@ -64,9 +72,18 @@ class ReachEnv(MjManipEnv):
         terminate_on_success: bool = True,
         servo_hz: float = 2.0,
         normalize_action: bool = False,
+        action_mode: str | None = None,
+        max_joint_speed: float | np.ndarray = DEFAULT_MAX_JOINT_SPEED,
+        max_delta_q: float | np.ndarray = DEFAULT_MAX_DELTA_Q,
+        inner_servo_hz: float = DEFAULT_SERVO_HZ,
     ) -> None:
-        if action not in ("torque", "position"):
-            raise ValueError(f"action must be 'torque' or 'position', got {action!r}")
+        if action_mode is not None:
+            if action_mode not in ("voltage", *SETPOINT_MODES):
+                raise ValueError(f"action_mode must be 'voltage', 'joint_velocity' or 'delta_q', got {action_mode!r}")
+            action = "torque" if action_mode == "voltage" else action_mode
+        if action not in ("torque", "position", *SETPOINT_MODES):
+            raise ValueError(f"action must be 'torque' or 'position', or a set-point mode ('joint_velocity', "
+                             f"'delta_q'), got {action!r}")
         goal_tolerance = number(goal_tolerance, "goal_tolerance", positive=True, what="a positive distance in m")
         self.robot = robots.resolve("crs_a465_physical" if robot is None else robot)
         model = self.robot.to_model(scene=False, marker=False, gravcomp=(action == "position"))
@@ -80,16 +97,21 @@ class ReachEnv(MjManipEnv):
         lim = self.robot.qlim
         self._qlo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi)
         self._qhi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi)
-        if action == "torque":
+        self._amp = None
+        if action in ("torque", *SETPOINT_MODES):
             limited = m.actuator_ctrllimited.astype(bool)
             lo = np.where(limited, m.actuator_ctrlrange[:, 0], -self._torque_limit)
             hi = np.where(limited, m.actuator_ctrlrange[:, 1], self._torque_limit)
+            if action != "torque":
+                self._amp = JointServo(m, self.robot.qhome, lim, lo, hi, mode=action, max_joint_speed=max_joint_speed,
+                                       max_delta_q=max_delta_q, servo_hz=inner_servo_hz)
+                lo, hi = -np.ones(n), np.ones(n)
         else:
             self._make_position_servos(servo_hz)
             lo, hi = self._qlo, self._qhi
         self._act_lo, self._act_hi = np.asarray(lo, float), np.asarray(hi, float)
         self.normalize_action = bool(normalize_action)
-        self.action_space = action_box(lo, hi, self.normalize_action)
+        self.action_space = action_box(lo, hi, self.normalize_action or self._amp is not None)
         qlo, qhi = joint_bounds(self.robot)
         wlo, whi = workspace_bounds(self.robot)
         self.observation_space = gym.spaces.Box(
@@ -159,6 +181,8 @@ class ReachEnv(MjManipEnv):
             self.data.qpos[:] = q
         if self.action_mode == "position":
             self.data.ctrl[:] = self.data.qpos
+        if self._amp is not None:
+            self._amp.reset(self.data.qpos)
         if "goal" in options:
             g = np.asarray(options["goal"], dtype=float)
             if g.shape != (3,) or not np.all(np.isfinite(g)):
@@ -169,9 +193,24 @@ class ReachEnv(MjManipEnv):
             self.goal = self.robot.fk(q_goal)[:3, 3]
 
     def _apply_action(self, action: np.ndarray) -> None:
+        if self._amp is not None:
+            self._amp.set_action(action)
+            return
         if self.normalize_action:
             action = self._act_lo + (np.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (self._act_hi - self._act_lo)
         self.data.ctrl[:] = action  # MuJoCo clamps to ctrlrange
+
+    @property
+    def servo_amplifier(self):
+        """The set-point modes' inner loop (:class:`mjmanip.envs.actuation.JointServo`), or None."""
+        return self._amp
+
+    def _simulate(self) -> None:
+        if self._amp is None:
+            super()._simulate()
+            return
+        self._stepper.run_inner(self.frame_skip, self._amp)  # the servo amplifier at the physics rate
+        mujoco.mj_kinematics(self.model, self.data)
 
     def _observe(self) -> np.ndarray:
         d = self.data

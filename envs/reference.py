@@ -9,9 +9,14 @@ tracks a minimum-jerk path from the start to q_f in ``move_s`` seconds. The imag
 for the goal; the measured image point never enters the loop. It is the upper bound that the
 uncalibrated controllers are measured against: perturbations of the cameras or of the kinematics
 the others do not know about do not reach it; noise, drops, latency and frame rate do not either,
-since it does not look at the frames while it moves.
+since it does not look at the frames while it moves. Given the true cameras and robot it is the
+benchmark's ``calibrated-oracle`` (no one has them); given cameras estimated by a calibration
+before the episode's perturbation (:mod:`mjmanip.vision.calibrate`) and the robot as its model
+believes it, the achievable ``estimated-calibration`` baseline (:mod:`mjmanip.servobench.controllers`).
 """
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 import mujoco
@@ -21,24 +26,44 @@ from mjmanip.kinematics.ik import IKSolver
 from mjmanip.model.dh import DHRobot
 from mjmanip.util.checks import number
 from mjmanip.util.compat import full_inertia
-from mjmanip.vision.cameras import CameraRig
+from mjmanip.vision.calibration import CameraCalibration
+from mjmanip.vision.cameras import Camera, CameraRig
 
 __all__ = ["CalibratedReference", "triangulate"]
 
 
-def triangulate(rig: CameraRig, y: np.ndarray) -> np.ndarray:
+def _undistorted(cal: CameraCalibration, w: np.ndarray) -> np.ndarray:
+    """OpenCV pixel ``w`` with the calibration's lens distortion removed (the pinhole K's pixel)."""
+    if not np.any(cal.dist):
+        return w
+    import cv2
+
+    return cv2.undistortPoints(np.asarray(w, float).reshape(1, 1, 2), cal.K, cal.dist, P=cal.K).reshape(2)
+
+
+def triangulate(rig: "CameraRig | Sequence[CameraCalibration]", y: np.ndarray) -> np.ndarray:
     """The world point whose image point (y1, y2, y3) [V 2.49] the rig sees: camera one's (u, v)
-    and camera two's v, each a linear equation in the point (the pinhole's rows)."""
+    and camera two's v, each a linear equation in the point (the pinhole's rows). ``rig``: the
+    cameras, or OpenCV calibrations of them (e.g. estimated, :mod:`mjmanip.vision.calibrate`). A
+    non-zero lens distortion is undone first; camera two's column, not part of y, is then taken from
+    a first solution's image in it and the point solved again."""
     y = np.asarray(y, float)
-    rows = []
-    for cam, coords in ((rig[0], ((0, y[0]), (1, y[1]))), (rig[1], ((1, y[2]),))):
-        cal = cam.calibration()
-        P = cal.P
-        for axis, value in coords:
-            w = value - 0.5  # OpenCV pixel coordinates (mjmanip.vision.calibration)
-            rows.append(P[axis] - w * P[2])
-    A = np.array(rows)
-    x, *_ = np.linalg.lstsq(A[:, :3], -A[:, 3], rcond=None)
+    cals = [c.calibration() if isinstance(c, Camera) else c for c in (rig[0], rig[1])]
+    u2 = cals[1].K[0, 2]
+    for _ in range(2 if np.any(cals[0].dist) or np.any(cals[1].dist) else 1):
+        rows = []
+        for cal, w, axes in ((cals[0], np.array([y[0], y[1]]) - 0.5, (0, 1)),
+                             (cals[1], np.array([u2, y[2] - 0.5]), (1,))):
+            w = _undistorted(cal, w)  # OpenCV pixel coordinates (mjmanip.vision.calibration)
+            P = cal.P
+            for axis in axes:
+                rows.append(P[axis] - w[axis] * P[2])
+        A = np.array(rows)
+        x, *_ = np.linalg.lstsq(A[:, :3], -A[:, 3], rcond=None)
+        if np.any(cals[1].dist):  # camera two's (distorted) column of the first solution
+            import cv2
+
+            u2 = float(cv2.projectPoints(x.reshape(1, 3), cals[1].rvec, cals[1].t, cals[1].K, cals[1].dist)[0][0, 0, 0])
     return x
 
 
@@ -47,14 +72,16 @@ class CalibratedReference:
 
     Parameters
     ----------
-    robot : the true robot.   rig : the true cameras.   control_period : the environment's step, s.
+    robot : the robot (the true one for the oracle).   rig : the cameras (the true ones for the
+    oracle), or two OpenCV calibrations of them (an estimate: :func:`triangulate`).
+    control_period : the environment's step, s.
     move_s : duration of the minimum-jerk joint path.   bandwidth_hz : the PD's natural frequency
     (critically damped with the joint-space inertia at the start).
     """
 
-    name = "calibrated-reference"
+    name = "calibrated-oracle"
 
-    def __init__(self, robot: DHRobot, rig: CameraRig, control_period: float, *, move_s: float = 1.5,
+    def __init__(self, robot: DHRobot, rig: "CameraRig | Sequence[CameraCalibration]", control_period: float, *, move_s: float = 1.5,
                  bandwidth_hz: float = 4.0) -> None:
         self.robot, self.rig = robot, rig
         self.dt = number(control_period, "control_period", positive=True)

@@ -27,6 +27,8 @@ from mjmanip.vision.features import image_point
 from mjmanip.vision.sensors import MEASUREMENTS, RigSensor
 from mjmanip.vision.thesis_model import thesis_placement
 
+from .actuation import (DEFAULT_MAX_DELTA_Q, DEFAULT_MAX_JOINT_SPEED, DEFAULT_SERVO_HZ, JointServo,
+                        check_action_mode)
 from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
 
 __all__ = ["VisualServoEnv", "PRESETS"]
@@ -37,6 +39,7 @@ PRESETS = {
     "test-two": {"goal": (1850.0, 100.0, 200.0), "theta1": math.radians(22.5)},
 }
 _OBS_MODES = ("state", "pixels", "both")
+REWARD_MODES = ("pixels", "normalized")
 # "human" is offered only where a window can open (so env checkers don't try it headless)
 _HAS_DISPLAY = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
@@ -79,6 +82,18 @@ class VisualServoEnv(MjManipEnv):
     penalty for every step left to the time limit too, so that losing the marker on purpose never
     beats keeping it in view — ``info["reward_kind"]`` says which (``"pixel_error"``,
     ``"marker_lost_penalty"``, ``"marker_lost_terminal"``); held coordinates never make a reward.
+    With ``reward_mode="normalized"`` (the default of the set-point action modes) the same rule
+    in units of D = √(W1² + H1² + H2²), the largest possible ‖y − y_f‖ (the diagonal of the box the
+    three coordinates live in): −‖y − y_f‖ / D ∈ [−1, 0] while both cameras see the marker, −1
+    (the worst per-step reward) while one does not, + ``success_bonus`` (≥ 0) on the step that
+    reaches the goal; the step that ends the episode for a lost marker pays −(1 + k), k the steps
+    left to the time limit. Losing the marker never pays: every continuation of those k steps
+    earns at least −1 a step, so its return is ≥ −(1 + k); and every reward lies in [−(1 + N),
+    ``success_bonus``] (N = time_limit / control_period, the episode length in steps).
+    ``action_mode``: ``"voltage"`` (the default, as above), ``"joint_velocity"`` or ``"delta_q"``
+    — set-points in [−1, 1] tracked by the robot's servo amplifier at the physics rate
+    (:mod:`mjmanip.envs.actuation`; ``max_joint_speed`` rad/s, ``max_delta_q`` rad per step,
+    ``servo_hz``); ``info["voltage"]`` is then the last physics step's motor voltages.
     ``terminated`` when the goal is held within ``goal_tolerance_px`` for ``hold_time``
     s (``info["termination"] = "goal_reached"``; the loop's :class:`~mjmanip.servo.loop.GoalSchedule`
     rule) or a camera has not seen the marker for longer than ``lost_timeout`` s (``"marker_lost"``;
@@ -109,6 +124,15 @@ class VisualServoEnv(MjManipEnv):
     terminate_on_goal : end the episode when the goal is held (the benchmark judges success on
         the true image point itself and sets this False).
     render_mode : ``"rgb_array"`` (both views side by side with overlays) or ``"human"``.
+    action_mode : ``"voltage"`` (default), ``"joint_velocity"`` or ``"delta_q"`` (set-points in
+        [−1, 1] for the servo amplifier, :mod:`mjmanip.envs.actuation`; ``normalize_action`` is then moot).
+    reward_mode : ``"pixels"`` or ``"normalized"``; default ``"pixels"`` for voltages, else ``"normalized"``.
+    success_bonus : added to the normalized reward on the step that reaches the goal (≥ 0).
+    max_joint_speed, max_delta_q, servo_hz : the set-point modes' scales (rad/s; rad per step) and
+        the inner loop's natural frequency (Hz).
+    goal_spread : the widest goal draw, in (0, 1]: goals are the marker of q_home + s·u/2, u uniform
+        in [q_lo − q_home, q_hi − q_home], s = goal_spread · min(1, 0.2 + failed draws / 200); 1 (the
+        default) as always; smaller draws goals nearer home (a curriculum: :meth:`set_goal_spread`).
     """
 
     metadata = {"render_modes": ["rgb_array"] + (["human"] if _HAS_DISPLAY else []), "render_fps": 20}
@@ -137,6 +161,13 @@ class VisualServoEnv(MjManipEnv):
         drop_prob: float = 0.0,
         latency_frames: int = 0,
         terminate_on_goal: bool = True,
+        action_mode: str = "voltage",
+        reward_mode: str | None = None,
+        success_bonus: float = 1.0,
+        max_joint_speed: float | np.ndarray = DEFAULT_MAX_JOINT_SPEED,
+        max_delta_q: float | np.ndarray = DEFAULT_MAX_DELTA_Q,
+        servo_hz: float = DEFAULT_SERVO_HZ,
+        goal_spread: float = 1.0,
     ) -> None:
         self._check_arguments(measurement=measurement, obs_mode=obs_mode, render_mode=render_mode,
                               control_period=control_period, camera_fps=camera_fps,
@@ -149,6 +180,11 @@ class VisualServoEnv(MjManipEnv):
         if len(rig) != 2:
             raise ValueError(f"rig must have 2 cameras (front, overhead), got {len(rig)}")
         self.rig = rig
+        self.action_mode = check_action_mode(action_mode)
+        self.reward_mode = choice("pixels" if reward_mode is None and action_mode == "voltage" else
+                                  reward_mode or "normalized", "reward_mode", REWARD_MODES)
+        self.success_bonus = number(success_bonus, "success_bonus", nonneg=True)
+        self.set_goal_spread(goal_spread)
         xml = rig.to_mjcf(self.robot)
         model = mujoco.MjModel.from_xml_string(xml)
         steps = control_period / model.opt.timestep
@@ -176,7 +212,14 @@ class VisualServoEnv(MjManipEnv):
         self._theta1_default = rig[0].roll
         self._scratch = mujoco.MjData(model)
         self._sensor = RigSensor(model, rig) if measurement == "rendered" or render_mode else None
-        self._control = ExternalControl(model.nu, self.frame_period, float(model.opt.timestep))
+        self._amp = None
+        if self.action_mode != "voltage":
+            if not model.actuator_ctrllimited.all():
+                raise ValueError("VisualServo needs voltage (or torque) limits on every actuator: give each Link a ctrlrange")
+            self._amp = JointServo(model, self.robot.qhome, self.robot.qlim, model.actuator_ctrlrange[:, 0],
+                                   model.actuator_ctrlrange[:, 1], mode=self.action_mode,
+                                   max_joint_speed=max_joint_speed, max_delta_q=max_delta_q, servo_hz=servo_hz)
+        self._control = ExternalControl(model.nu, self.frame_period, float(model.opt.timestep), inner=self._amp)
         # the agent's plant: its scene and cameras, measured as asked, seen at once (latency 0); the
         # frame channel acts on the observation (_on_frame), the loop's frames are the cameras'
         self.plant = Plant(xml, rig, tuple(self.robot.qhome), None, measurement=measurement,
@@ -230,8 +273,9 @@ class VisualServoEnv(MjManipEnv):
         if not model.actuator_ctrllimited.all():
             raise ValueError("VisualServo needs voltage (or torque) limits on every actuator: give each Link a ctrlrange")
         self._ctrl_lo, self._ctrl_hi = lo, hi
-        self.action_space = action_box(lo, hi, self.normalize_action)
+        self.action_space = action_box(lo, hi, self.normalize_action or self._amp is not None)
         (W1, H1), (W2, H2) = rig[0].resolution, rig[1].resolution
+        self._diag = math.sqrt(W1 * W1 + H1 * H1 + H2 * H2)  # the largest ‖y − y_f‖ (normalized rewards)
         qlo, qhi = joint_bounds(self.robot)
         # a coordinate is only ever taken from a frame that sees the marker inside the image
         spaces = {
@@ -287,6 +331,19 @@ class VisualServoEnv(MjManipEnv):
         self._both = a and b
         self._err = self._error()  # the image error changes only with a frame
         self._measurements = sensor.last if sensor.last is not None else [None, None]
+
+    def set_goal_spread(self, spread: float) -> None:
+        """The widest goal draw from the next reset on, in (0, 1] (:attr:`goal_spread`): a goal
+        curriculum widens it during training (e.g. ``VecEnv.env_method("set_goal_spread", s)``)."""
+        s = number(spread, "goal_spread", positive=True)
+        if s > 1.0:
+            raise ValueError(f"goal_spread must be in (0, 1], got {spread!r}")
+        self.goal_spread = float(s)
+
+    @property
+    def servo_amplifier(self):
+        """The set-point modes' inner loop (:class:`mjmanip.envs.actuation.JointServo`), or None."""
+        return self._amp
 
     def marker_position(self) -> np.ndarray:
         """World position of the end-effector marker now (m)."""
@@ -355,6 +412,8 @@ class VisualServoEnv(MjManipEnv):
         self._trail = [deque(maxlen=300), deque(maxlen=300)]
         self._measurements = [None, None]
         self._control.set_action(np.zeros(self.model.nu))
+        if self._amp is not None:
+            self._amp.reset(self.data.qpos)
         if self._channel.active:  # drawn after the goal: a seed gives the same goal with or without a channel
             self._channel.reset(self.np_random)
         self.loop.start()  # the first frame, at the reset time
@@ -370,7 +429,7 @@ class VisualServoEnv(MjManipEnv):
         home = self.robot.qhome
         d = self._scratch
         for attempt in range(1000):
-            spread = min(1.0, 0.2 + attempt / 200)  # start near home, widen if nothing fits
+            spread = self.goal_spread * min(1.0, 0.2 + attempt / 200)  # start near home, widen if nothing fits
             q = np.clip(home + spread * self.np_random.uniform(lo - home, hi - home) * 0.5, lo, hi)
             d.qpos[:] = q
             self._positions(d)
@@ -384,6 +443,9 @@ class VisualServoEnv(MjManipEnv):
         raise RuntimeError("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
 
     def _apply_action(self, action: np.ndarray) -> None:
+        if self._amp is not None:
+            self._amp.set_action(action)
+            return
         if self.normalize_action:
             action = self._ctrl_lo + (np.clip(action, -1, 1) + 1) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
         self._control.set_action(action)
@@ -447,10 +509,16 @@ class VisualServoEnv(MjManipEnv):
             termination = "goal_reached"
         elif self.loop.stops.lost(self._control.lost_time):
             termination = "marker_lost"
-        reward, kind = (-err, "pixel_error") if both else (-self.lost_penalty_px, "marker_lost_penalty")
+        lost = self.lost_penalty_px if self.reward_mode == "pixels" else 1.0
+        if self.reward_mode == "pixels":
+            reward, kind = (-err, "pixel_error") if both else (-lost, "marker_lost_penalty")
+        else:
+            reward, kind = (-err / self._diag, "pixel_error") if both else (-1.0, "marker_lost_penalty")
+            if termination == "goal_reached":
+                reward += self.success_bonus
         if termination == "marker_lost":  # as if lost for every step left: ending early never pays
             left = max(0, int(round((self.time_limit - t) / self.dt)))
-            reward, kind = -self.lost_penalty_px * (1 + left), "marker_lost_terminal"
+            reward, kind = -lost * (1 + left), "marker_lost_terminal"
         info = {
             "pixel_error": err,
             "reward_kind": kind,

@@ -15,6 +15,25 @@ visibility, encoders, goal, frame age) and the closed-form camera projection, a 
 (the thesis plant, whose gravity is scaled to 1398 m/s² [V App. A]), and ``visual-servo-physical``,
 the same with the CRS A465 at 9.81 m/s²; all with ``normalize_action=True``. Both are checked with Stable-Baselines3's ``check_env`` first.
 
+The set-point environments (issue #28; docs/gymnasium.md "Learning"): ``visual-servo-jv`` —
+VisualServo-v0, closed-form cameras, ``action_mode="joint_velocity"`` (the servo amplifier of
+:mod:`mjmanip.envs.actuation`), ``reward_mode="normalized"``, a 10 s time limit; ``reach-jv`` —
+Reach-v0 with joint-velocity set-points. They train on the features of
+:class:`mjmanip.envs.learned.FeatureObservation` (``MlpPolicy``), on ``n_envs`` environments
+(Stable-Baselines3's ``make_vec_env``, ``SubprocVecEnv`` for 2 or more), with the algorithm's
+keywords from a TOML file::
+
+    python scripts/train_sb3.py --config scripts/rl/visual_servo_sac.toml --out /tmp/rl/vs_jv_sac
+    python scripts/train_sb3.py --export /tmp/rl/vs_jv_sac/model.zip --policy assets/policies/visual_servo.npz
+
+At each evaluation the agent is saved (``model.zip``) and its actor exported to ``policy.npz``
+(:class:`mjmanip.envs.learned.MLPPolicy`: SAC — the actor's mean, tanh-squashed; PPO — the
+Gaussian's mean, clipped), ``best_model.zip`` / ``best_policy.npz`` for the best evaluation so far
+(success rate, then mean return); ``--export`` exports any saved agent. The benchmark runs such a
+file torch-free: ``learned:PATH`` (``scripts/eval_learned.py PATH --goals 100``).
+A ``[curriculum]`` table (``goal_spread_start``, ``goal_spread_steps``) widens VisualServo-v0's goal
+draws from near home to the full distribution (:meth:`VisualServoEnv.set_goal_spread`).
+
 Every ``--eval-every`` steps the deterministic policy runs ``--eval-episodes`` episodes on fixed
 seeds (10 000, 10 001, …: the same goals at every evaluation); ``curve.csv`` gets the training
 step, the wall time, the mean return, the success rate (``info["is_success"]`` at the episode's
@@ -51,25 +70,38 @@ ENVS = {
 #: Rewards the agent trains on are the environment's times this (pixels → kilopixels for the visual
 #: servo, whose lost-marker penalty is 2658 px a step); evaluations report the environment's own.
 TRAIN_REWARD_SCALE = {"reach": 1.0, "reach-torque": 1.0, "visual-servo": 1e-3, "visual-servo-physical": 1e-3}
+#: the set-point environments: (env id, keywords, info key of the error, its unit), on features
+SETPOINT_ENVS = {
+    "visual-servo-jv": ("mjmanip/VisualServo-v0", {"measurement": "closed-form", "action_mode": "joint_velocity",
+                                                   "reward_mode": "normalized", "time_limit": 10.0},
+                        "pixel_error", "px"),
+    "reach-jv": ("mjmanip/Reach-v0", {"action": "joint_velocity"}, "distance", "m"),
+}
+ENVS.update(SETPOINT_ENVS)
+TRAIN_REWARD_SCALE.update({k: 1.0 for k in SETPOINT_ENVS})
 EVAL_SEED = 10_000
 
 
-def make_env(name: str, *, training: bool = False):
+def make_env(name: str, *, training: bool = False, env_kwargs: dict | None = None):
     import gymnasium as gym
 
     import mjmanip  # noqa: F401  (registers the environments)
 
     env_id, kwargs, _, _ = ENVS[name]
-    env = gym.make(env_id, **kwargs)
+    env = gym.make(env_id, **{**kwargs, **(env_kwargs or {})})
     scale = TRAIN_REWARD_SCALE[name]
     if training and scale != 1.0:
         env = gym.wrappers.TransformReward(env, lambda r: scale * r)
+    if name in SETPOINT_ENVS:
+        from mjmanip.envs.learned import FeatureObservation
+
+        env = FeatureObservation(env)
     return env
 
 
-def evaluate(model, name: str, episodes: int) -> dict:
+def evaluate(model, name: str, episodes: int, env_kwargs: dict | None = None) -> dict:
     """Deterministic episodes on fixed seeds: mean return, success rate, mean final error."""
-    env = make_env(name)
+    env = make_env(name, env_kwargs=env_kwargs)
     key = ENVS[name][2]
     returns, success, final = [], [], []
     for k in range(episodes):
@@ -88,49 +120,132 @@ def evaluate(model, name: str, episodes: int) -> dict:
             "mean_final_error": float(np.mean(final))}
 
 
+def load_config(path: Path | None) -> dict:
+    """The TOML run file: ``env``, ``algo``, ``steps``, ``seed``, ``n_envs``, ``eval_every``,
+    ``eval_episodes``, ``[env_kwargs]`` (over the environment's), ``[hyperparameters]`` (the
+    algorithm's keywords; ``net_arch`` → ``policy_kwargs``)."""
+    if path is None:
+        return {}
+    import tomllib
+
+    return tomllib.loads(Path(path).read_text())
+
+
+def export_policy(model, path: Path, *, env_name: str, env_kwargs: dict, spec: dict, extra: dict | None = None) -> Path:
+    """The agent's deterministic actor as an :class:`mjmanip.envs.learned.MLPPolicy` ``.npz``:
+    SAC — ``latent_pi`` (Linear + activation) then ``mu``, tanh; PPO — ``mlp_extractor.policy_net``
+    then ``action_net``, clipped. Actions are mapped onto the agent's action space (the identity
+    for the set-point modes' [−1, 1])."""
+    import torch
+
+    from mjmanip.envs.learned import save_policy
+
+    pol = model.policy
+    if hasattr(pol, "actor"):  # SAC
+        seq, head, output = pol.actor.latent_pi, pol.actor.mu, "tanh"
+    else:  # PPO
+        seq, head, output = pol.mlp_extractor.policy_net, pol.action_net, "clip"
+    linears = [m for m in seq if isinstance(m, torch.nn.Linear)] + [head]
+    acts = {type(m).__name__ for m in seq if not isinstance(m, torch.nn.Linear)}
+    if len(acts) > 1:
+        raise ValueError(f"one hidden activation expected, found {sorted(acts)}")
+    activation = {"ReLU": "relu", "Tanh": "tanh"}[acts.pop()] if acts else "relu"
+    W = [m.weight.detach().cpu().numpy().T.astype(float) for m in linears]
+    b = [m.bias.detach().cpu().numpy().astype(float) for m in linears]
+    space = model.action_space
+    env_id, base, _, _ = ENVS[env_name]
+    kwargs = {**base, **env_kwargs}
+    control_period = kwargs.get("control_period", 0.05) if "VisualServo" in env_id else None
+    meta = {"env_id": env_id, "env_name": env_name, "env_kwargs": kwargs, "control_period": control_period,
+            "algo": type(model).__name__, **(extra or {})}
+    return save_policy(path, W, b, activation=activation, output=output, obs_keys=spec["obs_keys"],
+                       obs_offset=spec["obs_offset"], obs_scale=spec["obs_scale"],
+                       action_low=space.low, action_high=space.high, meta=meta)
+
+
 def train(args) -> dict:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    check = make_env(args.env)
-    check_env(check.unwrapped, warn=True)
+    import torch
+
+    torch.set_num_threads(int(args.cfg.get("torch_threads", 1)))  # a shared machine: no oversubscription
+    cfg = args.cfg
+    env_kwargs = dict(cfg.get("env_kwargs", {}))
+    check = make_env(args.env, env_kwargs=env_kwargs)
+    check_env(check if args.env in SETPOINT_ENVS else check.unwrapped, warn=True)
+    spec = check.preprocessing if args.env in SETPOINT_ENVS else None  # FeatureObservation: the features
     check.close()
-    env = make_env(args.env, training=True)
-    policy = "MultiInputPolicy" if args.env.startswith("visual-servo") else "MlpPolicy"
+    n_envs = int(cfg.get("n_envs", 1))
+    if n_envs == 1:
+        env = make_env(args.env, training=True, env_kwargs=env_kwargs)
+    else:
+        env = make_vec_env(lambda: make_env(args.env, training=True, env_kwargs=env_kwargs), n_envs=n_envs,
+                           seed=args.seed, vec_env_cls=SubprocVecEnv)
+    policy = "MlpPolicy" if args.env in SETPOINT_ENVS or not args.env.startswith("visual-servo") else "MultiInputPolicy"
     algo = {"sac": SAC, "ppo": PPO}[args.algo]
-    model = algo(policy, env, seed=args.seed, verbose=0, device="cpu")
+    curriculum = cfg.get("curriculum")  # goal_spread_start (0, 1] → 1 over goal_spread_steps (VisualServo-v0)
+    hyper = dict(cfg.get("hyperparameters", {}))
+    if "net_arch" in hyper:
+        hyper["policy_kwargs"] = {"net_arch": list(hyper.pop("net_arch"))}
+    model = algo(policy, env, seed=args.seed, verbose=0, device="cpu", **hyper)
+    if curriculum:  # the evaluations draw from the full distribution (a fresh environment)
+        model.get_env().env_method("set_goal_spread", float(curriculum["goal_spread_start"]))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     train_wall = [0.0]
+    best = [(-1.0, -np.inf)]  # (success rate, mean return) of the best evaluation so far
+
+    def checkpoint(row: dict) -> None:
+        model.save(out / "model.zip")
+        if spec is not None:
+            extra = {"steps": row["step"], "eval": row}
+            export_policy(model, out / "policy.npz", env_name=args.env, env_kwargs=env_kwargs, spec=spec, extra=extra)
+            if (row["success_rate"], row["mean_return"]) > best[0]:
+                best[0] = (row["success_rate"], row["mean_return"])
+                model.save(out / "best_model.zip")
+                export_policy(model, out / "best_policy.npz", env_name=args.env, env_kwargs=env_kwargs, spec=spec,
+                              extra=extra)
+        with (out / "curve.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
 
     class Curve(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.t0 = time.perf_counter()
+            self.next = args.eval_every
 
         def _on_step(self) -> bool:
-            if self.num_timesteps % args.eval_every == 0:
+            if curriculum and self.num_timesteps % 1000 < n_envs:  # the goal curriculum: widen the draws
+                frac = min(1.0, self.num_timesteps / float(curriculum["goal_spread_steps"]))
+                start = float(curriculum["goal_spread_start"])
+                self.training_env.env_method("set_goal_spread", start + (1.0 - start) * frac)
+            if self.num_timesteps >= self.next:  # n_envs steps at a time
+                self.next += args.eval_every
                 train_wall[0] += time.perf_counter() - self.t0
-                row = {"step": self.num_timesteps, "train_wall_s": train_wall[0], **evaluate(self.model, args.env,
-                                                                                            args.eval_episodes)}
+                row = {"step": self.num_timesteps, "train_wall_s": train_wall[0],
+                       **evaluate(self.model, args.env, args.eval_episodes, env_kwargs)}
                 rows.append(row)
                 print(f"step {row['step']:>7}: return {row['mean_return']:10.1f}  success {row['success_rate']:.2f}  "
-                      f"final error {row['mean_final_error']:.4g} {ENVS[args.env][3]}  ({train_wall[0]:.0f} s)",
-                      flush=True)
+                      f"final error {row['mean_final_error']:.4g} {ENVS[args.env][3]}  ({train_wall[0]:.0f} s, "
+                      f"{row['step'] / max(train_wall[0], 1e-9):.0f} steps/s)", flush=True)
+                checkpoint(row)
                 self.t0 = time.perf_counter()
             return True
 
-    first = {"step": 0, "train_wall_s": 0.0, **evaluate(model, args.env, args.eval_episodes)}
+    first = {"step": 0, "train_wall_s": 0.0, **evaluate(model, args.env, args.eval_episodes, env_kwargs)}
     rows.append(first)
+    print(f"step       0: return {first['mean_return']:10.1f}  success {first['success_rate']:.2f}", flush=True)
     model.learn(total_timesteps=args.steps, callback=Curve())
-    model.save(out / "model.zip")
-    with (out / "curve.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    summary = {"env": ENVS[args.env][0], "env_kwargs": ENVS[args.env][1], "algo": args.algo, "seed": args.seed,
+    checkpoint(rows[-1])
+    summary = {"env": ENVS[args.env][0], "env_kwargs": {**ENVS[args.env][1], **env_kwargs}, "algo": args.algo,
+               "seed": args.seed, "n_envs": n_envs, "hyperparameters": cfg.get("hyperparameters", {}),
                "train_reward_scale": TRAIN_REWARD_SCALE[args.env],
                "steps": args.steps, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
                "train_steps_per_s": args.steps / max(train_wall[0], 1e-9), "final": rows[-1], "initial": first}
@@ -138,6 +253,24 @@ def train(args) -> dict:
     print(f"{args.steps} steps at {summary['train_steps_per_s']:.0f} steps/s (training, evaluations excluded); "
           f"wrote {out}")
     return summary
+
+
+def export_saved(model_path: Path, policy_path: Path) -> Path:
+    """Export a saved agent (a run directory's ``model.zip`` or ``best_model.zip``; the run's
+    settings from its ``run.json``) to ``.npz``."""
+    from stable_baselines3 import PPO, SAC
+
+    run = from_jsonable(json.loads((model_path.parent / "run.json").read_text()))
+    model = {"sac": SAC, "ppo": PPO}[run["algo"]].load(model_path, device="cpu")
+    if run["env"] not in SETPOINT_ENVS:
+        raise SystemExit(f"{run['env']} is not a set-point environment: its agent has no features to export")
+    env = make_env(run["env"], env_kwargs=run["env_kwargs"])
+    spec = env.preprocessing
+    env.close()
+    path = export_policy(model, policy_path, env_name=run["env"], env_kwargs=run["env_kwargs"], spec=spec,
+                         extra={"exported_from": str(model_path)})
+    print(f"wrote {path}")
+    return path
 
 
 #: The thesis controller's success rate on VisualServo-v0 (100 seeded goals, docs/gymnasium.md:
@@ -186,19 +319,33 @@ def plot(dirs: list[Path], figure: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--env", choices=sorted(ENVS), default="reach")
-    ap.add_argument("--algo", choices=("sac", "ppo"), default="sac")
-    ap.add_argument("--steps", type=int, default=20_000, help="training steps (environment steps)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-every", type=int, default=2_000)
-    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--env", choices=sorted(ENVS), default=None)
+    ap.add_argument("--algo", choices=("sac", "ppo"), default=None)
+    ap.add_argument("--steps", type=int, default=None, help="training steps (environment steps)")
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--eval-every", type=int, default=None)
+    ap.add_argument("--eval-episodes", type=int, default=None)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--plot", type=Path, nargs="+", default=None, help="run directories to plot instead of training")
     ap.add_argument("--figure", type=Path, default=Path("learning_curves.png"))
+    ap.add_argument("--config", type=Path, default=None, help="a TOML run file (load_config): defaults for "
+                    "--env, --algo, --steps, --seed, --eval-every, --eval-episodes (the flags win)")
+    ap.add_argument("--export", type=Path, default=None, help="a saved model.zip to export to --policy (.npz)")
+    ap.add_argument("--policy", type=Path, default=Path("policy.npz"))
     args = ap.parse_args(argv)
     if args.plot:
         plot(args.plot, args.figure)
         return 0
+    if args.export:
+        export_saved(args.export, args.policy)
+        return 0
+    args.cfg = load_config(args.config)
+    defaults = {"env": "reach", "algo": "sac", "steps": 20_000, "seed": 0, "eval_every": 2_000, "eval_episodes": 10}
+    for key, default in defaults.items():  # the command line over the run file over the defaults
+        if getattr(args, key) is None:
+            setattr(args, key, args.cfg.get(key, default))
+    if args.env not in ENVS:
+        ap.error(f"unknown env {args.env!r}; choose among {sorted(ENVS)}")
     for name in ("steps", "eval_every", "eval_episodes"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
@@ -207,6 +354,9 @@ def main(argv=None) -> int:
     except ImportError:
         ap.error("Stable-Baselines3 is not installed: pip install -e '.[rl]' (the optional 'rl' extra)")
     args.out = args.out or Path("out/rl") / f"{args.env}_{args.algo}_seed{args.seed}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_json(args.out / "run.json", {"env": args.env, "algo": args.algo, "seed": args.seed,
+                                       "env_kwargs": args.cfg.get("env_kwargs", {}), "config": args.cfg}, indent=2)
     train(args)
     return 0
 

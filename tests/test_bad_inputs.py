@@ -109,6 +109,6 @@ def test_one_measurement_spelling_everywhere_and_a_bad_one_names_the_allowed_val
                  lambda: prepare("a", "a", "predefined", robots.angular3(), np.zeros((2, 3)), measurement="fast"),
                  lambda: servo_waypoints(setup, measurement="fast"),
                  lambda: gym.make("mjmanip/VisualServo-v0", measurement="fast"),
-                 lambda: episodes_for(["calibrated-reference"], ["latency"], 1, measurement="fast")):
+                 lambda: episodes_for(["calibrated-oracle"], ["latency"], 1, measurement="fast")):
         with pytest.raises(ValueError, match=refused):
             make()

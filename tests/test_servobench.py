@@ -132,29 +132,29 @@ def test_a_broken_controller_is_a_safe_stop_with_its_reason():
 
 
 def test_suite_rows_and_not_applicable_families():
-    eps = episodes_for(["thesis-continuous", "calibrated-reference"], ["latency", "pixel_noise"], 2)
+    eps = episodes_for(["thesis-continuous", "calibrated-oracle"], ["latency", "pixel_noise"], 2)
     assert not [e for e in eps if (e.controller, e.family) in NOT_APPLICABLE]
     assert len(eps) == 2 * (2 + 2 * 3 * 2) - 3 * 2  # 2 goals: none + 2 families × 3 levels; continuous: no latency
     assert {e.measurement for e in eps} == {"closed-form"}
-    assert {e.measurement for e in episodes_for(["calibrated-reference"], ["latency"], 1, measurement="rendered")} == \
+    assert {e.measurement for e in episodes_for(["calibrated-oracle"], ["latency"], 1, measurement="rendered")} == \
         {"rendered"}
     with pytest.raises(ValueError, match="measurement must be one of 'rendered', 'closed-form', got 'fast'"):
-        episodes_for(["calibrated-reference"], ["latency"], 1, measurement="fast")
+        episodes_for(["calibrated-oracle"], ["latency"], 1, measurement="fast")
     fake = [{"controller": e.controller, "family": e.family, "level": e.level, "seed": e.seed, "success": True,
              "time_s": 2.0, "final_px": 1.0, "final_mm": 0.5, "overshoot_px": 0.0, "peak_v": 1.0, "stop": None}
             for e in eps]
     rows = summarize(fake, ["latency", "pixel_noise"])
     assert {(r["controller"], r["family"]) for r in rows} == {("thesis-continuous", "pixel_noise"),
-                                                             ("calibrated-reference", "latency"),
-                                                             ("calibrated-reference", "pixel_noise")}
+                                                             ("calibrated-oracle", "latency"),
+                                                             ("calibrated-oracle", "pixel_noise")}
     assert all(r["episodes"] == 2 and r["success_rate"] == 1.0 for r in rows)
-    assert "| calibrated-reference | latency | severe | 2 | 100 % |" in results_markdown(rows, {"title": "t",
+    assert "| calibrated-oracle | latency | severe | 2 | 100 % |" in results_markdown(rows, {"title": "t",
                                                                                              "description": ""})
 
 
 def test_suite_on_a_dask_local_cluster_equals_serial():
     distributed = pytest.importorskip("distributed")
-    eps = [Episode("calibrated-reference", "pixel_noise", "severe", 0, time_limit_s=4.0),
+    eps = [Episode("calibrated-oracle", "pixel_noise", "severe", 0, time_limit_s=4.0),
            Episode("ibvs-broyden", "dropped_frames", "moderate", 1, time_limit_s=4.0)]
     serial = run_suite(eps)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
@@ -168,7 +168,7 @@ def test_the_command_writes_the_table(tmp_path):
     out = tmp_path / "suite"
     r = subprocess.run([sys.executable, "-c", "from mjmanip.cli import main; raise SystemExit(main())", "bench",
                         "servo-suite", "--quick", "--controllers",
-                        "calibrated-reference", "--families", "pixel_noise", "--goals", "1", "--workers", "1",
+                        "calibrated-oracle", "--families", "pixel_noise", "--goals", "1", "--workers", "1",
                         "--no-throughput", "--no-progress", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "results.json").read_text())
@@ -188,7 +188,7 @@ def test_another_robot_gets_scaled_motors_placement_cameras_and_transferred_gain
     expected, factor = transfer_gains(loop_gain(p.robot, p.robot.qhome, p.rig))
     assert p.gains == expected and factor != pytest.approx(1.0)  # Kp transferred to this loop
     assert all(l.ctrlrange == (-70.0, 70.0) for l in p.robot.links) and np.all(p.motor_scale > 0)
-    r = run_episode(Episode("calibrated-reference", "none", "none", 0, robot="angular3"))
+    r = run_episode(Episode("calibrated-oracle", "none", "none", 0, robot="angular3"))
     assert r["success"] and r["robot"] == "angular3" and r["final_mm"] < 10.0
     with pytest.raises(ValueError, match="'thesis-multirate' needs a 3-joint robot.*puma560.*6 joints"):
         episodes_for(["thesis-multirate"], ["pixel_noise"], 1, robot="puma560")
@@ -246,9 +246,9 @@ def test_rendered_suites_leave_out_the_millisecond_camera_unless_asked():
 def test_a_moved_camera_that_cannot_see_the_start_is_drawn_again():
     # seed 13's first 10 cm / 10° draw leaves the marker at home out of a camera's view: no visual
     # controller could begin, so the rig is drawn again (the same draws for every controller)
-    r = run_episode(Episode("calibrated-reference", "camera_pose", "severe", 13))
+    r = run_episode(Episode("calibrated-oracle", "camera_pose", "severe", 13))
     assert r["rig_draws"] == 2 and r["success"] and r["stop"] is None
-    assert run_episode(Episode("calibrated-reference", "none", "none", 13, time_limit_s=1.0))["rig_draws"] == 1
+    assert run_episode(Episode("calibrated-oracle", "none", "none", 13, time_limit_s=1.0))["rig_draws"] == 1
 
 
 def test_one_frame_channel_for_the_loop_the_env_and_the_benchmark():

@@ -61,7 +61,7 @@ def test_a_name_that_is_not_a_controller_is_a_usage_error_through_mjmanip(tmp_pa
              "--out", str(tmp_path / "never"))
     assert r.returncode == 2, r.stderr
     assert ("unknown controller 'zero-volts': neither a built-in controller (thesis-multirate, thesis-continuous, "
-            "ibvs-broyden, calibrated-reference) nor module:callable") in r.stderr
+            "ibvs-broyden, ibvs-rls, estimated-calibration, calibrated-oracle) nor module:callable") in r.stderr
     assert not (tmp_path / "never").exists()  # refused before anything ran
 
 
@@ -97,7 +97,7 @@ def test_a_bad_spec_exits_2_naming_it_before_any_episode(spec, message, tmp_path
     sys.path.insert(0, str(tmp_path))
     out = tmp_path / "never"
     with pytest.raises(SystemExit) as exit_:
-        main(["--controllers", f"calibrated-reference,{spec}", "--families", "pixel_noise", "--goals", "1",
+        main(["--controllers", f"calibrated-oracle,{spec}", "--families", "pixel_noise", "--goals", "1",
               "--workers", "1", "--no-throughput", "--no-progress", "--out", str(out)])
     assert exit_.value.code == 2
     assert message in capsys.readouterr().err
@@ -163,9 +163,9 @@ def test_the_python_example_of_the_docs_runs_as_it_stands():
     finally:
         CONTROLLERS.pop("zero-volts", None)
     table = stdout.getvalue()
-    assert table.startswith("# Servo benchmark: zero volts against the calibrated reference")
+    assert table.startswith("# Servo benchmark: zero volts against the calibrated oracle")
     assert "| zero-volts | pixel_noise | none | 1 | 0 % |" in table
-    assert "| calibrated-reference | pixel_noise | severe | 1 | 100 % |" in table
+    assert "| calibrated-oracle | pixel_noise | severe | 1 | 100 % |" in table
 
 
 def test_the_suite_plant_is_suite_plant_not_the_servo_plant():

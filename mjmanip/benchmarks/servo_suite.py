@@ -199,7 +199,7 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="mjmanip bench servo-suite", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/servo_suite"),
                     help="output folder: results.json, results.md, success.png and the journal (default out/servo_suite)")
-    ap.add_argument("--quick", action="store_true", help="3 goals per scenario (closed-form: < 10 min on 2 cores)")
+    ap.add_argument("--quick", action="store_true", help="3 goals per scenario (closed-form cameras unless --measurement rendered)")
     ap.add_argument("--controllers", default=None, help=f"comma-separated, of {', '.join(CONTROLLERS)} or "
                     "module:callable, a controller factory of your own imported by name in every worker (e.g. "
                     "mymodule:make; the rows are named by the spec) (default all built-in; with --measurement "

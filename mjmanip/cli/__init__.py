@@ -3,7 +3,8 @@ after it (:mod:`~mjmanip.cli.demo`, ``pipeline``, ``model``, ``render``, ``servo
 ``bench``). ``demo``: the CRS A465 model check and the quick design-then-servo pipeline;
 ``pipeline``: design a robot for a task, then servo it; ``model``: a robot's MJCF; ``render``: its
 camera views; ``servo``: the vision thesis' experiments; ``design``: a design-thesis case or a
-task's design; ``bench``: the benchmarks of :mod:`mjmanip.benchmarks`. Every subcommand takes
+task's design; ``calibrate``: the cameras calibrated from rendered ChArUco boards; ``bench``: the
+benchmarks of :mod:`mjmanip.benchmarks`. Every subcommand takes
 ``--json`` (JSON on standard output, the human text on standard error); exit statuses:
 :data:`~mjmanip.cli.common.EXIT_CODES`.
 """
@@ -30,7 +31,7 @@ DESCRIPTION = ("MuJoCo robotics from the shell: emit and render robot models, ru
 
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
-    from . import bench, demo, design, model, pipeline, render, servo
+    from . import bench, calibrate, demo, design, model, pipeline, render, servo
 
     epilog = "exit status:\n" + "\n".join(
         textwrap.fill(text, 79, initial_indent=f"  {code:>3}  ", subsequent_indent=" " * 7)
@@ -39,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"mjmanip {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    for module in (demo, pipeline, model, render, servo, design, bench):
+    for module in (demo, pipeline, model, render, calibrate, servo, design, bench):
         module.add_parser(sub)
     return p
 

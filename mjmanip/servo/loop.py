@@ -80,6 +80,22 @@ class PhysicsStepper:
         mujoco.mj_step(self.model, self.data, nstep=nstep)
         self.check(before, nstep)
 
+    def run_inner(self, nstep: int, inner: Callable) -> None:
+        """``nstep`` physics steps with the controls ``inner(t, data)`` computed at each one (an inner
+        motor loop): ``mj_step1`` (positions, velocities, ``qfrc_bias`` of the current state),
+        ``data.ctrl`` ← ``inner``, ``mj_step2``; checked as :meth:`__call__` is."""
+        before = self.snapshot()
+        self.steps_with(nstep, inner)
+        self.check(before, nstep)
+
+    def steps_with(self, nstep: int, inner: Callable) -> None:
+        """:meth:`run_inner` without the check (the caller checks several calls at once)."""
+        m, d = self.model, self.data
+        for _ in range(nstep):
+            mujoco.mj_step1(m, d)
+            d.ctrl[:] = inner(d.time, d)
+            mujoco.mj_step2(m, d)
+
     def snapshot(self) -> tuple[bytes, float]:
         """What :meth:`check` compares against: every warning counter (one cheap copy) and the clock."""
         return self._warn.tobytes(), self.data.time
@@ -154,10 +170,16 @@ class ExternalControl:
     """Controls set from outside (an environment's action), held between settings, with the camera
     clock and the held frame of :class:`~mjmanip.control.sampled.SampledServo` (one
     :class:`~mjmanip.control.frames.LatestFrame`: held image point, last sightings, lost time) so
-    that :class:`ServoLoop` treats both alike."""
+    that :class:`ServoLoop` treats both alike.
 
-    def __init__(self, n_controls: int, camera_period: float | None, dt: float) -> None:
+    ``inner`` (optional): an inner motor loop, ``inner(t, data) -> u``, called at every physics step
+    of :meth:`ServoLoop.advance` after ``mj_step1`` (the state's ``qfrc_bias`` is current) — the
+    robot's servo amplifier tracking the held action as a set-point; without it the held action is
+    the control itself (the chunked ``mj_step(nstep)`` path)."""
+
+    def __init__(self, n_controls: int, camera_period: float | None, dt: float, inner: Callable | None = None) -> None:
         self.dt = float(dt)
+        self.inner = inner
         self.frame_clock = Clock(camera_period, dt)
         self.action = np.zeros(int(n_controls))
         self.v = self.action
@@ -530,8 +552,9 @@ class ServoLoop:
     def advance(self, t_end: float) -> None:
         """Run the physics to ``t_end`` with the controls an :class:`ExternalControl` holds, taking
         the camera frames on their clock (the one at ``t_end`` included); between frames the
-        physics runs in one ``mj_step(nstep)`` call. Raises :class:`SimulationDiverged` (the
-        environments' contract)."""
+        physics runs in one ``mj_step(nstep)`` call — or, with the servo's ``inner`` loop, one
+        ``mj_step1``/``inner``/``mj_step2`` per physics step. Raises :class:`SimulationDiverged`
+        (the environments' contract)."""
         d, servo = self.data, self.servo
         if not isinstance(servo, ExternalControl):
             raise TypeError(f"ServoLoop.advance runs the controls an ExternalControl holds; this loop's servo is a "
@@ -551,7 +574,10 @@ class ServoLoop:
                 n = clock.steps_until_due(t)
             if n > n_left:
                 n = n_left
-            mj_step(model, d, nstep=n)
+            if servo.inner is None:
+                mj_step(model, d, nstep=n)
+            else:  # the inner loop's controls, one physics step at a time
+                stepper.steps_with(n, servo.inner)
             n_left -= n
             t = d.time
         stepper.check(before, n_total)

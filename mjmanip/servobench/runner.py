@@ -54,6 +54,7 @@ class Episode:
     tolerance_px: float = 5.0
     hold_s: float = 0.5
     robot: str = DEFAULT_ROBOT
+    value: object = None  # the family's value instead of the level's (mjmanip.servobench.breaking)
 
 
 def run_episode(ep: Episode) -> dict:
@@ -63,13 +64,14 @@ def run_episode(ep: Episode) -> dict:
 
     t0 = time.perf_counter()
     factory = resolve_controller(ep.controller)  # a name that does not resolve is the set-up's error, not a stop
-    sc = scenario(ep.family, ep.level, ep.seed)
+    sc = scenario(ep.family, ep.level, ep.seed, value=ep.value)
     rng = np.random.default_rng(1_000_003 * ep.seed + 7)
     pl = plant(ep.robot)
     robot = pl.robot
     offset, angle = sc.rig_scale if sc.rig_scale else (0.0, 0.0)
     fps = camera_rate(ep.controller, sc.env_kwargs.get("camera_fps", 22.0))
-    env_kwargs = {**sc.env_kwargs, "camera_fps": fps}
+    # a learned controller's action keywords (learned:PATH): the action mode it was trained with
+    env_kwargs = {**sc.env_kwargs, "camera_fps": fps, **getattr(factory, "env_kwargs", {})}
     # A moved camera may not see the arm's start at all, and then no visual controller can begin:
     # such a draw is not a perturbation to be robust to but a set-up without a task, so it is
     # drawn again (the same draws for every controller: the generator is the episode's).
@@ -85,7 +87,7 @@ def run_episode(ep: Episode) -> dict:
     try:
         rig_now = env.rig  # the true rig as reset left it (θ1 applied)
         ctx = Context(model=perturbed_kinematics(robot, sc.kinematic_error), true_robot=robot, true_rig=rig_now,
-                      gains=pl.gains, motor_scale=pl.motor_scale)
+                      gains=pl.gains, motor_scale=pl.motor_scale, nominal_rig=pl.rig)
         goal = env.goal.copy()
         e0 = env.true_image_point() - goal
         d0 = e0 / max(float(np.linalg.norm(e0)), 1e-9)
@@ -108,12 +110,15 @@ def run_episode(ep: Episode) -> dict:
             if action.shape != shape or not np.all(np.isfinite(action)):
                 stop, error = "invalid_action", f"the controller returned {action.tolist()}; expected {shape[0]} finite volts"
                 break
-            peak = max(peak, float(np.max(np.abs(action))))
+            if env.servo_amplifier is None:  # the action is the volts
+                peak = max(peak, float(np.max(np.abs(action))))
             try:
                 obs, _, terminated, truncated, info = env.step(action)
             except SimulationDiverged:
                 stop = "diverged"
                 break
+            if env.servo_amplifier is not None:  # set-points: the volts are the inner loop's
+                peak = max(peak, float(np.max(env.servo_amplifier.peak_u)))
             e = env.true_image_point() - goal
             err = float(np.linalg.norm(e))
             overshoot = max(overshoot, float(-(e @ d0)))

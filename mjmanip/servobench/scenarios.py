@@ -19,7 +19,7 @@ frame_rate        camera frame rate, frames/s (nominal 22)                     1
 ================  ==========================================================  =====  =====  ======
 
 Random directions and axes are drawn per episode from the episode's seed, the same for every
-controller (drawn again, by the runner, while the cameras do not both see the arm's start). The calibrated reference knows the true cameras and kinematics, so the families that
+controller (drawn again, by the runner, while the cameras do not both see the arm's start). The calibrated oracle knows the true cameras and kinematics, so the families that
 perturb knowledge (camera_pose, focal_length, theta1, kinematics) do not reach it; the
 continuous-equivalent thesis law sees a frame every millisecond, so frame_rate and latency (in
 frames) do not apply to it (no rows).
@@ -71,15 +71,17 @@ class Scenario:
         return LEVEL_VALUES[self.family][LEVELS.index(self.level)] if self.family in LEVEL_VALUES else None
 
 
-def scenario(family: str, level: str, seed: int) -> Scenario:
-    """The scenario of a family at a level for goal ``seed`` (family ``"none"``: the nominal case)."""
+def scenario(family: str, level: str, seed: int, value=None) -> Scenario:
+    """The scenario of a family at a level for goal ``seed`` (family ``"none"``: the nominal case);
+    with ``value``, the family at that value instead of the level's (``level`` then only a label;
+    units and form as in :data:`LEVEL_VALUES`: :mod:`mjmanip.servobench.breaking`)."""
     if family == "none":
         return Scenario("none", "none", int(seed))
     if family not in LEVEL_VALUES:
         raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
-    if level not in LEVELS:
+    if value is None and level not in LEVELS:
         raise ValueError(f"level must be one of {', '.join(LEVELS)}, got {level!r}")
-    v = LEVEL_VALUES[family][LEVELS.index(level)]
+    v = LEVEL_VALUES[family][LEVELS.index(level)] if value is None else value
     env, opts = {}, {}
     kw = dict(family=family, level=level, seed=int(seed))
     if family == "camera_pose":

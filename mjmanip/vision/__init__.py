@@ -4,6 +4,7 @@ segmentation of the end-effector marker, the sensors the servo loop reads, video
 * :mod:`~mjmanip.vision.gl` — the headless OpenGL backend (chosen before mujoco is imported);
 * :mod:`~mjmanip.vision.cameras` — :class:`Camera`, :class:`CameraRig` (MuJoCo intrinsics);
 * :mod:`~mjmanip.vision.calibration` — each camera's K, R, t in OpenCV's convention;
+* :mod:`~mjmanip.vision.calibrate` — the cameras calibrated from rendered ChArUco boards (OpenCV);
 * :mod:`~mjmanip.vision.thesis_model` — the thesis' analytic camera model and placement rule;
 * :mod:`~mjmanip.vision.segmentation` — the marker in an image, :class:`Measurement`;
 * :mod:`~mjmanip.vision.features` — the image point y and the one visibility rule;

@@ -1,0 +1,92 @@
+"""Breaking points: per family and controller, the perturbation magnitude at which the success
+rate falls below 50 %, by bisection over the family's magnitude.
+
+The magnitude ``m`` is a fraction of the family's severe level (:data:`LEVEL_VALUES`): ``m = 1``
+is "severe", ``m = 0`` the nominal case; camera_pose scales both its offset and its angle,
+latency rounds to whole frames, frame_rate goes from 22 frames/s at 0 down to 5 at 1 (and below
+at m > 1, floored at 0.5 frames/s). :func:`bisect` is the search on any success-rate function
+(assumed non-increasing in m); :func:`breaking_point` runs the benchmark's episodes (``goals`` seeds
+per magnitude) through it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from ..util.checks import choice, number
+from .runner import Episode, run_suite
+from .scenarios import FAMILIES, LEVEL_VALUES
+
+__all__ = ["value_at", "bisect", "Breaking", "breaking_point"]
+
+
+def value_at(family: str, m: float):
+    """The family's value at magnitude ``m`` (module docstring)."""
+    choice(family, "family", FAMILIES)
+    m = number(m, "m", minimum=0.0)
+    severe = LEVEL_VALUES[family][-1]
+    if family == "camera_pose":
+        return (m * severe[0], m * severe[1])
+    if family == "latency":
+        return int(round(m * severe))
+    if family == "frame_rate":
+        nominal = LEVEL_VALUES[family][0]
+        return max(nominal - m * (nominal - severe), 0.5)
+    return m * severe
+
+
+@dataclass(frozen=True)
+class Breaking:
+    """A bisection's outcome: ``m`` the magnitude where the success rate crosses ``threshold``
+    (within ``lo``, ``hi``: the last magnitude at or above it and the first below), ``None`` when the
+    rate stays at or above it up to ``m_max``; ``value`` the family's value at ``m``; the rates seen."""
+
+    family: str
+    controller: str
+    m: float | None
+    lo: float
+    hi: float
+    value: object
+    rates: dict
+
+
+def bisect(rate: Callable[[float], float], m_max: float = 4.0, *, threshold: float = 0.5, iterations: int = 6,
+           rates: dict | None = None) -> tuple[float | None, float, float, dict]:
+    """(m, lo, hi, rates): the magnitude in [0, m_max] where ``rate(m)`` falls below ``threshold``,
+    after ``iterations`` halvings (|hi − lo| = m_max / 2^iterations); m = (lo + hi) / 2, or None
+    if ``rate(m_max)`` is at or above the threshold (lo = hi = m_max), 0 if ``rate(0)`` is below."""
+    seen = {} if rates is None else rates
+
+    def r(m: float) -> float:
+        if m not in seen:
+            seen[m] = float(rate(m))
+        return seen[m]
+
+    if r(m_max) >= threshold:
+        return None, m_max, m_max, seen
+    if r(0.0) < threshold:
+        return 0.0, 0.0, 0.0, seen
+    lo, hi = 0.0, float(m_max)
+    for _ in range(int(iterations)):
+        mid = 0.5 * (lo + hi)
+        if r(mid) >= threshold:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi), lo, hi, seen
+
+
+def breaking_point(controller: str, family: str, goals: int = 10, *, m_max: float = 4.0, iterations: int = 5,
+                   measurement: str = "closed-form", time_limit_s: float = 30.0, executor=None) -> Breaking:
+    """The breaking point of ``controller`` in ``family``: :func:`bisect` on the success rate of
+    ``goals`` seeded episodes per magnitude (the same seeds at every magnitude)."""
+    number(goals, "goals", integer=True, minimum=1)
+
+    def rate(m: float) -> float:
+        v = value_at(family, m)
+        eps = [Episode(controller, family, f"m={m:g}", seed, measurement, time_limit_s, value=v)
+               for seed in range(goals)]
+        return sum(r["success"] for r in run_suite(eps, executor)) / goals
+
+    m, lo, hi, rates = bisect(rate, m_max, iterations=iterations)
+    return Breaking(family, controller, m, lo, hi, None if m is None else value_at(family, m), rates)
