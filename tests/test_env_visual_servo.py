@@ -329,3 +329,19 @@ def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(vs, "_HAS_DISPLAY", False)
     with pytest.raises(ValueError, match="render_mode='human' needs a display"):
         vs.VisualServoEnv(render_mode="human", measurement="closed-form")
+
+
+def test_every_attribute_the_docs_name_exists():
+    """docs/gymnasium.md names attributes as ``env.unwrapped.NAME``: each is one the environment has."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "gymnasium.md").read_text(encoding="utf-8")
+    names = sorted(set(re.findall(r"env\.unwrapped\.(\w+)", text)))
+    assert "dt" in names and "frame_period" in names
+    env = gym.make("mjmanip/VisualServo-v0", measurement="closed-form")
+    try:
+        missing = [n for n in names if not hasattr(env.unwrapped, n)]
+    finally:
+        env.close()
+    assert not missing, f"docs/gymnasium.md names env.unwrapped.{missing}, which the environment does not have"
