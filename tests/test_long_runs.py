@@ -196,3 +196,38 @@ def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
         for r in doc["robots"]:
             r.pop("seconds", None)
     assert a == b
+
+
+def _no_wall_times(x):
+    if isinstance(x, dict):
+        return {k: _no_wall_times(v) for k, v in x.items() if "wall" not in k and k != "seconds"}
+    if isinstance(x, list):
+        return [_no_wall_times(v) for v in x]
+    return x
+
+
+def test_an_interrupted_pipeline_resumes_to_the_same_report(tmp_path):
+    task = str(ROOT / "assets" / "examples" / "position_task.toml")
+    base = [sys.executable, "-m", "mjmanip", "pipeline", "--task", task, "--quick", "--measurement", "closed-form",
+            "--no-video", "--no-progress"]
+    full = subprocess.run([*base, "--out", str(tmp_path / "full")], capture_output=True, text=True, cwd=ROOT,
+                          timeout=600)
+    assert full.returncode == 0, full.stderr
+    proc = subprocess.Popen([*base, "--out", str(tmp_path / "cut")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, preexec_fn=_default_sigint)
+    units = tmp_path / "cut" / "journal" / "units"
+    deadline = time.time() + 300
+    while time.time() < deadline and not list(units.glob("servo_*.pkl")) and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the pipeline finished before it could be interrupted")
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert f"resume with: mjmanip pipeline --resume {tmp_path / 'cut'}" in err
+    res = subprocess.run([sys.executable, "-m", "mjmanip", "pipeline", "--resume", str(tmp_path / "cut")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "servo run kept from the interrupted run" in res.stdout
+    a, b = (json.loads((tmp_path / d / "report.json").read_text()) for d in ("full", "cut"))
+    assert _no_wall_times(a) == _no_wall_times(b)

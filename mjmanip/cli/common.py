@@ -14,7 +14,7 @@ from ..vision.sensors import MEASUREMENTS
 __all__ = ["EXIT_OK", "EXIT_BROKEN_PIPE", "EXIT_USAGE", "EXIT_INCOMPLETE", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
            "EXIT_CODES",
            "CliError", "say_for", "emit", "add_json", "add_measurement", "positive_float", "nonneg_int", "finite_float",
-           "robot_arg"]
+           "robot_arg", "resumed_args"]
 
 
 #: The exit statuses of ``mjmanip`` (the last line on standard error says why, for every status but 0).
@@ -114,3 +114,19 @@ def robot_arg(spec: str, variant: str | None = None):
         return robots.resolve(spec, variant=variant)
     except ValueError as exc:
         raise CliError(str(exc).replace("variant applies", "--variant applies")) from None
+
+
+def resumed_args(args: argparse.Namespace, command: str) -> argparse.Namespace:
+    """``COMMAND --resume DIR``: the options the run in DIR was started with (its journal), then the
+    ones given now on top; ``recorded_argv`` keeps the recorded ones (the journal compares the
+    options that change the results)."""
+    from ..util.jsonio import read_json
+
+    run = args.resume / "journal" / "run.json"
+    if not run.is_file():
+        raise CliError(f"--resume {args.resume}: no interrupted {command} there (no journal/run.json)")
+    recorded = read_json(run)["config"]["argv"]
+    given = [a for a in args.argv if a != command]
+    new = args.reparse([command, *recorded, *given])
+    new.argv, new.recorded_argv, new.resume, new.out = args.argv, recorded, args.resume, args.resume
+    return new

@@ -10,8 +10,7 @@ from pathlib import Path
 from ..design import case_studies
 from ..design.task_file import load_task
 from ..util.journal import RunJournal
-from ..util.jsonio import read_json
-from .common import CliError, add_json
+from .common import CliError, add_json, resumed_args
 
 __all__ = ["add_arguments", "check_arguments", "add_parser", "cmd_design", "design_outcome"]
 
@@ -58,7 +57,7 @@ RESULT_OPTIONS = ("case", "task", "seed", "quick", "fitness")
 
 def cmd_design(args: argparse.Namespace) -> dict:
     if args.resume is not None:
-        args = _resumed(args)
+        args = resumed_args(args, "design")
     problem = check_arguments(args)
     if problem:
         raise CliError(problem)
@@ -74,18 +73,6 @@ def cmd_design(args: argparse.Namespace) -> dict:
         print(f"design interrupted: every finished generation is kept in {journal.directory}; resume with: "
               f"mjmanip design --resume {args.out}", file=sys.stderr, flush=True)
         raise
-
-
-def _resumed(args: argparse.Namespace) -> argparse.Namespace:
-    """``--resume DIR``: the options the run in DIR was started with, then the ones given now."""
-    run = args.resume / "journal" / "run.json"
-    if not run.is_file():
-        raise CliError(f"--resume {args.resume}: no interrupted design there (no journal/run.json)")
-    recorded = read_json(run)["config"]["argv"]
-    given = [a for a in args.argv if a != "design"]
-    new = args.reparse(["design", *recorded, *given])
-    new.argv, new.recorded_argv, new.resume, new.out = args.argv, recorded, args.resume, args.resume
-    return new
 
 
 def design_outcome(doc: dict) -> str | None:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..pipeline import PipelineConfig, run_pipeline
-from .common import CliError, add_json, add_measurement, nonneg_int, positive_float, say_for
+from ..util.journal import RunJournal
+from .common import CliError, add_json, add_measurement, nonneg_int, positive_float, resumed_args, say_for
 
 __all__ = ["add_parser", "add_pipeline_options", "pipeline_config", "cmd_pipeline", "pipeline_outcome"]
 
@@ -59,10 +61,30 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
         raise CliError(f"--task: {msg}") from None
 
 
+#: The options that decide a pipeline's results: a resumed run must have the same.
+RESULT_OPTIONS = ("task", "quick", "seed", "population", "generations", "fitness", "robots", "measurement",
+                  "time_limit", "co_design", "optimizer", "co_population", "co_generations", "nested_gains",
+                  "nested_budget", "co_nested_budget")
+
+
 def cmd_pipeline(args: argparse.Namespace) -> dict:
+    if args.resume is not None:
+        args = resumed_args(args, "pipeline")
+    if args.out is None:
+        raise CliError("--out is required (or --resume DIR)")
     config = pipeline_config(args, quick=args.quick)
     say = say_for(args)
-    report = run_pipeline(config, args.out, say=say)
+    opts = {k: (None if getattr(args, k, None) is None else str(getattr(args, k))) for k in RESULT_OPTIONS}
+    if args.resume is None:
+        journal = RunJournal.start(args.out, opts | {"argv": [a for a in args.argv if a != "pipeline"]})
+    else:
+        journal = RunJournal.start(args.out, opts | {"argv": args.recorded_argv}, resume=True)
+    try:
+        report = run_pipeline(config, args.out, say=say, units=journal.units)
+    except KeyboardInterrupt:
+        print(f"pipeline interrupted: the design's generations and every finished servo run are kept in "
+              f"{journal.directory}; resume with: mjmanip pipeline --resume {args.out}", file=sys.stderr, flush=True)
+        raise
     say("")
     say((Path(args.out) / "report.md").read_text().split("\n## Decisions")[0].split("## Comparison")[-1].strip())
     say(f"\nreport: {Path(args.out) / 'report.md'} (and report.json, the designed MJCF, figures) in {args.out}; "
@@ -92,7 +114,10 @@ def pipeline_outcome(report: dict) -> str | None:
 
 def add_parser(sub) -> None:
     pp = sub.add_parser("pipeline", help="design a robot for a task, then servo it through the waypoints")
-    pp.add_argument("--out", required=True, help="output folder")
+    pp.add_argument("--out", default=None, help="output folder (report, figures, MJCF, video, the journal)")
+    pp.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue the interrupted pipeline in DIR (the design from its last generation, the robots "
+                         "not yet servoed); its options unless given again: those that change the results must match")
     pp.add_argument("--quick", action="store_true",
                     help="small budgets: under five minutes on 2 cores (ten with --co-design)")
     add_pipeline_options(pp, task_default="weld-line")

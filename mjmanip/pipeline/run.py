@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
 import sys
 import time
 from dataclasses import dataclass
@@ -47,6 +48,7 @@ from ..kinematics.indices import HOMOGENIZED_INDICES, THESIS_INDICES
 from ..model import robots
 from ..model.dh import DHRobot
 from ..util.checks import choice
+from ..util.files import atomic_write_bytes
 from ..util.jsonio import to_builtin, write_json
 from ..util.progress import progress_bar
 from ..vision.sensors import MEASUREMENTS
@@ -203,8 +205,12 @@ def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRo
     return out
 
 
-def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str], None] = print) -> dict:
-    """Run the pipeline (module docstring) and write its outputs to ``out``; returns the report."""
+def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str], None] = print,
+                 units: Path | None = None) -> dict:
+    """Run the pipeline (module docstring) and write its outputs to ``out``; returns the report.
+    ``units``: a folder (a run's journal, :class:`mjmanip.util.journal.RunJournal`) where the design
+    keeps its state after every generation and each robot's servo run is kept when it finishes; a
+    run given the folder of an interrupted one continues from what it finished."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -222,7 +228,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                     "robots": []}
     designed = None
     if "designed" in config.selected():
-        designed, report["design"] = _design(config, spec, say)
+        designed, report["design"] = _design(config, spec, say, units)
     co = _co_design(config, spec, designed, say) if config.co_design else None
     if co is not None:
         report["co_design"] = co.summary()
@@ -230,7 +236,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     runs: dict[str, ServoRun] = {}
     nested: dict[str, dict] = {}
     for contender in _contenders(config, designed, spec.template, None if co is None else co.candidate):
-        s, run = _prepare_and_servo(config, contender, out, say)
+        s, run = _prepare_and_servo(config, contender, out, say, units)
         setups.append(s)
         if run is not None:
             runs[s.name] = run
@@ -261,12 +267,13 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     return to_builtin(report)
 
 
-def _design(config: PipelineConfig, spec, say) -> tuple[DHRobot, dict]:
+def _design(config: PipelineConfig, spec, say, units: Path | None = None) -> tuple[DHRobot, dict]:
     """Step 1: EvoNorm on the task; the designed robot and the report's design section."""
     pop, gens = config.budget()
     say(f"design: EvoNorm {pop} × {gens}, {config.fitness or spec.fitness} fitness, seed robot {spec.label}")
     res = run_design(spec, config.task.waypoints, fitness=config.fitness, pop_size=pop, generations=gens,
-                     seed=config.seed, name=f"{spec.template.name}_designed", progress=config.progress, label="design")
+                     seed=config.seed, name=f"{spec.template.name}_designed", progress=config.progress, label="design",
+                     checkpoints=units)
     return res.robot, {"seed_robot": spec.label, "nfev": res.nfev, "generations": res.nit, "seconds": res.seconds,
                        "qep_m2": float(res.evaluation.qep[0]), "fitness": res.fitness.__class__.__name__,
                        "history_best_f": res.history.best_f, "best_qep": res.best_qep,
@@ -291,10 +298,12 @@ def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say):
                              nested_budget=config.co_nested_budget)
 
 
-def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say) -> tuple[RobotSetup, ServoRun | None]:
+def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say,
+                       units: Path | None = None) -> tuple[RobotSetup, ServoRun | None]:
     """Steps 3 and 4 for one robot: its set-up (:func:`prepare`; a robot the rendered cameras cannot see
     at some waypoint is set up again for the closed-form projection, and labelled so) and, unless
-    refused, its servo run through the waypoints."""
+    refused, its servo run through the waypoints — kept in ``units`` when it finishes, and taken from
+    there by a resumed run (the set-up is deterministic and made again)."""
     name, label, role, robot, W, note, own, cams = contender
     starts = 16 if config.quick else 32
     say(f"{name}: IK, motors, cameras, gains")
@@ -309,6 +318,11 @@ def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say)
     if s.refused:
         say(f"  {name} refused: {s.refused}")
         return s, None
+    kept = None if units is None else Path(units) / f"servo_{_file_safe(s.name)}.pkl"
+    if kept is not None and kept.is_file():
+        say(f"  {name}: servo run kept from the interrupted run")
+        with open(kept, "rb") as f:
+            return s, pickle.load(f)  # written by this function, in this run's own folder
     video = out / f"{role.replace('-', '_')}_cameras.mp4" if role in ("designed", "co-designed") and config.video else None
     bar = progress_bar(config.limit * (len(W) - 1), f"  servo {name}", unit="sim s", enabled=config.progress)
     run = servo_waypoints(s, measurement=s.measurement, sampling=config.sampling, time_limit_s=config.limit,
@@ -317,7 +331,13 @@ def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say)
     bar.set_postfix_str(f"{run.summary['waypoints_reached']}/{run.summary['goals']} reached"
                         + (f", stopped: {run.summary['stop_reason']}" if run.summary["stop_reason"] else ""))
     bar.close()
+    if kept is not None:
+        atomic_write_bytes(kept, pickle.dumps(run))
     return s, run
+
+
+def _file_safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "_-" else "_" for c in name)
 
 
 def _nested_servo(config: PipelineConfig, s: RobotSetup, say) -> dict:
