@@ -1,32 +1,5 @@
-"""Action modes of the environments and the servo amplifier that tracks a joint set-point.
-
-``action_mode="voltage"`` — the action is the motor voltage (Reach-v0: the actuator control),
-held for a control period: what the environments always did, bit-identical.
-
-The set-point modes put the robot's own servo amplifier between the agent and the motors (an
-industrial arm's joint velocity or position interface), so that an agent never has to find a
-gravity-holding voltage first. The action a ∈ [−1, 1]ⁿ (float32) is
-
-* ``"joint_velocity"`` — q̇_ref = a · ``max_joint_speed`` (rad/s, per joint), held for the control
-  period: the set-point q_ref moves at q̇_ref, integrated at the physics rate;
-* ``"delta_q"`` — q_ref ← q_ref + a · ``max_delta_q`` (rad per environment step), q̇_ref = 0.
-
-q_ref starts at the joint positions of the reset and is kept within the finite joint limits (a
-set-point at a limit stops there: q̇_ref is zeroed for that joint).
-
-The inner loop (:class:`JointServo`), at every physics step (after ``mj_step1``, so that
-``qfrc_bias`` = c(q, q̇) + g(q) is the current state's, the environment's own model):
-
-    τ = qfrc_bias + D q̇_ref + Kp (q_ref − q) + Kd (q̇_ref − q̇),      u = clip(τ / gear, ctrlrange)
-
-with D the model's joint damping (the motors' viscous friction, fed forward), and per joint
-Kp = M_jj ω², Kd = 2 M_jj ω (critically damped about the home configuration; M_jj the diagonal of
-the joint-space inertia at home, armature included; ω = 2π ``servo_hz``). Dry friction
-(``frictionloss``) is not compensated: its offset is f / Kp (for the CRS A465 at the default 8 Hz,
-Kp = 5089, 29871, 7132 N·m/rad and f ≤ 2.5 N·m: ≤ 3.5·10⁻⁴ rad). The motors are MuJoCo ``motor``
-actuators (torque = gear · u). It runs in :mod:`mjmanip.servo.loop` (the only place the physics is
-stepped): VisualServo-v0 through :class:`~mjmanip.servo.loop.ExternalControl`'s
-``inner``, Reach-v0 through :meth:`~mjmanip.servo.loop.PhysicsStepper.run_inner`.
+"""Action modes of the environments and the servo amplifier that tracks a joint set-point; the
+modes, the set-points and the inner loop's law: :class:`JointServo`.
 """
 from __future__ import annotations
 
@@ -52,7 +25,7 @@ DEFAULT_SERVO_HZ = 8.0
 
 
 class JointServo:
-    """The servo amplifier of one robot (module docstring): ``set_action(a)`` each environment step,
+    """The servo amplifier of one robot (its modes and law below): ``set_action(a)`` each environment step,
     ``__call__(t, data) -> u`` each physics step. ``peak_u`` is the largest |u| of each motor since
     the last :meth:`set_action`.
 
@@ -65,6 +38,34 @@ class JointServo:
     mode : ``"joint_velocity"`` or ``"delta_q"``.
     max_joint_speed : rad/s (number or one per joint); max_delta_q : rad per step.
     servo_hz : the loop's natural frequency, Hz.
+
+    ``action_mode="voltage"`` — the action is the motor voltage (Reach-v0: the actuator control),
+    held for a control period: what the environments always did, bit-identical.
+
+    The set-point modes put the robot's own servo amplifier between the agent and the motors (an
+    industrial arm's joint velocity or position interface), so that an agent never has to find a
+    gravity-holding voltage first. The action a ∈ [−1, 1]ⁿ (float32) is
+
+    * ``"joint_velocity"`` — q̇_ref = a · ``max_joint_speed`` (rad/s, per joint), held for the control
+      period: the set-point q_ref moves at q̇_ref, integrated at the physics rate;
+    * ``"delta_q"`` — q_ref ← q_ref + a · ``max_delta_q`` (rad per environment step), q̇_ref = 0.
+
+    q_ref starts at the joint positions of the reset and is kept within the finite joint limits (a
+    set-point at a limit stops there: q̇_ref is zeroed for that joint).
+
+    The inner loop (:class:`JointServo`), at every physics step (after ``mj_step1``, so that
+    ``qfrc_bias`` = c(q, q̇) + g(q) is the current state's, the environment's own model):
+
+        τ = qfrc_bias + D q̇_ref + Kp (q_ref − q) + Kd (q̇_ref − q̇),      u = clip(τ / gear, ctrlrange)
+
+    with D the model's joint damping (the motors' viscous friction, fed forward), and per joint
+    Kp = M_jj ω², Kd = 2 M_jj ω (critically damped about the home configuration; M_jj the diagonal of
+    the joint-space inertia at home, armature included; ω = 2π ``servo_hz``). Dry friction
+    (``frictionloss``) is not compensated: its offset is f / Kp (for the CRS A465 at the default 8 Hz,
+    Kp = 5089, 29871, 7132 N·m/rad and f ≤ 2.5 N·m: ≤ 3.5·10⁻⁴ rad). The motors are MuJoCo ``motor``
+    actuators (torque = gear · u). It runs in :mod:`mjmanip.servo.loop` (the only place the physics is
+    stepped): VisualServo-v0 through :class:`~mjmanip.servo.loop.ExternalControl`'s
+    ``inner``, Reach-v0 through :meth:`~mjmanip.servo.loop.PhysicsStepper.run_inner`.
     """
 
     def __init__(self, model: mujoco.MjModel, qhome, qlim, ctrl_lo, ctrl_hi, *, mode: str,

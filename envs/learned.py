@@ -1,22 +1,5 @@
 """Learned policies without torch: a NumPy MLP read from an ``.npz`` file, and the observation
-features it was trained on.
-
-File format (``np.savez``; :func:`save_policy` writes it, :class:`MLPPolicy` reads it):
-
-* ``W0, b0, W1, b1, …`` — the layers, ``h_{k+1} = act(h_k @ W_k + b_k)`` (W_k of shape (in, out)),
-  no activation after the last layer;
-* ``activation`` — ``"relu"`` or ``"tanh"`` (the hidden layers');
-* ``output`` — what turns the last layer into the action: ``"tanh"`` (SAC's squashed mean) or
-  ``"clip"`` (PPO's mean, clipped to [−1, 1]); then ``action = low + (a + 1)(high − low)/2`` with
-  ``action_low``, ``action_high`` (±1 for the set-point modes: the identity);
-* ``obs_keys`` — the observation entries the features are made of, in order (``"obs"``: the whole
-  Box observation, e.g. Reach-v0's; ``"image_error"``: ``image_coords[:3] − goal``, px), and
-  ``obs_offset``, ``obs_scale``: ``features = (concat(entries) − offset) / scale``;
-* ``meta`` — JSON: ``env_id``, ``env_kwargs`` (what it was trained with: ``action_mode`` among
-  them), ``control_period`` (s), and anything the trainer records (algorithm, steps, results).
-
-:class:`FeatureObservation` is the Gymnasium wrapper the trainer runs, so that the features the
-network saw in training are the ones :class:`MLPPolicy` computes.
+features it was trained on. The file format: :class:`MLPPolicy`.
 """
 from __future__ import annotations
 
@@ -61,7 +44,7 @@ def _bounds(space: gym.Space, keys) -> tuple[np.ndarray, np.ndarray]:
 
 
 def features(obs, keys, offset, scale) -> np.ndarray:
-    """``(concat(entries of keys) − offset) / scale`` (module docstring)."""
+    """``(concat(entries of keys) − offset) / scale`` (:class:`MLPPolicy`)."""
     x = np.concatenate([_entry(obs, k) for k in keys])
     return (x - offset) / scale
 
@@ -106,10 +89,28 @@ class FeatureObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs
 
 
 class MLPPolicy:
-    """A trained policy, NumPy only (module docstring): ``policy(obs) -> action``, ``reset(obs)``.
+    """A trained policy, NumPy only (its file format below): ``policy(obs) -> action``, ``reset(obs)``.
 
     ``meta["env_kwargs"]`` are the environment's keywords it was trained with (the benchmark builds
-    its environment with their action keywords, :attr:`env_kwargs`)."""
+    its environment with their action keywords, :attr:`env_kwargs`).
+
+    File format (``np.savez``; :func:`save_policy` writes it, :class:`MLPPolicy` reads it):
+
+    * ``W0, b0, W1, b1, …`` — the layers, ``h_{k+1} = act(h_k @ W_k + b_k)`` (W_k of shape (in, out)),
+      no activation after the last layer;
+    * ``activation`` — ``"relu"`` or ``"tanh"`` (the hidden layers');
+    * ``output`` — what turns the last layer into the action: ``"tanh"`` (SAC's squashed mean) or
+      ``"clip"`` (PPO's mean, clipped to [−1, 1]); then ``action = low + (a + 1)(high − low)/2`` with
+      ``action_low``, ``action_high`` (±1 for the set-point modes: the identity);
+    * ``obs_keys`` — the observation entries the features are made of, in order (``"obs"``: the whole
+      Box observation, e.g. Reach-v0's; ``"image_error"``: ``image_coords[:3] − goal``, px), and
+      ``obs_offset``, ``obs_scale``: ``features = (concat(entries) − offset) / scale``;
+    * ``meta`` — JSON: ``env_id``, ``env_kwargs`` (what it was trained with: ``action_mode`` among
+      them), ``control_period`` (s), and anything the trainer records (algorithm, steps, results).
+
+    :class:`FeatureObservation` is the Gymnasium wrapper the trainer runs, so that the features the
+    network saw in training are the ones :class:`MLPPolicy` computes.
+    """
 
     #: the environment keywords that define what an action means (the benchmark passes these on)
     ACTION_KWARGS = ("action_mode", "max_joint_speed", "max_delta_q", "servo_hz", "normalize_action")
@@ -185,7 +186,7 @@ class MLPPolicy:
 
 def save_policy(path: str | Path, weights, biases, *, activation: str, output: str, obs_keys, obs_offset, obs_scale,
                 action_low=-1.0, action_high=1.0, meta: dict | None = None) -> Path:
-    """Write the ``.npz`` of the module docstring (plain arrays and strings: no pickles)."""
+    """Write the ``.npz`` :class:`MLPPolicy` reads (plain arrays and strings: no pickles)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {f"W{k}": np.asarray(w, float) for k, w in enumerate(weights)}
