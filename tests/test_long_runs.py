@@ -165,10 +165,10 @@ def test_a_design_resumed_from_its_checkpoint_ends_where_an_uninterrupted_one_do
         D.design(problem, **(kw | {"seed": 4}), checkpoint=ck)
 
 
-def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
-    task = str(ROOT / "assets" / "examples" / "position_task.toml")
-    base = [sys.executable, "-m", "mjmanip", "design", "--task", task, "--quick", "--no-render", "--no-progress",
-            "--workers", "1"]
+def _run_then_interrupt(command: str, base: list[str], tmp_path: Path, unit_glob: str) -> None:
+    """Run ``base`` to its end in tmp_path/full, then again in tmp_path/cut with Ctrl-C as soon as a
+    journal unit ``unit_glob`` is written: it must exit 130, without a traceback, naming the resume
+    command (skipped if the run ended before the signal arrived: nothing to resume)."""
     full = subprocess.run([*base, "--out", str(tmp_path / "full")], capture_output=True, text=True, cwd=ROOT,
                           timeout=600)
     assert full.returncode == 0, full.stderr
@@ -176,14 +176,21 @@ def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
                             text=True, cwd=ROOT, preexec_fn=_default_sigint)
     units = tmp_path / "cut" / "journal" / "units"
     deadline = time.time() + 300
-    while time.time() < deadline and not list(units.glob("*.pkl")) and proc.poll() is None:
+    while time.time() < deadline and not list(units.glob(unit_glob)) and proc.poll() is None:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:  # finished before the signal arrived: nothing to resume
-        pytest.skip("the design finished before it could be interrupted")
+    if proc.returncode == 0:
+        pytest.skip(f"the {command} finished before it could be interrupted")
     assert proc.returncode == 130 and "Traceback" not in err, err
-    assert f"resume with: mjmanip design --resume {tmp_path / 'cut'}" in err
+    assert f"resume with: mjmanip {command} --resume {tmp_path / 'cut'}" in err
+
+
+def test_an_interrupted_design_command_resumes_to_the_same_results(tmp_path):
+    task = str(ROOT / "assets" / "examples" / "position_task.toml")
+    base = [sys.executable, "-m", "mjmanip", "design", "--task", task, "--quick", "--no-render", "--no-progress",
+            "--workers", "1"]
+    _run_then_interrupt("design", base, tmp_path, "*.pkl")
     refused = subprocess.run([sys.executable, "-m", "mjmanip", "design", "--resume", str(tmp_path / "cut"), "--seed",
                               "7"], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert refused.returncode == 2 and "seed: was '0', now '7'" in refused.stderr, refused.stderr
@@ -210,21 +217,7 @@ def test_an_interrupted_pipeline_resumes_to_the_same_report(tmp_path):
     task = str(ROOT / "assets" / "examples" / "position_task.toml")
     base = [sys.executable, "-m", "mjmanip", "pipeline", "--task", task, "--quick", "--measurement", "closed-form",
             "--no-video", "--no-progress"]
-    full = subprocess.run([*base, "--out", str(tmp_path / "full")], capture_output=True, text=True, cwd=ROOT,
-                          timeout=600)
-    assert full.returncode == 0, full.stderr
-    proc = subprocess.Popen([*base, "--out", str(tmp_path / "cut")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT, preexec_fn=_default_sigint)
-    units = tmp_path / "cut" / "journal" / "units"
-    deadline = time.time() + 300
-    while time.time() < deadline and not list(units.glob("servo_*.pkl")) and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the pipeline finished before it could be interrupted")
-    assert proc.returncode == 130 and "Traceback" not in err, err
-    assert f"resume with: mjmanip pipeline --resume {tmp_path / 'cut'}" in err
+    _run_then_interrupt("pipeline", base, tmp_path, "servo_*.pkl")
     res = subprocess.run([sys.executable, "-m", "mjmanip", "pipeline", "--resume", str(tmp_path / "cut")],
                          capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stderr

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..util.checks import choice, number
-from ..util.parallel import map_in_order, run_units
+from ..util.parallel import run_units
 from ..vision.sensors import MEASUREMENTS
 from .controllers import CONTROL_PERIOD, CONTROLLERS, THREE_JOINTS, Context, camera_rate, resolve_controller
 from .plant import DEFAULT_ROBOT, plant
@@ -176,8 +176,6 @@ def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done
     results already finished (index → result), are not run again; ``on_result(i, result)`` as each
     finishes; with ``new_executor`` an episode whose worker process died runs again elsewhere, and
     is recorded as failed (:func:`failed_episode`) if it kills a worker twice."""
-    if done is None and on_result is None and new_executor is None:
-        return map_in_order(run_episode, episodes, executor, on_done)
     finished = [len(done or {})]
 
     def record(i: int, r: dict) -> None:
