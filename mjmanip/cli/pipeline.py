@@ -82,7 +82,9 @@ def cmd_pipeline(args: argparse.Namespace) -> dict:
     try:
         report = run_pipeline(config, args.out, say=say, units=journal.units)
     except KeyboardInterrupt:
-        print(f"pipeline interrupted: the design's generations and every finished servo run are kept in "
+        print(f"pipeline interrupted: the design's generations"
+              + (", the co-design's generations and validation runs" if args.co_design else "")
+              + f" and every finished servo run are kept in "
               f"{journal.directory}; resume with: mjmanip pipeline --resume {args.out}", file=sys.stderr, flush=True)
         raise
     say("")

@@ -74,7 +74,8 @@ class EvoNormOptimizer:
 class CMAESOptimizer:
     """CMA-ES as an :class:`Optimizer`, on the box mapped to [0, 1]^d (so one step size suits
     every parameter) with ``cma``'s bound handling; started at the first seed (or the box centre)
-    with σ0 = 0.3."""
+    with σ0 = 0.3. Its normal deviates come from its own ``RandomState`` (seeded as ``cma`` seeds
+    the global one), so a pickled optimiser continues exactly where it was."""
 
     name = "cmaes"
 
@@ -85,7 +86,11 @@ class CMAESOptimizer:
         b = np.asarray(bounds, float)
         self.lo, self.span = b[:, 0], b[:, 1] - b[:, 0]
         start = np.full(len(b), 0.5) if x0 is None else (np.atleast_2d(x0)[0] - self.lo) / self.span
-        opts = {"bounds": [0.0, 1.0], "popsize": int(pop_size), "seed": int(seed) + 1, "verbose": -9}
+        # its own generator (the stream cma's seed gives the global one: the same samples), so that
+        # other code drawing from NumPy's global generator cannot change a search, and a pickled
+        # optimiser (a co-design journal's generation) carries its generator
+        opts = {"bounds": [0.0, 1.0], "popsize": int(pop_size), "seed": int(seed) + 1, "verbose": -9,
+                "randn": np.random.RandomState(int(seed) + 1).randn}
         self._es = cma.CMAEvolutionStrategy(np.clip(start, 0.0, 1.0).tolist(), float(sigma0), opts)
         self._pending: list | None = None
         self.nfev = 0

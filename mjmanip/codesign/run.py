@@ -34,14 +34,16 @@ def co_design_budget(quick: bool) -> tuple[int, int]:
 def executor_for(scheduler: str | None, workers: int) -> Iterator[Executor | None]:
     """A dask cluster's executor when ``scheduler`` (an address such as ``tcp://host:8786``) is
     given, else worker processes when ``workers`` > 1 (:func:`mjmanip.util.parallel.process_pool`,
-    spawned: the rendered validation renders in them), else None (serial)."""
+    spawned: the rendered validation renders in them), else None (serial). A dask worker lost
+    mid-candidate has the candidate run again on another (the scheduler's rescheduling, plus
+    ``retries=1``)."""
     if scheduler:
         try:
             from distributed import Client
         except ImportError:
             raise ValueError("--scheduler needs dask.distributed: pip install 'distributed'") from None
         with Client(scheduler) as client:
-            yield client.get_executor()
+            yield client.get_executor(retries=1)  # a lost worker's candidate runs again elsewhere
     elif workers > 1:
         with process_pool(workers) as ex:
             yield ex
@@ -53,7 +55,8 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                   optimizer: str = "evonorm", seed: int = 0, quick: bool = True, time_limit_s: float = 10.0,
                   population: int | None = None, generations: int | None = None,
                   executor: Executor | None = None, render_finalists: bool = False,
-                  progress: bool = True, nested_budget: int = 0) -> CoDesignResult:
+                  progress: bool = True, nested_budget: int = 0, finalists: int = 8, sample: int = 8,
+                  journal: str | Path | None = None) -> CoDesignResult:
     """Co-design a robot for a position task from ``spec`` (template, bounds, pins): the search of
     :func:`mjmanip.codesign.search.co_design` on the template's design space plus the cameras,
     seeded with the template (and ``designed``, the index-designed robot), its index terms and
@@ -61,7 +64,10 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     the whole task). ``render_finalists``: choose among the finalists on rendered runs set up as
     the pipeline sets up its comparison (its IK starts: 16 with ``quick``, else 32). ``nested_budget``
     > 0: every candidate (and the reference) is servoed with its own nested gains from that many
-    closed-loop runs (:class:`~mjmanip.codesign.evaluate.CoDesignProblem`)."""
+    closed-loop runs (:class:`~mjmanip.codesign.evaluate.CoDesignProblem`). ``finalists``,
+    ``sample``: the validation set (:func:`~mjmanip.codesign.search.co_design`). ``journal``: a
+    folder the search keeps each finished generation and validation run in, and continues from
+    (the reference run is deterministic and made again)."""
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: its surrogate runs the one-marker law, and a pose task "
@@ -83,7 +89,8 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     pop, gens = co_design_budget(quick)
     return co_design(problem, fitness, optimizer=optimizer, pop_size=population or pop,
                      generations=generations or gens, seed=seed, x0=np.array(x0), executor=executor,
-                     render_finalists=render_finalists, progress=progress)
+                     render_finalists=render_finalists, progress=progress, finalists=finalists, sample=sample,
+                     journal=journal)
 
 
 def plot_tradeoff(result: CoDesignResult, path: Path, *, chosen_full_time: float | None = None) -> Path:

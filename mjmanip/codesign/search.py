@@ -21,13 +21,24 @@
 Every evaluation is deterministic (closed-form cameras, seeded IK; rendered frames from the same
 renderer), so a search gives the same result serially and through any executor whose workers
 render with the same OpenGL (the rendered validation runs where the executor puts it).
+
+With ``journal`` (a folder) each finished unit is kept as it finishes, atomically: every generation
+(``gen_0003.pkl``: its population, fitness and scores, the optimiser's state after it — its
+generator included — and the best fitness so far) and every validation run (``full_0005.pkl``,
+``rendered_0002.pkl``); a search given the folder of an interrupted one continues from there to
+the result an uninterrupted one gives. A worker process that dies has its candidates run again on
+a fresh pool (:func:`mjmanip.util.parallel.run_units`); one that kills that pool too is scored
+infeasible with the reason.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import pickle
 import time
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -35,7 +46,10 @@ import numpy as np
 from ..design.fitness import pareto_front
 from ..kinematics.indices import INDICES
 from ..util.checks import number
-from ..util.parallel import map_in_order
+from ..util.files import atomic_write_bytes, atomic_write_text
+from ..util.journal import differences
+from ..util.jsonio import dumps, read_json
+from ..util.parallel import process_pool, run_units
 from ..util.progress import advance, progress_bar
 from .evaluate import CoDesignProblem, ServoScore, evaluate_candidate
 from .fitness import CoDesignFitness
@@ -123,11 +137,112 @@ def _job(args: tuple[CoDesignProblem, np.ndarray, str]) -> ServoScore:
 
 
 def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor | None = None,
-                  on_done: Callable[[int], None] | None = None) -> list[ServoScore]:
+                  on_done: Callable[[int], None] | None = None, *, done: dict[int, ServoScore] | None = None,
+                  on_result: Callable[[int, ServoScore], None] | None = None) -> list[ServoScore]:
     """:func:`evaluate_candidate` of every row of X, serially or through ``executor`` (in order);
-    ``on_done(k)`` after the k-th result."""
+    ``on_done(k)`` after the k-th result. ``done`` (row → score, e.g. from a journal) are not run
+    again; ``on_result(i, score)`` as each finishes. A process pool whose worker dies is replaced
+    for the rows it had not finished (:func:`mjmanip.util.parallel.run_units`); a row that kills
+    its worker twice is scored infeasible with the reason."""
     jobs = [(problem, np.asarray(x, float), horizon) for x in np.atleast_2d(X)]
-    return map_in_order(_job, jobs, executor, on_done)
+    count = [len(done or {})]
+
+    def finished(i: int, r: ServoScore) -> None:
+        if on_result is not None:
+            on_result(i, r)
+        count[0] += 1
+        if on_done is not None:
+            on_done(count[0])
+
+    def failed(job, exc: BaseException) -> ServoScore:
+        return ServoScore(False, job[2], reason=f"not evaluated: its worker process died twice ({exc})")
+
+    return run_units(_job, jobs, executor=executor, new_executor=_fresh_pool(executor), done=done,
+                     on_result=finished, on_failure=failed)
+
+
+def _fresh_pool(executor: Executor | None) -> Callable[[], Executor] | None:
+    """A maker of pools like ``executor`` (a process pool) to run a dead worker's candidates again."""
+    if isinstance(executor, ProcessPoolExecutor):
+        workers = int(getattr(executor, "_max_workers", 2))
+        return lambda: process_pool(workers)
+    return None
+
+
+def _settings(problem: CoDesignProblem, fitness: CoDesignFitness, **run) -> dict:
+    """What a journal must have been written with to be continued (plain JSON values)."""
+    sp = problem.space
+    prob = {f.name: getattr(problem, f.name) for f in dataclasses.fields(problem) if f.name != "space"}
+    prob["task"] = np.asarray(problem.task).tolist()
+    fit = {f.name: getattr(fitness, f.name) for f in dataclasses.fields(fitness)}
+    fit["reference"] = dict(fit["reference"])
+    return {"problem": prob, "space": {"names": list(sp.names), "bounds": sp.bounds.tolist(),
+                                       "template": repr(sp.design.template)},
+            "fitness": fit, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in run.items()}}
+
+
+class _Executor:
+    """The search's executor; if a worker death broke it (a process pool), the fresh pool
+    :func:`~mjmanip.util.parallel.run_units` needed once is made once for the rest of the search."""
+
+    def __init__(self, executor: Executor | None) -> None:
+        self.given, self.own = executor, None
+
+    def get(self) -> Executor | None:
+        if self.own is None and getattr(self.given, "_broken", False) and (make := _fresh_pool(self.given)):
+            self.own = make()
+        return self.own or self.given
+
+    def close(self) -> None:
+        if self.own is not None:
+            self.own.shutdown(wait=True)
+
+
+class _Journal:
+    """The search's units in a folder (module docstring): ``search.json`` (its settings), then one
+    pickle per finished generation or validation run, each written atomically."""
+
+    def __init__(self, folder: str | Path | None, settings: dict) -> None:
+        self.folder = None if folder is None else Path(folder)
+        if self.folder is None:
+            return
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / "search.json"
+        if path.is_file():
+            diff = differences(read_json(path), settings)
+            if diff:
+                raise ValueError(f"co-design journal {self.folder}: written by a search with other settings ("
+                                 + "; ".join(diff) + "); remove it or search with the same settings")
+        else:
+            atomic_write_text(path, dumps(settings, indent=1) + "\n")
+
+    def _file(self, kind: str, i: int) -> Path:
+        return self.folder / f"{kind}_{i:04d}.pkl"
+
+    def load(self, kind: str, i: int):
+        if self.folder is None or not self._file(kind, i).is_file():
+            return None
+        with open(self._file(kind, i), "rb") as f:
+            return pickle.load(f)  # written by this search, in the run's own folder
+
+    def save(self, kind: str, i: int, value) -> None:
+        if self.folder is not None:
+            atomic_write_bytes(self._file(kind, i), pickle.dumps(value))
+
+    def runs(self, kind: str, X: np.ndarray) -> dict[int, ServoScore]:
+        """The validation runs of ``kind`` kept for the rows of X (each checked against its row)."""
+        kept = {}
+        for i, x in enumerate(X):
+            unit = self.load(kind, i)
+            if unit is not None:
+                if not np.array_equal(unit["x"], x):
+                    raise ValueError(f"co-design journal {self.folder}: {kind} run {i} was of another candidate; "
+                                     "remove the folder or search with the same settings")
+                kept[i] = unit["score"]
+        return kept
+
+    def keep_run(self, kind: str, X: np.ndarray) -> Callable[[int, ServoScore], None]:
+        return lambda i, score: self.save(kind, i, {"x": X[i], "score": score})
 
 
 def spearman(a, b) -> float:
@@ -160,7 +275,8 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
               pop_size: int = 16, generations: int = 8, seed: int = 0, x0=None, finalists: int = 8,
               sample: int = 8, pareto_index: str | None = None, executor: Executor | None = None,
               render_finalists: bool = False, progress: bool = True, label: str = "co-design",
-              callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> CoDesignResult:
+              callback: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+              journal: str | Path | None = None) -> CoDesignResult:
     """Run the search (module docstring).
 
     Parameters
@@ -172,6 +288,10 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
     render_finalists : also run the finalists with rendered cameras and choose on those runs
         (module docstring).
     pareto_index : the index of the Pareto set (default: KM of the problem's index set).
+    callback : ``callback(g, X, f)`` after generation g (not for the generations kept in ``journal``).
+    journal : a folder each finished generation and validation run is kept in, and continued
+        from (module docstring); one written by a search with other settings is refused
+        (ValueError naming the differences).
     """
     number(generations, "generations", integer=True, minimum=1)
     number(finalists, "finalists", integer=True, minimum=1)
@@ -181,68 +301,95 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
     pidx = pareto_index or next((n for n in problem.indices if n.startswith("km")), problem.indices[0])
     if pidx not in problem.indices:
         raise ValueError(f"pareto_index must be one of the problem's indices {problem.indices}, got {pidx!r}")
-    t0 = time.perf_counter()
-    opt = make_optimizer(optimizer, space.bounds, pop_size=pop_size, seed=seed, x0=X0)
-    arch_x, arch_f, arch_s, best = [], [], [], []
-    bar = progress_bar(generations, f"{label} ({optimizer})", unit="gen", enabled=progress)
-    for g in range(generations):
-        X = np.clip(opt.ask(), space.bounds[:, 0], space.bounds[:, 1])
-        scores = evaluate_many(problem, X, "short", executor)
-        f = np.array([fitness(s) for s in scores])
-        opt.tell(X, f)
-        arch_x.append(X)
-        arch_f.append(f)
-        arch_s.extend(scores)
-        best.append(float(np.min(np.concatenate(arch_f))))
-        advance(bar, g + 1, note=f"best {best[-1]:.3g}")
-        if callback is not None:
-            callback(g, X, f)
-    bar.close()
-    AX, AF = np.concatenate(arch_x), np.concatenate(arch_f)
+    runner = _Executor(executor)
+    try:
+        t0 = time.perf_counter()
+        journal = _Journal(journal, _settings(problem, fitness, optimizer=optimizer, pop_size=pop_size,
+                                              generations=generations, seed=seed, x0=X0, finalists=finalists,
+                                              sample=sample, render_finalists=render_finalists, pareto_index=pidx))
+        opt = make_optimizer(optimizer, space.bounds, pop_size=pop_size, seed=seed, x0=X0)
+        arch_x, arch_f, arch_s, best = [], [], [], []
+        before = 0.0  # the wall time of the generations kept from an interrupted search
+        bar = progress_bar(generations, f"{label} ({optimizer})", unit="gen", enabled=progress)
+        g = 0
+        while g < generations and (kept := journal.load("gen", g)) is not None:
+            arch_x.append(kept["X"])
+            arch_f.append(kept["f"])
+            arch_s.extend(kept["scores"])
+            opt, best, before = kept["optimizer"], kept["best"], kept["seconds"]
+            g += 1
+            advance(bar, g, note=f"best {best[-1]:.3g} (kept)")
+        for g in range(g, generations):
+            X = np.clip(opt.ask(), space.bounds[:, 0], space.bounds[:, 1])
+            scores = evaluate_many(problem, X, "short", runner.get())
+            f = np.array([fitness(s) for s in scores])
+            opt.tell(X, f)
+            arch_x.append(X)
+            arch_f.append(f)
+            arch_s.extend(scores)
+            best.append(float(np.min(np.concatenate(arch_f))))
+            journal.save("gen", g, {"X": X, "f": f, "scores": scores, "optimizer": opt, "best": list(best),
+                                    "seconds": before + time.perf_counter() - t0})
+            advance(bar, g + 1, note=f"best {best[-1]:.3g}")
+            if callback is not None:
+                callback(g, X, f)
+        bar.close()
+        AX, AF = np.concatenate(arch_x), np.concatenate(arch_f)
 
-    # validation set: the best distinct finalists, then a sample spread over the fitness range
-    order = np.argsort(np.where(np.isfinite(AF), AF, np.inf), kind="stable")
-    picked: list[int] = []
-    for i in order:
-        if len(picked) == finalists or not np.isfinite(AF[i]):
-            break
-        if all(not np.allclose(AX[i], AX[j], rtol=0, atol=1e-12) for j in picked):
-            picked.append(int(i))
-    n_fin = len(picked)
-    rest = [int(i) for i in order if np.isfinite(AF[i]) and int(i) not in picked]
-    if rest and sample:
-        picked += [rest[int(k)] for k in np.unique(np.linspace(0, len(rest) - 1, min(sample, len(rest))).round())]
-    if not picked:
-        raise ValueError("co_design: no feasible candidate was found (every one was refused by the pipeline: "
-                         f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")
-    VX = AX[picked]
-    vshort = tuple(arch_s[i] for i in picked)
-    vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
-    vfull = tuple(evaluate_many(problem, VX, "full", executor, on_done=lambda k: advance(vbar, k)))
-    vbar.close()
-    def times(scores):
-        return [s.time_per_waypoint_s for s in scores]
+        # validation set: the best distinct finalists, then a sample spread over the fitness range
+        order = np.argsort(np.where(np.isfinite(AF), AF, np.inf), kind="stable")
+        picked: list[int] = []
+        for i in order:
+            if len(picked) == finalists or not np.isfinite(AF[i]):
+                break
+            if all(not np.allclose(AX[i], AX[j], rtol=0, atol=1e-12) for j in picked):
+                picked.append(int(i))
+        n_fin = len(picked)
+        rest = [int(i) for i in order if np.isfinite(AF[i]) and int(i) not in picked]
+        if rest and sample:
+            picked += [rest[int(k)] for k in
+                       np.unique(np.linspace(0, len(rest) - 1, min(sample, len(rest))).round())]
+        if not picked:
+            raise ValueError("co_design: no feasible candidate was found (every one was refused by the pipeline: "
+                             f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")
+        VX = AX[picked]
+        vshort = tuple(arch_s[i] for i in picked)
+        vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
+        kept_full = journal.runs("full", VX)
+        advance(vbar, len(kept_full))
+        vfull = tuple(evaluate_many(problem, VX, "full", runner.get(), on_done=lambda k: advance(vbar, k),
+                                    done=kept_full, on_result=journal.keep_run("full", VX)))
+        vbar.close()
+        def times(scores):
+            return [s.time_per_waypoint_s for s in scores]
 
-    rho = {"rho": spearman(times(vshort), times(vfull)), "n": _pairs(vshort, vfull),
-           "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"}
-    fin = list(range(n_fin))
-    vrend: tuple[ServoScore, ...] = ()
-    if render_finalists:
-        rbar = progress_bar(n_fin, f"{label} rendered validation", unit="run", enabled=progress)
-        vrend = tuple(evaluate_many(problem, VX[:n_fin], "rendered", executor, on_done=lambda k: advance(rbar, k)))
-        rbar.close()
-        rho.update(rho_rendered=spearman(times(vshort[:n_fin]), times(vrend)), n_rendered=_pairs(vshort[:n_fin], vrend),
-                   rho_closed_form_rendered=spearman(times(vfull[:n_fin]), times(vrend)))
-    # the choice: the best rendered fitness among the finalists that reach every waypoint rendered,
-    # else (none does, or no rendering) the best closed-form one among those that reach it so
-    options = ([("rendered", vrend)] if vrend else []) + [("closed-form", vfull[:n_fin])]
-    chosen_on, judged, pool = next(((name, sc, [i for i in fin if sc[i].all_reached]) for name, sc in options
-                                    if any(sc[i].all_reached for i in fin)), ("closed-form", vfull[:n_fin], fin))
-    k = min(pool, key=lambda i: fitness(judged[i]))
-    return CoDesignResult(
-        x=VX[k].copy(), candidate=space.decode(VX[k]), full=vfull[k], rendered=vrend[k] if vrend else None,
-        archive_x=AX, archive_f=AF, archive=tuple(arch_s), validated_x=VX, validated_short=vshort,
-        validated_full=vfull, validated_rendered=vrend, chosen_on=chosen_on, spearman=rho,
-        pareto=_pareto(list(arch_s), pidx), pareto_index=pidx, optimizer=optimizer, seed=int(seed),
-        generations=int(generations), nfev=int(opt.nfev), seconds=time.perf_counter() - t0,
-        history_best_f=np.array(best))
+        rho = {"rho": spearman(times(vshort), times(vfull)), "n": _pairs(vshort, vfull),
+               "metric": "time per waypoint: the first steps (surrogate) vs every step (full), closed-form cameras"}
+        fin = list(range(n_fin))
+        vrend: tuple[ServoScore, ...] = ()
+        if render_finalists:
+            rbar = progress_bar(n_fin, f"{label} rendered validation", unit="run", enabled=progress)
+            kept_rend = journal.runs("rendered", VX[:n_fin])
+            advance(rbar, len(kept_rend))
+            vrend = tuple(evaluate_many(problem, VX[:n_fin], "rendered", runner.get(),
+                                        on_done=lambda k: advance(rbar, k), done=kept_rend,
+                                        on_result=journal.keep_run("rendered", VX[:n_fin])))
+            rbar.close()
+            rho.update(rho_rendered=spearman(times(vshort[:n_fin]), times(vrend)),
+                       n_rendered=_pairs(vshort[:n_fin], vrend),
+                       rho_closed_form_rendered=spearman(times(vfull[:n_fin]), times(vrend)))
+        # the choice: the best rendered fitness among the finalists that reach every waypoint rendered,
+        # else (none does, or no rendering) the best closed-form one among those that reach it so
+        options = ([("rendered", vrend)] if vrend else []) + [("closed-form", vfull[:n_fin])]
+        chosen_on, judged, pool = next(((name, sc, [i for i in fin if sc[i].all_reached]) for name, sc in options
+                                        if any(sc[i].all_reached for i in fin)), ("closed-form", vfull[:n_fin], fin))
+        k = min(pool, key=lambda i: fitness(judged[i]))
+        return CoDesignResult(
+            x=VX[k].copy(), candidate=space.decode(VX[k]), full=vfull[k], rendered=vrend[k] if vrend else None,
+            archive_x=AX, archive_f=AF, archive=tuple(arch_s), validated_x=VX, validated_short=vshort,
+            validated_full=vfull, validated_rendered=vrend, chosen_on=chosen_on, spearman=rho,
+            pareto=_pareto(list(arch_s), pidx), pareto_index=pidx, optimizer=optimizer, seed=int(seed),
+            generations=int(generations), nfev=int(opt.nfev), seconds=before + time.perf_counter() - t0,
+            history_best_f=np.array(best))
+    finally:
+        runner.close()

@@ -209,8 +209,9 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                  units: Path | None = None) -> dict:
     """Run the pipeline (module docstring) and write its outputs to ``out``; returns the report.
     ``units``: a folder (a run's journal, :class:`mjmanip.util.journal.RunJournal`) where the design
-    keeps its state after every generation and each robot's servo run is kept when it finishes; a
-    run given the folder of an interrupted one continues from what it finished."""
+    keeps its state after every generation, the co-design its generations and validation runs, and
+    each robot's servo run is kept when it finishes; a run given the folder of an interrupted one
+    continues from what it finished."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -229,7 +230,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     designed = None
     if "designed" in config.selected():
         designed, report["design"] = _design(config, spec, say, units)
-    co = _co_design(config, spec, designed, say) if config.co_design else None
+    co = _co_design(config, spec, designed, say, units) if config.co_design else None
     if co is not None:
         report["co_design"] = co.summary()
     setups: list[RobotSetup] = []
@@ -280,8 +281,9 @@ def _design(config: PipelineConfig, spec, say, units: Path | None = None) -> tup
                        "bounds": {p.name: [p.lower, p.upper] for p in res.problem.space.parameters if p.free}}
 
 
-def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say):
-    """``--co-design``: the servo loop and the cameras in the fitness (:mod:`mjmanip.codesign`)."""
+def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say, units: Path | None = None):
+    """``--co-design``: the servo loop and the cameras in the fitness (:mod:`mjmanip.codesign`);
+    its generations and validation runs kept in ``units/codesign/`` and continued from there."""
     # imported here: co-design is built on this package's set-up and servo (mjmanip.codesign)
     from ..codesign.run import co_design_budget, executor_for, run_co_design
 
@@ -295,7 +297,8 @@ def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say):
                              seed=config.seed, quick=config.quick, time_limit_s=config.limit, executor=executor,
                              population=config.co_population, generations=config.co_generations,
                              render_finalists=config.measurement == "rendered", progress=config.progress,
-                             nested_budget=config.co_nested_budget)
+                             nested_budget=config.co_nested_budget,
+                             journal=None if units is None else Path(units) / "codesign")
 
 
 def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say,

@@ -3,12 +3,13 @@ the same result: a :class:`RunJournal` — the run's configuration and one file 
 each written atomically (:func:`mjmanip.util.files.atomic_write_text`)."""
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 from typing import Any
 
 from .files import atomic_write_text
-from .jsonio import dumps, read_json
+from .jsonio import dumps, read_json, to_jsonable
 
 __all__ = ["RunJournal", "differences"]
 
@@ -58,9 +59,22 @@ class RunJournal:
 
 
 def differences(before: dict, now: dict) -> list[str]:
-    """``"name: was A, now B"`` for every key whose value differs between two configurations."""
+    """``"name: was A, now B"`` for every key whose value differs between two configurations (as
+    JSON: a tuple equals the list a journal reads back, NaN equals NaN)."""
     out = []
     for key in sorted(set(before) | set(now)):
-        if before.get(key) != now.get(key):
+        if not _same(before.get(key), now.get(key)):
             out.append(f"{key}: was {before.get(key)!r}, now {now.get(key)!r}")
     return out
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(to_jsonable(value), sort_keys=True, allow_nan=False)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as they are written to a journal: a tuple and the list read back, NaN and NaN."""
+    try:
+        return _canonical(a) == _canonical(b)
+    except (TypeError, ValueError):
+        return a == b
