@@ -224,3 +224,57 @@ def test_an_interrupted_pipeline_resumes_to_the_same_report(tmp_path):
     assert "servo run kept from the interrupted run" in res.stdout
     a, b = (json.loads((tmp_path / d / "report.json").read_text()) for d in ("full", "cut"))
     assert _no_wall_times(a) == _no_wall_times(b)
+
+
+def test_a_dask_worker_killed_mid_unit_has_its_unit_run_again_and_the_run_completes(tmp_path):
+    """A LocalCluster of worker processes; the worker running unit 2 is killed (SIGKILL) while it
+    runs it: the scheduler runs the unit again on a worker (the nanny restarts the dead one) and
+    its result comes back. Unit 5 kills every worker that runs it: once the scheduler gives up on
+    it (KilledWorker, after ``allowed-failures`` lost workers) it is recorded as failed with the
+    reason, and the run completes."""
+    distributed = pytest.importorskip("distributed")
+    started = tmp_path / "unit-2-pid"
+
+    def unit(x):  # pickled by value (a closure): the workers need not import this module
+        import os
+        import time
+
+        if x == 2 and not os.path.exists(started):  # the first time: wait here to be killed
+            with open(f"{started}.tmp", "w") as f:
+                f.write(str(os.getpid()))
+            os.replace(f"{started}.tmp", started)
+            time.sleep(120)
+        if x == 5:
+            import signal
+
+            os.kill(os.getpid(), signal.SIGKILL)
+        time.sleep(0.05)
+        return x * x
+
+    killed = []
+
+    def kill_when_started():
+        deadline = time.time() + 120
+        while not started.exists() and time.time() < deadline:
+            time.sleep(0.02)
+        pid = int(started.read_text())
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+
+    import threading
+
+    import dask
+
+    failed = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        killer = threading.Thread(target=kill_when_started, daemon=True)
+        killer.start()
+        out = run_units(unit, list(range(6)), executor=client.get_executor(retries=1),
+                        on_failure=lambda item, exc: failed.append((item, exc)) or f"failed: {type(exc).__name__}")
+        killer.join(10)
+        alive = list(client.scheduler_info()["workers"].values())
+    assert killed and out == [0, 1, 4, 9, 16, "failed: KilledWorker"]
+    assert [item for item, _ in failed] == [5] and "worker" in str(failed[0][1]).lower()
+    assert killed[0] not in [w.get("pid") for w in alive]  # that worker is gone (the nanny started another)

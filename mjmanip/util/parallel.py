@@ -74,9 +74,11 @@ def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | 
     A worker process that dies (killed, out of memory) breaks a process pool: with ``new_executor``
     the units it had not finished run again on a fresh pool; if that breaks too, each remaining unit
     runs alone on its own one-worker pool, and a unit that breaks that one too is the cause:
-    ``on_failure(item, error)`` makes its result (without ``on_failure`` the error is raised). A
-    dask executor retries by itself (``Client.get_executor(retries=1)``); a unit that still fails
-    goes to ``on_failure``. Ctrl-C cancels what has not started, ends the workers
+    ``on_failure(item, error)`` makes its result (without ``on_failure`` the error is raised). On a
+    dask cluster the scheduler runs a lost worker's units again elsewhere; a unit it gives up on
+    (``KilledWorker``: its workers died ``allowed-failures`` times — a unit waiting on a worker
+    that another unit killed counts too) runs once more alone, and if its worker dies again it goes
+    to ``on_failure``. Ctrl-C cancels what has not started, ends the workers
     (:func:`stop_workers`) and re-raises ``KeyboardInterrupt``: what finished was handed over."""
     results: dict[int, R] = dict(done or {})
     todo = [i for i in range(len(items)) if i not in results]
@@ -90,17 +92,17 @@ def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | 
         for i in todo:
             finish(i, fn(items[i]))
         return [results[i] for i in range(len(items))]
-    broken = _run_on(executor, fn, items, todo, finish, on_failure)
+    broken, lost = _run_on(executor, fn, items, todo, finish, on_failure)
     if broken and new_executor is not None:
         pool = new_executor()
         try:
-            broken = _run_on(pool, fn, items, broken, finish, on_failure)
+            broken, _ = _run_on(pool, fn, items, broken, finish, on_failure, last=True)
         finally:
             pool.shutdown(wait=True)
         for i in broken:  # alone, so that a pool that breaks names its unit
             solo = process_pool(1)
             try:
-                if _run_on(solo, fn, items, [i], finish, on_failure):
+                if _run_on(solo, fn, items, [i], finish, on_failure, last=True)[0]:
                     err = BrokenProcessPool(f"a worker process died twice running unit {i}")
                     if on_failure is None:
                         raise err
@@ -109,14 +111,23 @@ def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | 
                 solo.shutdown(wait=True)
     elif broken:
         raise BrokenProcessPool(f"a worker process died; {len(broken)} unit(s) unfinished (no new_executor to retry)")
+    for i in lost:  # alone, so that only a unit that kills its workers itself is recorded as failed
+        _run_on(executor, fn, items, [i], finish, on_failure, last=True, again=True)
     return [results[i] for i in range(len(items))]
 
 
-def _run_on(executor: Executor, fn, items, todo: list[int], finish, on_failure) -> list[int]:
-    """Run units ``todo`` on ``executor``; returns those a broken process pool left unfinished
-    (every unit that did finish is handed to ``finish`` first)."""
+def _run_on(executor: Executor, fn, items, todo: list[int], finish, on_failure,
+            last: bool = False, again: bool = False) -> tuple[list[int], list[int]]:
+    """Run units ``todo`` on ``executor``; returns those a broken process pool left unfinished and
+    those whose workers a cluster lost (dask's KilledWorker: the scheduler gave up on a unit that
+    was running, or waiting, on workers that died — it may have killed them, or shared them with
+    one that did); every unit that did finish is handed to ``finish`` first. With ``last``, a lost
+    unit is recorded (``on_failure``) or, without ``on_failure``, its error raised. ``again``: the
+    units were submitted before (dask names a task by its function and arguments, and would hand
+    back the failed one: they are submitted under new names)."""
     futures: dict = {}
     handled: set[int] = set()
+    lost: list[int] = []
 
     def take(f) -> None:
         i = futures[f]
@@ -124,17 +135,22 @@ def _run_on(executor: Executor, fn, items, todo: list[int], finish, on_failure) 
             r = f.result()
         except BrokenProcessPool:
             raise
-        except Exception as exc:  # noqa: BLE001  (a dask worker lost twice, …)
-            if on_failure is None or not _is_worker_loss(exc):
+        except Exception as exc:  # noqa: BLE001  (a dask worker lost, …)
+            if not _is_worker_loss(exc) or (last and on_failure is None):
                 raise
+            if not last:
+                handled.add(i)
+                lost.append(i)
+                return
             r = on_failure(items[i], exc)
         handled.add(i)
         finish(i, r)
 
     try:
         try:
+            fresh = {"pure": False} if again and type(executor).__name__ == "ClientExecutor" else {}
             for i in todo:
-                futures[executor.submit(fn, items[i])] = i
+                futures[executor.submit(fn, items[i], **fresh)] = i
             pending = set(futures)
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -144,11 +160,11 @@ def _run_on(executor: Executor, fn, items, todo: list[int], finish, on_failure) 
             for f in sorted(futures, key=futures.get):  # what finished before the pool broke
                 if futures[f] not in handled and _done_ok(f):
                     take(f)
-            return [i for i in todo if i not in handled]
+            return [i for i in todo if i not in handled], lost
     except KeyboardInterrupt:
         stop_workers(executor)
         raise
-    return []
+    return [], lost
 
 
 def _done_ok(future) -> bool:
