@@ -28,7 +28,7 @@ MAX_LINES = 600
 #: the MuJoCo calls that advance the simulation
 STEP_CALLS = {"mj_step", "mj_step1", "mj_step2"}
 #: who may call them: the servo loop's physics step, and the benchmarks' raw anchors
-STEP_ALLOWED_PREFIXES = ("mjmanip.servo.loop", "mjmanip.benchmarks.")
+STEP_ALLOWED_PREFIXES = ("mjmanip.servo.loop", "mjmanip.servo.physics", "mjmanip.benchmarks.")
 #: one concept, one place: the classes built by one module only — the one loop builder
 #: (:func:`mjmanip.servo.plant.build_loop`) and the one servo builder
 #: (:func:`mjmanip.control.servo_spec.make_servo`)
@@ -243,11 +243,12 @@ def test_no_module_over_600_lines(name):
 
 
 def test_the_physics_is_stepped_in_the_servo_loop_only():
-    """``mj_step`` is called by the servo loop's physics step and by the benchmarks' raw anchors;
-    everything else (environments, experiments, the pipeline, the demo) goes through it."""
+    """``mj_step`` is called by the servo loop and its physics stepper (:mod:`mjmanip.servo.physics`)
+    and by the benchmarks' raw anchors; everything else (environments, experiments, the pipeline,
+    the demo) goes through them."""
     callers = TREE.step_callers()
     assert {c for c in callers if not c.startswith(STEP_ALLOWED_PREFIXES)} == set(), callers
-    assert "mjmanip.servo.loop" in callers
+    assert {"mjmanip.servo.loop", "mjmanip.servo.physics"} <= set(callers)
 
 
 def test_json_is_written_by_util_jsonio_only():

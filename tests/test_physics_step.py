@@ -10,7 +10,7 @@ import pytest
 
 import mjmanip  # noqa: F401
 from mjmanip.model import robots
-from mjmanip.servo.loop import PhysicsStepper, SimulationDiverged, step_physics
+from mjmanip.servo.physics import PhysicsStepper, SimulationDiverged, step_physics
 
 
 @pytest.fixture()

@@ -24,6 +24,7 @@ _OUTPUTS = ("torque", "volts")
 _NVAR = 5
 # input layout: u[m*w + axis] for w = y, c (field term), y_f, sgn(s1)
 _NIN = 4
+_STATE_INDEX = {"y_hat": 0, "int_z": 1, "sigma": 2, "y_d": 3, "s_d": 4}
 
 
 def velocity_field(y, y_d, y_goal, gains: Gains = THESIS_GAINS) -> np.ndarray:
@@ -159,10 +160,21 @@ class ObserverPID:
         self._kdlz, self._lzkd = self._kd * self._lz, self._lz + self._kd  # k_d Λz and Λz + k_d, once
         self._A, self._B = self._continuous_matrices()
         self._disc = {}
-        self._last_disc: tuple | None = None  # (h, Φ, Γ) of the last call: the loop's h rarely changes
+        self._last_disc: tuple | None = None  # (h, [Φ | Γ]) of the last call: the loop's h rarely changes
         self.x = np.zeros(_NVAR * m)
-        self._u = np.zeros(_NIN * m)
         self._y_in = np.zeros(m)
+        # the step's work buffer z = [x, y, c, y_f, sgn(s1)] (9m): one product [Φ | Γ] z integrates a
+        # sub-step, and the linear signals are rows on z[:6m] = [x, y] (a benchmark showed the per-call
+        # overhead of a dozen small numpy operations dominating the 1 kHz step)
+        self._z = np.zeros((_NVAR + _NIN) * m)
+        self._zx, self._zy = self._z[:_NVAR * m], self._z[_NVAR * m:(_NVAR + 1) * m]
+        self._zc, self._zf = self._z[(_NVAR + 1) * m:(_NVAR + 2) * m], self._z[(_NVAR + 2) * m:(_NVAR + 3) * m]
+        self._zs, self._zxy = self._z[(_NVAR + 3) * m:], self._z[:(_NVAR + 1) * m]
+        eye, lzkd = np.eye(m), np.diag(self._lzkd)
+        # s1 = k_d Λz ∫z + (Λz + k_d) z and s0 = k_d Λz ∫z + k_d z + Kγ σ, z = y − ŷ [V 3.12, 3.17], on [x, y]
+        self._S1 = np.hstack([-lzkd, np.diag(self._kdlz), np.zeros((m, 3 * m)), lzkd])
+        self._S0 = np.hstack([-self._kd * eye, np.diag(self._kdlz), np.diag(self._kg), np.zeros((m, 2 * m)),
+                              self._kd * eye])
         self._zero_signals()
 
     def _continuous_matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -193,23 +205,23 @@ class ObserverPID:
             B[np.ix_(idx, m * np.arange(_NIN) + a)] = Ba
         return A, B
 
-    def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def _discrete(self, h: float) -> np.ndarray:
+        """[Φ | Γ] of the exact zero-order-hold discretisation over a sub-step ``h`` (Van Loan)."""
         last = self._last_disc
         if last is not None and last[0] == h:
-            return last[1], last[2]
+            return last[1]
         key = round(h, 12)
-        d = self._disc.get(key)
-        if d is None:
+        K = self._disc.get(key)
+        if K is None:
             n, p = self._B.shape
             M = np.zeros((n + p, n + p))
             M[:n, :n], M[:n, n:] = self._A * h, self._B * h
-            E = expm(M)  # exact zero-order-hold discretisation (Van Loan)
-            d = (np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:]))
+            K = np.ascontiguousarray(expm(M)[:n])  # [Φ | Γ]: x(h) = Φ x + Γ u
             if len(self._disc) > 64:
                 self._disc.clear()
-            self._disc[key] = d
-        self._last_disc = (h, *d)
-        return d
+            self._disc[key] = K
+        self._last_disc = (h, K)
+        return K
 
     # -- lifecycle -------------------------------------------------------------------------------
     def _zero_signals(self) -> None:
@@ -225,6 +237,10 @@ class ObserverPID:
         control step itself needs only s0)."""
         if self._out is None:
             return np.zeros(self.m or 0)
+        state = _STATE_INDEX.get(name)
+        if state is not None:  # a state itself (what the loop logs): its slice of x, nothing derived
+            m = self.m
+            return self._out[0][state * m:(state + 1) * m]
         if self._sig is None:
             x, y, y_goal = self._out
             m, g = self.m, self.gains
@@ -270,8 +286,6 @@ class ObserverPID:
         x[2 * m:3 * m] = 0.0 if vals["sigma0"] is None else vals["sigma0"]
         x[m:2 * m] = 0.0 if vals["int_z0"] is None else vals["int_z0"]
         self.x = x
-        self._u[:] = 0.0
-        self._u[2 * m:3 * m] = self.y_goal
         self._y_in = y0.copy()
         self._t = t0
         self._zero_signals()
@@ -282,32 +296,31 @@ class ObserverPID:
         if self._t is None:
             raise RuntimeError("ObserverPID: call reset(y0, y_goal) first")
         self.y_goal = vector(y_goal, "y_goal", self.m, where="ObserverPID.set_goal")
-        self._u[2 * self.m:3 * self.m] = self.y_goal
 
     # -- stepping --------------------------------------------------------------------------------
-    def _field_term(self, y: np.ndarray) -> np.ndarray:
-        e = y - self.y_goal
-        return (-self.gains.k0 / (math.sqrt(float(e @ e)) + self.gains.eps)) * e  # [V 3.3], first term
-
-    def _switch(self, s1: np.ndarray) -> np.ndarray:
-        if self.boundary_layer > 0:
-            return np.clip(s1 / self.boundary_layer, -1.0, 1.0)
-        return np.sign(s1)
-
-    def _s1(self, y: np.ndarray) -> np.ndarray:
-        m, x = self.m, self.x
-        return self._kdlz * x[m:2 * m] + self._lzkd * (y - x[0:m])
-
     def _integrate(self, dt: float) -> None:
+        """Advance x over ``dt`` with y held: sub-steps of at most ``max_substep``, the velocity
+        field's term held over the call and sgn(s1) over each sub-step."""
         n = max(1, int(math.ceil(dt / self.max_substep - 1e-9)))
-        h = dt / n
-        Phi, Gam = self._discrete(h)
-        m, u = self.m, self._u
-        u[0:m] = self._y_in
-        u[m:2 * m] = self._field_term(self._y_in)
+        K = self._discrete(dt / n)
+        z, zs, zxy = self._z, self._zs, self._zxy
+        y = self._y_in
+        z[:_NVAR * self.m] = self.x  # x and y may have been set between calls (reset, reacquire, set_state)
+        self._zy[:] = y
+        self._zf[:] = self.y_goal
+        e = y - self.y_goal
+        np.multiply(e, -self.gains.k0 / (math.sqrt(e.dot(e)) + self.gains.eps), out=self._zc)  # [V 3.3], first term
+        bl = self.boundary_layer
+        x = self.x
         for _ in range(n):
-            u[3 * m:4 * m] = self._switch(self._s1(self._y_in))
-            self.x = Phi @ self.x + Gam @ u
+            s1 = self._S1 @ zxy
+            if bl > 0:
+                np.clip(s1 / bl, -1.0, 1.0, out=zs)  # sat(s1/φ)
+            else:
+                np.sign(s1, out=zs)  # [V 3.15]
+            x = K @ z
+            z[:_NVAR * self.m] = x
+        self.x = x
 
     def __call__(self, t: float, y, q) -> np.ndarray:
         """Advance the internal states to ``t`` (input held since the previous call) and return the
@@ -332,15 +345,19 @@ class ObserverPID:
         return self._output(y, q)
 
     def _output(self, y: np.ndarray, q: np.ndarray) -> np.ndarray:
-        m, x = self.m, self.x
-        # s0 = k_d Λz ∫z + k_d z + Kγ σ, z = y − ŷ [V 3.17 with 3.5, 3.6, 3.12]; the other signals
-        # are derived from (x, y, y_f) only when read (_signal)
-        s0 = self._kdlz * x[m:2 * m] + self._kd * (y - x[0:m]) + self._kg * x[2 * m:3 * m]
+        x = self.x
+        # s0 = k_d Λz ∫z + k_d z + Kγ σ, z = y − ŷ [V 3.17 with 3.5, 3.6, 3.12] (one row product on [x, y]);
+        # the other signals are derived from (x, y, y_f) only when read (_signal)
+        zxy = self._zxy
+        zxy[:_NVAR * self.m] = x
+        self._zy[:] = y
+        s0 = self._S0 @ zxy
         J = np.asarray(self.jacobian(q))
         if len(self._Kp) != J.shape[1]:
             self._Kp = self.gains.diagonal("k_p", J.shape[1])
+            self._negKp = -self._Kp
         w = s0 if self._GT is None else self._GT @ s0
-        tau = -self._Kp * (J.T @ w)                                     # [V 3.1]
+        tau = self._negKp * (J.T @ w)                                   # [V 3.1]
         v_unsat = tau * self._out_scale
         v = np.minimum(np.maximum(v_unsat, self._v_min), self._v_max)  # np.clip, without its dispatch cost
         # x is only ever replaced (reset, _integrate, set_state), never written in place: no copy

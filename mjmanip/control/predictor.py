@@ -85,11 +85,11 @@ class FramePredictor:
             step = self._blend * self.pending
             self.y_anchor += step
             self.pending -= step
-        p = np.asarray(self.point(q), dtype=float)
+        p = np.array(self.point(q), dtype=float)  # a copy: the callable may hand out its own buffer
         dp = p - self.p_prev
         self.disp += dp
         self.disp_valid += dp
-        self.p_prev = p.copy()
+        self.p_prev = p
 
     def predict(self) -> np.ndarray:
         """The predicted image point now (px)."""

@@ -2,6 +2,8 @@
 
 * :mod:`~mjmanip.servo.loop` — :class:`ServoLoop`: sensing, control, stop rules, logging, goals,
   physics — one step, one implementation;
+* :mod:`~mjmanip.servo.physics` — :class:`~mjmanip.servo.physics.PhysicsStepper`, the physics steps
+  and their divergence check (:class:`SimulationDiverged`);
 * :mod:`~mjmanip.servo.plant` — :class:`Plant`, a servo plant described once, and :func:`build_loop`,
   the one builder from it to a loop; :class:`ServoRun`, every run's result;
 * :mod:`~mjmanip.servo.experiments` — the thesis' experiments [V ch. 4] (:func:`run_servo`);
@@ -10,9 +12,9 @@
 * :mod:`~mjmanip.servo.stability` — the loop linearised at the goal.
 """
 from .experiments import TESTS, ServoConfig, run_servo, thesis_plant
-from .loop import (ExternalControl, Goal, GoalResult, GoalSchedule, LoopResult, ServoLoop, SimulationDiverged,
-                   StopRules)
+from .loop import ExternalControl, Goal, GoalResult, GoalSchedule, LoopResult, ServoLoop, StopRules
 from .metrics import SETTLING_BAND_PX
+from .physics import SimulationDiverged
 from .plant import Plant, ServoRun, build_loop
 from .stability import goal_configuration, linearised_stability
 

@@ -35,6 +35,7 @@ import numpy as np
 from ..control.frames import LatestFrame
 from ..control.sampling import Clock
 from .goals import Goal, GoalResult, GoalSchedule, rotation_angle
+from .physics import PhysicsStepper, SimulationDiverged, step_physics
 from .protocols import LoopGoals, LoopObserver, LoopSensor, LoopServo, check_part
 
 __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl", "LoopResult", "ServoLoop",
@@ -44,99 +45,10 @@ __all__ = ["Goal", "GoalSchedule", "GoalResult", "StopRules", "ExternalControl",
 LOG_COLUMNS = ("t", "goal", "y", "y_in", "y_hat", "y_d", "u", "tau", "q", "x", "y1p")
 
 
-class SimulationDiverged(RuntimeError):
-    """The physics state became non-finite (NaN or inf), or MuJoCo reset an unstable simulation."""
-
-
-#: MuJoCo's own state checks, run at every sub-step of ``mj_step``: a NaN, inf or > 1e10 entry in
-#: qpos, qvel or qacc is warned about and the simulation is reset to ``qpos0`` (it would then go
-#: on from there silently).
-_BAD_STATE = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "position", int(mujoco.mjtWarning.mjWARN_BADQVEL): "velocity",
-              int(mujoco.mjtWarning.mjWARN_BADQACC): "acceleration"}
-
-
-class PhysicsStepper:
-    """``nstep`` physics steps of one ``(model, data)`` in one ``mj_step`` call with the current
-    controls; raises :class:`SimulationDiverged` when MuJoCo found a bad state and reset the
-    simulation during them (its warning counters for qpos, qvel and qacc, read through a view made
-    once) or when the final velocities are not finite.
-
-    The final state needs no more than that: MuJoCo checks qpos and qvel before and qacc after each
-    sub-step's forward pass, so the last integration starts from finite, bounded values; its qvel is
-    checked here, and qpos = qpos + h·qvel is then finite too. This is the hot path of the
-    environments and the servo loop: one call costs about 1.5 µs of Python besides ``mj_step``.
-    """
-
-    __slots__ = ("model", "data", "_warn", "_qvel", "_zeros")
-
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        self.model, self.data = model, data
-        self._warn = data.warning.number  # a live view of MuJoCo's counters
-        self._qvel = data.qvel
-        self._zeros = bytes(self._warn.nbytes)  # every counter at zero
-
-    def __call__(self, nstep: int = 1) -> None:
-        before = self.snapshot()
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
-        self.check(before, nstep)
-
-    def run_inner(self, nstep: int, inner: Callable) -> None:
-        """``nstep`` physics steps with the controls ``inner(t, data)`` computed at each one (an inner
-        motor loop): ``mj_step1`` (positions, velocities, ``qfrc_bias`` of the current state),
-        ``data.ctrl`` ← ``inner``, ``mj_step2``; checked as :meth:`__call__` is."""
-        before = self.snapshot()
-        self.steps_with(nstep, inner)
-        self.check(before, nstep)
-
-    def steps_with(self, nstep: int, inner: Callable) -> None:
-        """:meth:`run_inner` without the check (the caller checks several calls at once)."""
-        m, d = self.model, self.data
-        for _ in range(nstep):
-            mujoco.mj_step1(m, d)
-            d.ctrl[:] = inner(d.time, d)
-            mujoco.mj_step2(m, d)
-
-    def snapshot(self) -> tuple[bytes, float]:
-        """What :meth:`check` compares against: every warning counter (one cheap copy) and the clock."""
-        return self._warn.tobytes(), self.data.time
-
-    def check(self, before: tuple[bytes, float], nstep: int) -> None:
-        """Raise :class:`SimulationDiverged` if the ``nstep`` physics steps run since ``before``
-        (:meth:`snapshot`) — in one ``mj_step`` call or several — reset the simulation or ended in
-        a non-finite state. One check covers any number of calls: a reset's counter stays set and
-        its clock stays behind."""
-        counts, t0 = before
-        w, d = self._warn, self.data
-        now = w.tobytes()
-        # a reset clears the counters before counting itself, and restarts the clock: a changed counter
-        # tells, and where a counter was already set (an earlier reset, caught) the clock going back
-        # does — with every counter at zero and unchanged, no reset happened (the clock is not read)
-        clock_back = now != self._zeros and d.time < t0 + (nstep - 0.5) * self.model.opt.timestep
-        if (clock_back or now != counts) and self._reset_happened(counts, clock_back):
-            bad = [name for k, name in _BAD_STATE.items() if int(w[k])]
-            raise SimulationDiverged(f"MuJoCo reset the simulation at t = {d.time:.4f} s (unstable: "
-                                     f"non-finite or huge {' and '.join(bad) or 'state'})")
-        if not all(map(math.isfinite, self._qvel.tolist())):
-            raise SimulationDiverged(f"non-finite state at t = {d.time:.4f} s (qpos={d.qpos}, qvel={self._qvel})")
-
-    def _reset_happened(self, counts: bytes, clock_back: bool) -> bool:
-        """Whether MuJoCo reset the simulation in the call that started from the counters
-        ``counts``: a bad-state counter changed, or one is set and the clock went back (other
-        warnings, e.g. a full contact buffer, are MuJoCo's to report)."""
-        was = np.frombuffer(counts, dtype=self._warn.dtype)
-        now = [int(self._warn[k]) for k in _BAD_STATE]
-        return any(n != int(was[k]) for n, k in zip(now, _BAD_STATE)) or (clock_back and any(now))
-
-
-def step_physics(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
-    """``nstep`` physics steps (one ``mj_step`` call) with the current controls, checked as
-    :class:`PhysicsStepper` does (keep a stepper where this is called every step)."""
-    PhysicsStepper(model, data)(nstep)
-
-
 # --------------------------------------------------------------------------------------------
 # stop rules
 # --------------------------------------------------------------------------------------------
+
 @dataclass(frozen=True)
 class StopRules:
     """When a run stops safely (controls zeroed, the reason recorded) instead of carrying on.
@@ -311,6 +223,7 @@ class ServoLoop:
         self.nu = model.nu
         limited = model.actuator_ctrllimited.astype(bool)
         self._sat_level = np.where(limited, np.abs(model.actuator_ctrlrange).max(axis=1), np.inf) * (1 - 1e-9)
+        self._sat_levels = self._sat_level.tolist()
         self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._stepper = PhysicsStepper(model, data)
         if rendering is None:
@@ -340,6 +253,7 @@ class ServoLoop:
         self._scene_now(t)
         y, vis = self.sensor.measure(self.data)
         self.frame_time, self.frame_y, self.frame_vis = t, y, vis
+        self._frame_complete = bool(np.all(vis))
         if self.on_frame is not None:
             self.on_frame(self, y, vis)
         return y, vis
@@ -362,6 +276,7 @@ class ServoLoop:
         y0 = y_meas if y0 is None else np.asarray(y0, dtype=float)
         t0 = float(d.time)
         self.frame_time, self.frame_y, self.frame_vis = t0, y0, vis0
+        self._frame_complete = bool(np.all(vis0))
         if self.on_frame is not None:
             self.on_frame(self, y0, vis0)
         goal = self.goals.current if self.goals is not None else None
@@ -383,10 +298,11 @@ class ServoLoop:
         self._k = 0
         self._rows: dict[str, list] = {c: [] for c in LOG_COLUMNS}
         self._seg_row = 0
-        self._peak = np.zeros(self.nu)
-        self._seg_peak_u = np.zeros(self.nu)
-        self._seg_peak_tau = np.zeros(self.nu)
-        self._sat_since = np.full(self.nu, np.nan)
+        # per-joint bookkeeping as Python floats (_track_controls); since: None while not saturated
+        self._peak = [0.0] * self.nu
+        self._seg_peak_u = [0.0] * self.nu
+        self._seg_peak_tau = [0.0] * self.nu
+        self._sat_since: list[float | None] = [None] * self.nu
         self.first_saturation: float | None = None
         self.max_error = 0.0
         for obs in self.observers:
@@ -436,15 +352,60 @@ class ServoLoop:
         res = GoalResult(self.goals.index + self.goals.offset, g.y.tolist(), t - self.goals.t_start, bool(reached),
                          over.tolist(), float(np.linalg.norm(y_true - g.y)),
                          None if g.point is None else float(np.linalg.norm(x - g.point[:3])), ori,
-                         self._seg_peak_u.tolist(), self._seg_peak_tau.tolist(), float(steps[self.goals.index]),
+                         list(self._seg_peak_u), list(self._seg_peak_tau), float(steps[self.goals.index]),
                          self.goals.error(y_true, g.y))
         self.goal_results.append(res)
         self._seg_row = len(self._rows["t"])
-        self._seg_peak_u[:] = 0.0
-        self._seg_peak_tau[:] = 0.0
+        self._seg_peak_u = [0.0] * self.nu
+        self._seg_peak_tau = [0.0] * self.nu
         if self.on_goal is not None:
             self.on_goal(self, res)
         return res
+
+    def _lost_reason(self, t: float) -> str:
+        lost = [i for i in range(len(self.servo.last_seen)) if t - self.servo.last_seen[i] > self.stops.max_lost_s]
+        feats = self.sensor.features
+        if feats.k == 1:
+            return f"marker not seen by {feats.describe(lost)} for {self.servo.lost_time:.2f} s (t = {t:.3f} s)"
+        return (f"the visible features lost rank for {self.servo.lost_time:.2f} s (t = {t:.3f} s; "
+                f"not seen: {feats.describe(lost, getattr(self.sensor, 'marker_names', None))})")
+
+    def _track_controls(self, t: float, ul: list) -> bool:
+        """Saturation times and peak |u|, |τ| of the step's controls ``ul``; True (and
+        :attr:`stop_reason`) when a joint has been saturated longer than the stop rule allows.
+        Python floats: a few joints cost less than numpy's per-call overhead at 1 kHz."""
+        since = self._sat_since
+        worst, worst_j = 0.0, -1
+        mags = [-uj if uj < 0.0 else uj for uj in ul]
+        for j, (a, level) in enumerate(zip(mags, self._sat_levels)):
+            if a >= level:
+                if since[j] is None:
+                    since[j] = t
+                    if self.first_saturation is None:
+                        self.first_saturation = t
+                if t - since[j] > worst:
+                    worst, worst_j = t - since[j], j
+            else:
+                since[j] = None
+        limit = self.stops.max_saturated_s
+        if limit is not None and worst > limit:
+            self.stop_reason = (f"joint {worst_j + 1} control saturated at ±{self._sat_level[worst_j] / (1 - 1e-9):g} "
+                                f"for more than {limit:g} s (t = {t:.3f} s): loss of control")
+            return True
+        peak, seg = self._peak, self._seg_peak_u
+        for j, a in enumerate(mags):
+            if a > peak[j]:
+                peak[j] = a
+            if a > seg[j]:
+                seg[j] = a
+        tau = getattr(self.servo.law, "tau", None)
+        if tau is not None and np.size(tau) == self.nu:
+            seg_tau = self._seg_peak_tau
+            for j, v in enumerate(np.asarray(tau, dtype=float).ravel().tolist()):
+                a = -v if v < 0.0 else v
+                if a > seg_tau[j]:
+                    seg_tau[j] = a
+        return False
 
     def step(self, *, last: bool = False) -> np.ndarray | None:
         """One physics step of the closed loop (module docstring); ``last``: the final step of a
@@ -458,35 +419,16 @@ class ServoLoop:
         except ValueError as exc:  # a non-finite input reached the controller
             self.stop_reason = f"controller input rejected at t = {t:.3f} s: {exc}"
             return None
-        if not np.all(np.isfinite(u)):
+        ul = u.tolist()
+        total = sum(ul)  # NaN if any control is NaN or infinite
+        if total - total != 0.0:
             self.stop_reason = f"non-finite control at t = {t:.3f} s"
             return None
         if self.stops.lost(self.servo.lost_time):
-            lost = [i for i in range(len(self.servo.last_seen)) if t - self.servo.last_seen[i] > self.stops.max_lost_s]
-            feats = self.sensor.features
-            if feats.k == 1:
-                self.stop_reason = (f"marker not seen by {feats.describe(lost)} for {self.servo.lost_time:.2f} s "
-                                    f"(t = {t:.3f} s)")
-            else:
-                self.stop_reason = (f"the visible features lost rank for {self.servo.lost_time:.2f} s (t = {t:.3f} s; "
-                                    f"not seen: {feats.describe(lost, getattr(self.sensor, 'marker_names', None))})")
+            self.stop_reason = self._lost_reason(t)
             return None
-        sat = np.abs(u) >= self._sat_level
-        if self.first_saturation is None and sat.any():
-            self.first_saturation = t
-        self._sat_since = np.where(sat, np.where(np.isnan(self._sat_since), t, self._sat_since), np.nan)
-        dur = np.where(sat, t - np.nan_to_num(self._sat_since, nan=t), 0.0)
-        if self.stops.max_saturated_s is not None and dur.max() > self.stops.max_saturated_s:
-            j = int(np.argmax(dur)) + 1
-            self.stop_reason = (f"joint {j} control saturated at ±{self._sat_level[j - 1] / (1 - 1e-9):g} for more "
-                                f"than {self.stops.max_saturated_s:g} s (t = {t:.3f} s): loss of control")
+        if self._track_controls(t, ul):
             return None
-        au = np.abs(u)
-        np.maximum(self._peak, au, out=self._peak)
-        np.maximum(self._seg_peak_u, au, out=self._seg_peak_u)
-        tau = getattr(self.servo.law, "tau", None)
-        if tau is not None and np.size(tau) == self.nu:
-            np.maximum(self._seg_peak_tau, np.abs(tau), out=self._seg_peak_tau)
         if self.log_every and (self._k % self.log_every == 0 or last):
             err = self._log(t, q, u)
             if not math.isfinite(err):
@@ -501,7 +443,7 @@ class ServoLoop:
             rot = d.site_xmat[self._site].reshape(3, 3) if self.goals.current.rotation is not None else None
             # a frame is judged when complete — or, for a law that degrades to the visible features, when
             # those determine the pose (the schedule then bounds the visible features' errors)
-            usable = bool(np.all(self.frame_vis)) or self.servo.determined
+            usable = self._frame_complete or self.servo.determined
             event = self.goals.update(t, self.frame_time, self.frame_y, usable, rot)
             if event is not None and self.goals.advance_goals:
                 self._close_goal(t, event == "reached")
@@ -544,7 +486,7 @@ class ServoLoop:
     def result(self) -> LoopResult:
         log = {k: np.array(v) for k, v in self._rows.items()}
         return LoopResult(log=log, goals=list(self.goal_results), stop_reason=self.stop_reason,
-                          first_saturation_s=self.first_saturation, peak_control=self._peak.copy(),
+                          first_saturation_s=self.first_saturation, peak_control=np.array(self._peak),
                           max_error_px=self.max_error, error_bound_px=self.bound, sim_time_s=float(self.data.time),
                           wall_time_s=time.perf_counter() - self._wall0, frames=self.servo.frames,
                           updates=self.servo.updates)

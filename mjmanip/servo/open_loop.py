@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 
 from ..util.compat import warning_counts
-from .loop import PhysicsStepper, SimulationDiverged, step_physics
+from .physics import PhysicsStepper, SimulationDiverged, step_physics
 
 __all__ = ["ModelCheck", "check_model", "run_controls"]
 
