@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -125,6 +126,43 @@ def test_an_interrupted_suite_keeps_what_finished_and_resumes_to_the_same_result
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stderr
     a, b = uninterrupted, json.loads((tmp_path / "cut" / "results.json").read_text())
+    assert a["rows"] == b["rows"]
+    assert [{k: v for k, v in e.items() if k != "wall_s"} for e in a["episodes"]] == \
+        [{k: v for k, v in e.items() if k != "wall_s"} for e in b["episodes"]]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+def test_a_suite_killed_at_a_random_point_resumes_to_the_same_results_and_leaves_no_worker(tmp_path, uninterrupted):
+    seed = random.randrange(10**6)
+    rng = random.Random(seed)
+    k, delay = rng.randint(0, 3), rng.uniform(0.0, 1.0)
+    print(f"SIGKILL after {k} of 4 episodes + {delay:.2f} s (random seed {seed})")
+    cut = tmp_path / "cut"
+    proc = _suite(cut, wait=False)
+    units = cut / "journal" / "units"
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list(units.glob("*.json"))) < k and proc.poll() is None:
+        time.sleep(0.05)
+    time.sleep(delay)
+    children = [int(p) for p in subprocess.run(["ps", "-o", "pid=", "--ppid", str(proc.pid)], capture_output=True,
+                                               text=True).stdout.split()]
+    proc.kill()
+    proc.communicate(timeout=60)
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(p) for p in children):
+        time.sleep(0.1)
+    assert not [p for p in children if _alive(p)], "a worker outlived its killed parent"
+    cmd = [sys.executable, "-m", "mjmanip.benchmarks.servo_suite", "--resume", str(cut), "--no-progress"]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr
+    a, b = uninterrupted, json.loads((cut / "results.json").read_text())
     assert a["rows"] == b["rows"]
     assert [{k: v for k, v in e.items() if k != "wall_s"} for e in a["episodes"]] == \
         [{k: v for k, v in e.items() if k != "wall_s"} for e in b["episodes"]]

@@ -7,6 +7,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable, Sequence, TypeVar
@@ -37,12 +39,27 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     llvmpipe threads and hangs in its first render (reproduced with a rendered co-design
     candidate: no result in 60 s), and a pool forks new workers whenever it needs them."""
     return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)
+                               initializer=_worker_init, initargs=(os.getpid(),))
 
 
-def _ignore_sigint() -> None:
-    """In a worker: Ctrl-C (sent to the whole process group) is the parent's to handle."""
+def _worker_init(parent: int) -> None:
+    """In a worker: Ctrl-C (sent to the whole process group) is the parent's to handle; and a
+    worker whose parent is gone ends (:func:`_end_with_parent`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_end_with_parent, args=(parent,), name="end-with-parent", daemon=True).start()
+
+
+#: How often a worker checks that its parent is alive, s.
+PARENT_POLL_S = 0.5
+
+
+def _end_with_parent(parent: int) -> None:
+    """End this worker once its parent has died (a parent killed with SIGKILL cannot end its
+    workers, and they hold their queues' pipes open, so they would wait on them for ever — or
+    finish their unit for nothing — as orphans)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def stop_workers(executor: Executor) -> None:
