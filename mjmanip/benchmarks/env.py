@@ -6,7 +6,9 @@
 (closed-form projection, ROI and full-frame rendering; :func:`servo_actions`), the projection
 step's MuJoCo work alone (:func:`visual_servo_floor_row`) and Gymnasium's ``Reacher-v5``, each timed
 call by call beside raw ``mujoco.mj_step`` on the same model and actions (:func:`paired`);
-docs/gymnasium.md (*Step costs*) says how and what it found.
+docs/gymnasium.md (*Step costs*) says how and what it found. The vector environment
+(:mod:`mjmanip.envs.vector`) is timed the same way beside Gymnasium's ``SyncVectorEnv`` of the
+same copies (:func:`vector_row`, :func:`vector_rows`; docs/gymnasium.md, *Vector environments*).
 """
 from __future__ import annotations
 
@@ -21,8 +23,8 @@ import numpy as np
 
 import mjmanip  # noqa: F401  (headless GL, registers the environments)
 
-__all__ = ["paired", "servo_actions", "reach_row", "visual_servo_row", "visual_servo_floor_row", "reacher_row", "rows",
-           "main"]
+__all__ = ["paired", "servo_actions", "reach_row", "visual_servo_row", "visual_servo_floor_row", "reacher_row",
+           "vector_row", "vector_rows", "rows", "main"]
 
 
 def paired(env_step: Callable[[int], None], raw_step: Callable[[int], None], n: int) -> tuple[float, float]:
@@ -182,6 +184,42 @@ def reacher_row(n: int = 3000) -> dict:
                 "raw mj_step(nstep=2), Reacher-v5's model and actions")
 
 
+def vector_row(num_envs: int, n: int, *, nthread: int | None = None, env: str = "reach") -> dict:
+    """Copy-steps per second of the vector environment (:class:`mjmanip.envs.vector.ThreadedVectorEnv`,
+    ``nthread`` threads, default one per CPU) against Gymnasium's ``SyncVectorEnv`` of the same
+    ``num_envs`` copies, seeds and random actions, ``n`` calls each, alternately (:func:`paired`).
+    ``env``: ``"reach"`` (Reach-v0) or ``"visual_servo"`` (VisualServo-v0, closed-form cameras).
+    ``ratio`` is the speed-up (SyncVectorEnv's time per call ÷ the vector env's)."""
+    from mjmanip.envs.vector import make_vector_env
+
+    env_id, kwargs = {"reach": ("mjmanip/Reach-v0", {}),
+                      "visual_servo": ("mjmanip/VisualServo-v0", {"measurement": "closed-form"})}[env]
+    vec = make_vector_env(env_id, num_envs, nthread=nthread, **kwargs)
+    ref = gym.make_vec(env_id, num_envs, vectorization_mode="sync", **kwargs)
+    vec.reset(seed=0)
+    ref.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(vec.action_space.low, vec.action_space.high, (64, *vec.action_space.shape)).astype(np.float32)
+    sec, sync = paired(lambda k: vec.step(actions[k % 64]), lambda k: ref.step(actions[k % 64]), n)
+    threads = vec.nthread
+    vec.close()
+    ref.close()
+    suffix = "" if nthread is None else f"_{threads}thread"
+    label = "Reach-v0" if env == "reach" else "VisualServo-v0 (closed-form)"
+    return {"name": f"vector_env_{env}_steps_per_s_n{num_envs}{suffix}",
+            "what": f"{label} vector env, {num_envs} copies on {threads} thread(s)", "value": num_envs / sec,
+            "unit": "env steps/s", "anchor": f"SyncVectorEnv of the same {num_envs} copies and actions",
+            "anchor_value": num_envs / sync, "ratio": sync / sec, "nthread": threads, "num_envs": num_envs}
+
+
+def vector_rows(quick: bool = False) -> list[dict]:
+    """The vector environment against SyncVectorEnv: Reach-v0 at N = 1, 8, 64 on every CPU, at
+    N = 64 on one thread (the scaling with cores), VisualServo-v0 closed-form at N = 64."""
+    scale = 1 if quick else 2
+    return [vector_row(1, 1000 * scale), vector_row(8, 250 * scale), vector_row(64, 40 * scale),
+            vector_row(64, 40 * scale, nthread=1), vector_row(64, 10 * scale, env="visual_servo")]
+
+
 def rows(quick: bool = False) -> list[dict]:
     """Every row of this benchmark (``quick``: fewer steps)."""
     n = 1000 if quick else 3000
@@ -191,23 +229,31 @@ def rows(quick: bool = False) -> list[dict]:
     if not quick:
         out.append(visual_servo_row("rendered", 30, roi=False))
     out.append(reacher_row(n))
+    out.extend(vector_rows(quick))
     return out
 
 
 def markdown(rows_: list[dict]) -> str:
-    lines = ["| what | µs per step | anchor | anchor µs | ratio | real-time factor |", "|---|---|---|---|---|---|"]
-    for r in rows_:
+    vector = [r for r in rows_ if r["unit"] == "env steps/s"]
+    steps = [r for r in rows_ if r["unit"] != "env steps/s"]
+    lines = ["| what | µs per step | anchor | anchor µs | ratio | real-time factor |", "|---|---|---|---|---|---|"] if steps else []
+    for r in steps:
         lines.append(f"| {r['what']} | {r['value']:.1f} | {r['anchor']} | {r['anchor_value']:.1f} | {r['ratio']:.2f} "
                      f"| {r['realtime_factor']:.1f}× |")
+    if vector:
+        lines += [""] * bool(lines) + ["| what | env steps/s | anchor | anchor steps/s | speed-up |", "|---|---|---|---|---|"]
+        lines += [f"| {r['what']} | {r['value']:.0f} | {r['anchor']} | {r['anchor_value']:.0f} | {r['ratio']:.2f}× |"
+                  for r in vector]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps")
+    ap.add_argument("--vector", action="store_true", help="only the vector environment's rows")
     ap.add_argument("--markdown", type=Path)
     args = ap.parse_args(argv)
-    text = markdown(rows(args.quick))
+    text = markdown(vector_rows(args.quick) if args.vector else rows(args.quick))
     print(text)
     if args.markdown:
         args.markdown.write_text(text + "\n")
