@@ -308,17 +308,17 @@ class ObserverPID:
         z[:_NVAR * self.m] = self.x  # x and y may have been set between calls (reset, reacquire, set_state)
         self._zy[:] = y
         self._zf[:] = self.y_goal
-        e = y - self.y_goal
-        np.multiply(e, -self.gains.k0 / (math.sqrt(e.dot(e)) + self.gains.eps), out=self._zc)  # [V 3.3], first term
+        c = np.subtract(y, self.y_goal, out=self._zc)
+        c *= -self.gains.k0 / (math.sqrt(c.dot(c)) + self.gains.eps)  # [V 3.3], the field's first term
         bl = self.boundary_layer
         x = self.x
         for _ in range(n):
-            s1 = self._S1 @ zxy
+            s1 = self._S1.dot(zxy)  # .dot: a third of matmul's dispatch cost on these small products
             if bl > 0:
                 np.clip(s1 / bl, -1.0, 1.0, out=zs)  # sat(s1/φ)
             else:
                 np.sign(s1, out=zs)  # [V 3.15]
-            x = K @ z
+            x = K.dot(z)
             z[:_NVAR * self.m] = x
         self.x = x
 
@@ -351,13 +351,13 @@ class ObserverPID:
         zxy = self._zxy
         zxy[:_NVAR * self.m] = x
         self._zy[:] = y
-        s0 = self._S0 @ zxy
+        s0 = self._S0.dot(zxy)
         J = np.asarray(self.jacobian(q))
         if len(self._Kp) != J.shape[1]:
             self._Kp = self.gains.diagonal("k_p", J.shape[1])
             self._negKp = -self._Kp
-        w = s0 if self._GT is None else self._GT @ s0
-        tau = self._negKp * (J.T @ w)                                   # [V 3.1]
+        w = s0 if self._GT is None else self._GT.dot(s0)
+        tau = self._negKp * w.dot(J)                                    # −Kp Jᵀ w [V 3.1]
         v_unsat = tau * self._out_scale
         v = np.minimum(np.maximum(v_unsat, self._v_min), self._v_max)  # np.clip, without its dispatch cost
         # x is only ever replaced (reset, _integrate, set_state), never written in place: no copy

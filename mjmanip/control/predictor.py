@@ -93,7 +93,7 @@ class FramePredictor:
 
     def predict(self) -> np.ndarray:
         """The predicted image point now (px)."""
-        return self.y_anchor + self.M @ self.disp
+        return self.y_anchor + self.M.dot(self.disp)
 
     def correct(self, y: np.ndarray, visible: np.ndarray) -> None:
         """A frame: ``y`` (px, NaN allowed where not ``visible``) and a per-coordinate mask."""

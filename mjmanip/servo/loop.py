@@ -399,9 +399,11 @@ class ServoLoop:
             if a > seg[j]:
                 seg[j] = a
         tau = getattr(self.servo.law, "tau", None)
-        if tau is not None and np.size(tau) == self.nu:
+        taus = None if tau is None else (tau.tolist() if isinstance(tau, np.ndarray) and tau.ndim == 1
+                                         else np.asarray(tau, dtype=float).ravel().tolist())
+        if taus is not None and len(taus) == self.nu:
             seg_tau = self._seg_peak_tau
-            for j, v in enumerate(np.asarray(tau, dtype=float).ravel().tolist()):
+            for j, v in enumerate(taus):
                 a = -v if v < 0.0 else v
                 if a > seg_tau[j]:
                     seg_tau[j] = a
