@@ -214,14 +214,22 @@ def test_ibvs_rejects_bad_inner_loop_gains():
     assert BroydenIBVS(r, 1e-3, kv=[1.0, 2.0, 3.0]).kv.tolist() == [1.0, 2.0, 3.0]
 
 
-def test_throughput_reports_the_run_and_its_floors():
+@pytest.mark.parametrize("path", ["env", "loop"])
+def test_throughput_reports_the_run_and_its_floors(path):
     from mjmanip.benchmarks.servo_suite import throughput
 
-    r = throughput(0.1)  # the figures are the benchmark's; asserted here is how they relate
+    r = throughput(0.1, path)  # the figures are the benchmark's; asserted here is how they relate
     assert r["simulated_s"] == 0.1 and math.isfinite(r["wall_s"])
     assert r["realtime_factor"] == pytest.approx(r["simulated_s"] / r["wall_s"], rel=1e-12)
     assert all(math.isfinite(r[k]) for k in ("render_floor_factor", "physics_factor"))
     assert r["of_floor"] == pytest.approx(r["realtime_factor"] / r["render_floor_factor"], rel=1e-12)
+
+
+def test_throughput_names_its_paths():
+    from mjmanip.benchmarks.servo_suite import throughput
+
+    with pytest.raises(ValueError, match="path must be 'env' or 'loop', got 'gym'"):
+        throughput(0.1, "gym")
 
 
 def test_a_channel_does_not_change_the_seeded_goal():

@@ -26,6 +26,8 @@ TARGETS = {
     "env_step_reach": ("ratio", "<=", 1.15),
     "env_step_visual_servo_projection": ("ratio", "<=", 1.15),
     "thesis_policy_rendered_realtime": ("value", ">=", 8.0),
+    "thesis_policy_rendered_floor_fraction": ("value", ">=", 0.75),
+    "thesis_loop_rendered_realtime": ("value", ">=", 8.0),
     "design_evals_6dof": ("value", ">=", 2500.0),
     "roi_measurement_ms": ("value", "<=", 1.5),
 }

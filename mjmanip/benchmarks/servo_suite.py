@@ -31,15 +31,52 @@ from mjmanip.vision.sensors import MEASUREMENTS
 __all__ = ["main", "throughput", "one_core_throughput", "throughput_rows", "default_controllers"]
 
 
-def throughput(seconds: float = 3.0) -> dict:
-    """Rendered VisualServo-v0 (thesis resolution, 22 frames/s, ROI) under the thesis policy at
-    1 kHz: simulated seconds per wall second, against the rendering floor measured in the same
-    process — one simulated second's frames (22 × two ROI renders and their segmentation) and
-    nothing else — and the physics alone (1000 ``mj_step``)."""
-    import gymnasium as gym
+def _rendering_floor(sensor, data, frames: int) -> float:
+    """Wall seconds of ``frames`` renders and segmentations of both cameras at the current pose
+    (the ROI windows at the tracked prediction): what a rendered loop cannot avoid."""
+    t = time.perf_counter()
+    for _ in range(frames):
+        sensor.measure(data)
+    return time.perf_counter() - t
+
+
+def _physics_floor(model, qpos, steps: int) -> float:
+    """Wall seconds of ``steps`` bare ``mj_step`` from ``qpos``."""
     import mujoco
 
-    import mjmanip  # noqa: F401
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    t = time.perf_counter()
+    mujoco.mj_step(model, d, nstep=steps)
+    return time.perf_counter() - t
+
+
+def _throughput_record(seconds: float, wall: float, render: float, physics: float, setup: str) -> dict:
+    return {"simulated_s": seconds, "wall_s": wall, "realtime_factor": seconds / wall,
+            "render_floor_factor": seconds / render, "physics_factor": seconds / physics,
+            "of_floor": render / wall, "setup": setup}
+
+
+def throughput(seconds: float = 3.0, path: str = "env") -> dict:
+    """The rendered thesis loop (thesis resolution, 22 frames/s, ROI; the multirate law at 1 kHz):
+    simulated seconds per wall second, against the rendering floor measured in the same process —
+    the same frames' renders and segmentation and nothing else — and the physics alone.
+
+    ``path="env"``: VisualServo-v0 stepped at 1 ms by the thesis policy on its observations
+    (:class:`mjmanip.envs.policies.ThesisServo`); ``path="loop"``: the law inside the servo loop
+    (:func:`mjmanip.servo.plant.build_loop` of the thesis plant, as ``mjmanip servo`` runs it, its
+    log included)."""
+    if path == "env":
+        return _env_throughput(seconds)
+    if path == "loop":
+        return _loop_throughput(seconds)
+    raise ValueError(f"throughput: path must be 'env' or 'loop', got {path!r}")
+
+
+def _env_throughput(seconds: float) -> dict:
+    import gymnasium as gym
+
+    import mjmanip  # noqa: F401  (registers the environments)
     from mjmanip.envs.policies import ThesisServo, env_kwargs
     from mjmanip.model import robots
 
@@ -52,25 +89,36 @@ def throughput(seconds: float = 3.0) -> dict:
     for _ in range(steps):
         obs, *_ = env.step(policy(obs))
     wall = time.perf_counter() - t0
-    sensor, fps = env.loop.sensor, 1.0 / env.frame_period
-    frames = int(round(fps * seconds))
-    t1 = time.perf_counter()
-    for _ in range(frames):  # the same marker pose: ROI windows at the tracked prediction
-        sensor.measure(env.data)
-    render = (time.perf_counter() - t1) / seconds
-    d = mujoco.MjData(env.model)
-    d.qpos[:] = env.data.qpos
-    t2 = time.perf_counter()
-    mujoco.mj_step(env.model, d, nstep=steps)
-    physics = (time.perf_counter() - t2) / seconds
+    render = _rendering_floor(env.loop.sensor, env.data, int(round(seconds / env.frame_period)))
+    physics = _physics_floor(env.model, env.data.qpos, steps)
     env.close()
-    return {"simulated_s": seconds, "wall_s": wall, "realtime_factor": seconds / wall,
-            "render_floor_factor": 1.0 / render, "physics_factor": 1.0 / physics,
-            "of_floor": (seconds / wall) / (1.0 / render),
-            "setup": "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, thesis policy at 1 kHz, one process"}
+    return _throughput_record(seconds, wall, render, physics, "VisualServo-v0 rendered, 2452x1026, 22 frames/s, ROI, "
+                              "thesis policy at 1 kHz, one process")
 
 
-def one_core_throughput(seconds: float = 3.0) -> dict:
+def _loop_throughput(seconds: float) -> dict:
+    import numpy as np
+
+    from mjmanip.servo.experiments import THESIS_Y_GOAL, ServoConfig, thesis_plant
+    from mjmanip.servo.loop import Goal, GoalSchedule
+    from mjmanip.servo.plant import build_loop
+
+    plant = thesis_plant(ServoConfig(sampling="multirate", measurement="rendered"))
+    loop = build_loop(plant, GoalSchedule([Goal(np.asarray(THESIS_Y_GOAL, dtype=float))], advance=False))
+    try:
+        loop.start()
+        t0 = time.perf_counter()
+        res = loop.run(until=seconds)
+        wall = time.perf_counter() - t0
+        render = _rendering_floor(loop.sensor, loop.data, res.frames - 1)  # the run's frames after the first
+        physics = _physics_floor(loop.model, loop.data.qpos, int(round(seconds / loop.dt)))
+    finally:
+        loop.sensor.close()
+    return _throughput_record(seconds, wall, render, physics, "the thesis loop (mjmanip servo's), rendered, 2452x1026, "
+                              "22 frames/s, ROI, multirate law at 1 kHz, log every 5 ms, one process")
+
+
+def one_core_throughput(seconds: float = 3.0, path: str = "env") -> dict:
     """:func:`throughput` on one core: in a child process pinned to one CPU
     (``sched_setaffinity``) with Mesa's llvmpipe rasterising on the calling thread
     (``LP_NUM_THREADS=0``), so that simulation, control and rendering share that core. On
@@ -88,7 +136,7 @@ def one_core_throughput(seconds: float = 3.0) -> dict:
             "    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
             "from mjmanip.benchmarks.servo_suite import throughput\n"
             "from mjmanip.util.jsonio import dumps\n"
-            f"print(dumps(throughput({float(seconds)!r}), indent=None))\n")
+            f"print(dumps(throughput({float(seconds)!r}, {path!r}), indent=None))\n")
     env = dict(os.environ, LP_NUM_THREADS="0")
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -99,10 +147,12 @@ def one_core_throughput(seconds: float = 3.0) -> dict:
 
 
 def throughput_rows(seconds: float = 3.0) -> list[dict]:
-    """``thesis_policy_rendered_realtime`` (one core, :func:`one_core_throughput`) and
-    ``thesis_policy_rendered_realtime_default_gl`` (this process, Mesa's default rasteriser
-    threads): :func:`throughput` as rows of ``mjmanip bench all`` (simulated s per wall s; anchor:
-    the rendering floor measured in the same process)."""
+    """:func:`throughput` as rows of ``mjmanip bench all`` (simulated s per wall s; anchor: the
+    rendering floor measured in the same process): ``thesis_policy_rendered_realtime`` (the
+    environment under the thesis policy, one core), ``..._default_gl`` (the same in this process,
+    Mesa's default rasteriser threads), and the law inside the servo loop on one core:
+    ``thesis_policy_rendered_floor_fraction`` (the fraction of the rendering floor) and
+    ``thesis_loop_rendered_realtime`` (its real-time factor), one measurement."""
     rows = []
     for name, tp, how in (("thesis_policy_rendered_realtime", one_core_throughput(seconds), "one core"),
                           ("thesis_policy_rendered_realtime_default_gl", throughput(seconds),
@@ -113,6 +163,16 @@ def throughput_rows(seconds: float = 3.0) -> list[dict]:
                      "unit": "simulated s per wall s", "anchor": "the same frames' rendering and segmentation alone",
                      "anchor_value": tp["render_floor_factor"], "ratio": tp["of_floor"],
                      "physics_alone": tp["physics_factor"], "setup": tp["setup"]})
+    tp = one_core_throughput(seconds, "loop")
+    what = ("the thesis loop (multirate law at 1 kHz inside the servo loop, rendered 2452x1026, 22 frames/s, ROI), "
+            "one core")
+    common = {"anchor": "the same frames' rendering and segmentation alone (simulated s per wall s)",
+              "anchor_value": tp["render_floor_factor"], "ratio": tp["of_floor"], "physics_alone": tp["physics_factor"],
+              "setup": tp["setup"]}
+    rows.append({"name": "thesis_policy_rendered_floor_fraction", "what": what, "value": tp["of_floor"],
+                 "unit": "of the rendering floor", **common})
+    rows.append({"name": "thesis_loop_rendered_realtime", "what": what, "value": tp["realtime_factor"],
+                 "unit": "simulated s per wall s", **common})
     return rows
 
 
