@@ -88,3 +88,18 @@ def test_a_codesign_benchmark_killed_at_a_random_point_resumes_to_the_same_resul
     res = subprocess.run([*BENCH[:3], "--resume", str(cut)], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stderr
     assert _results(cut) == _results(full)
+
+
+def test_the_pipelines_co_design_keeps_its_units_in_the_runs_journal(monkeypatch, tmp_path):
+    """`mjmanip pipeline --co-design` hands its journal's folder to the search (whose resume the test
+    above checks end to end through `bench codesign`)."""
+    import mjmanip.codesign.run as co_run
+    from mjmanip.design.case_studies import default_design
+    from mjmanip.pipeline import run as pipeline_run
+
+    seen = {}
+    monkeypatch.setattr(co_run, "run_co_design", lambda *a, **kw: seen.update(kw) or "searched")
+    config = pipeline_run.PipelineConfig(task="weld-line", quick=True, co_design=True, workers=1)
+    units = tmp_path / "journal" / "units"
+    assert pipeline_run._co_design(config, default_design(config.task), None, lambda text: None, units) == "searched"
+    assert seen["journal"] == units / "codesign"
