@@ -3,7 +3,6 @@ the same result: a :class:`RunJournal` — the run's configuration and one file 
 each written atomically (:func:`mjmanip.util.files.atomic_write_text`)."""
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 from typing import Any
@@ -69,7 +68,11 @@ def differences(before: dict, now: dict) -> list[str]:
 
 
 def _canonical(value: Any) -> str:
-    return json.dumps(to_jsonable(value), sort_keys=True, allow_nan=False)
+    def ordered(x):
+        if isinstance(x, dict):
+            return {k: ordered(x[k]) for k in sorted(x)}
+        return [ordered(v) for v in x] if isinstance(x, list) else x
+    return dumps(ordered(to_jsonable(value)), indent=None)
 
 
 def _same(a: Any, b: Any) -> bool:
