@@ -11,15 +11,30 @@ import numpy as np
 
 from mjmanip.util.jsonio import dumps
 
-__all__ = ["MLPPolicy", "HeldPolicy", "save_policy", "FeatureObservation", "feature_spec", "features", "ACTIVATIONS"]
+__all__ = ["MLPPolicy", "HeldPolicy", "save_policy", "FeatureObservation", "feature_spec", "features", "symlog",
+           "ACTIVATIONS"]
 
 ACTIVATIONS = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh}
 OUTPUTS = ("tanh", "clip")
 
 
+def _slice(key: str) -> slice | None:
+    """``"obs[i:j]"`` → slice(i, j) (a part of a Box observation), else None."""
+    if not (key.startswith("obs[") and key.endswith("]")):
+        return None
+    try:
+        i, j = (int(v) if v.strip() else None for v in key[4:-1].split(":"))
+    except ValueError:
+        raise ValueError(f"observation key {key!r}: a slice is written 'obs[i:j]' with integers i, j") from None
+    return slice(i, j)
+
+
 def _entry(obs, key: str) -> np.ndarray:
     if key == "obs":
         return np.asarray(obs, float).ravel()
+    part = _slice(key)
+    if part is not None:
+        return np.asarray(obs, float).ravel()[part]
     if key == "image_error":
         return np.asarray(obs["image_coords"], float)[:3] - np.asarray(obs["goal"], float)
     return np.asarray(obs[key], float).ravel()
@@ -31,6 +46,8 @@ def _bounds(space: gym.Space, keys) -> tuple[np.ndarray, np.ndarray]:
     for k in keys:
         if k == "obs":
             a, b = space.low, space.high
+        elif _slice(k) is not None:
+            a, b = space.low.ravel()[_slice(k)], space.high.ravel()[_slice(k)]
         elif k == "image_error":  # coordinates − goal, each in its box
             a = space["image_coords"].low[:3] - space["goal"].high
             b = space["image_coords"].high[:3] - space["goal"].low
@@ -43,16 +60,30 @@ def _bounds(space: gym.Space, keys) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(lo), np.concatenate(hi)
 
 
-def features(obs, keys, offset, scale) -> np.ndarray:
-    """``(concat(entries of keys) − offset) / scale`` (:class:`MLPPolicy`)."""
-    x = np.concatenate([_entry(obs, k) for k in keys])
-    return (x - offset) / scale
+def symlog(x: np.ndarray) -> np.ndarray:
+    """sign(x) · ln(1 + |x|): the same resolution at every scale (DreamerV3's input transform)."""
+    return np.sign(x) * np.log1p(np.abs(x))
 
 
-def feature_spec(env: gym.Env) -> dict:
+def features(obs, keys, offset, scale, symlog_mask=None) -> np.ndarray:
+    """``(concat(entries of keys) − offset) / scale``, then :func:`symlog` where ``symlog_mask``
+    (:class:`MLPPolicy`)."""
+    x = (np.concatenate([_entry(obs, k) for k in keys]) - offset) / scale
+    if symlog_mask is not None:
+        x = np.where(symlog_mask, symlog(x), x)
+    return x
+
+
+def feature_spec(env: gym.Env, *, precision: bool = True) -> dict:
     """The default features of an environment: VisualServo-v0 — the image error (÷ 250 px), the
     image coordinates and goal (centred, ÷ half the image), the joint positions (− home), the
-    visibility flags; a Box observation (Reach-v0) — centred and scaled to its bounds (±1)."""
+    visibility flags; a Box observation (Reach-v0) — centred and scaled to its bounds (±1).
+
+    ``precision`` (default) adds the error once more in units of the success tolerance, through
+    :func:`symlog` — sign(e)·ln(1 + |e|/tol): VisualServo-v0's image error (tol =
+    ``goal_tolerance_px``), Reach-v0's goal − tool (the last three entries, tol = ``goal_tolerance``)
+    — so that 2 px and 5 px differ as much as 200 px and 500 px do: the scaled features alone put
+    the 5 px tolerance at 0.02 and Reach-v0's 1 cm at 0.007."""
     space = env.observation_space
     u = env.unwrapped
     if isinstance(space, gym.spaces.Dict):
@@ -60,15 +91,28 @@ def feature_spec(env: gym.Env) -> dict:
         img = np.array([W1, H1, H2, W2], float) / 2
         n = len(u.robot.qhome)
         keys = ["image_error", "image_coords", "goal", "qpos", "visible"]
-        offset = np.concatenate([np.zeros(3), img, img[:3], np.asarray(u.robot.qhome, float), np.zeros(2)])
-        scale = np.concatenate([np.full(3, 250.0), img, img[:3], np.ones(n), np.ones(2)])
+        offset = [np.zeros(3), img, img[:3], np.asarray(u.robot.qhome, float), np.zeros(2)]
+        scale = [np.full(3, 250.0), img, img[:3], np.ones(n), np.ones(2)]
+        fine = ("image_error", 3, float(u.goal_tolerance_px))
     else:
         lo, hi = space.low.astype(float), space.high.astype(float)
         finite = np.isfinite(lo) & np.isfinite(hi)
         keys = ["obs"]
-        offset = np.where(finite, (lo + hi) / 2, 0.0)
-        scale = np.where(finite, np.maximum((hi - lo) / 2, 1e-9), 1.0)
-    return {"obs_keys": keys, "obs_offset": offset, "obs_scale": scale}
+        offset = [np.where(finite, (lo + hi) / 2, 0.0)]
+        scale = [np.where(finite, np.maximum((hi - lo) / 2, 1e-9), 1.0)]
+        tol = getattr(u, "goal_tolerance", None)
+        fine = ("obs[-3:]", 3, float(tol)) if tol is not None and hasattr(u, "goal") else None
+    mask = [np.zeros(len(o), bool) for o in offset]
+    if precision and fine is not None:
+        key, m, tol = fine
+        keys.append(key)
+        offset.append(np.zeros(m))
+        scale.append(np.full(m, tol))
+        mask.append(np.ones(m, bool))
+    spec = {"obs_keys": keys, "obs_offset": np.concatenate(offset), "obs_scale": np.concatenate(scale)}
+    if np.concatenate(mask).any():
+        spec["obs_symlog"] = np.concatenate(mask)
+    return spec
 
 
 class FeatureObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -80,12 +124,15 @@ class FeatureObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs
         self.preprocessing = spec or feature_spec(env)
         p = self.preprocessing
         self._keys, self._off, self._scale = p["obs_keys"], p["obs_offset"], p["obs_scale"]
+        self._mask = p.get("obs_symlog")
         lo, hi = _bounds(env.observation_space, self._keys)  # the features of the observation's bounds
         lo, hi = (lo - self._off) / self._scale, (hi - self._off) / self._scale
+        if self._mask is not None:  # symlog is monotone: the bounds map onto the bounds
+            lo, hi = np.where(self._mask, symlog(lo), lo), np.where(self._mask, symlog(hi), hi)
         self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
 
     def observation(self, obs):
-        return features(obs, self._keys, self._off, self._scale).astype(np.float32)
+        return features(obs, self._keys, self._off, self._scale, self._mask).astype(np.float32)
 
 
 class MLPPolicy:
@@ -104,7 +151,9 @@ class MLPPolicy:
       ``action_low``, ``action_high`` (±1 for the set-point modes: the identity);
     * ``obs_keys`` — the observation entries the features are made of, in order (``"obs"``: the whole
       Box observation, e.g. Reach-v0's; ``"image_error"``: ``image_coords[:3] − goal``, px), and
-      ``obs_offset``, ``obs_scale``: ``features = (concat(entries) − offset) / scale``;
+      ``obs_offset``, ``obs_scale``: ``features = (concat(entries) − offset) / scale``; ``obs_symlog``
+      (optional, booleans, one per feature; absent: none) — these features then go through
+      :func:`symlog`, sign(x)·ln(1 + |x|); ``"obs[i:j]"``: a slice of a Box observation;
     * ``meta`` — JSON: ``env_id``, ``env_kwargs`` (what it was trained with: ``action_mode`` among
       them), ``control_period`` (s), and anything the trainer records (algorithm, steps, results).
 
@@ -117,7 +166,7 @@ class MLPPolicy:
 
     def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], *, activation: str = "relu",
                  output: str = "tanh", obs_keys=("obs",), obs_offset=0.0, obs_scale=1.0, action_low=-1.0,
-                 action_high=1.0, meta: dict | None = None) -> None:
+                 action_high=1.0, meta: dict | None = None, obs_symlog=None) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
         if output not in OUTPUTS:
@@ -133,6 +182,10 @@ class MLPPolicy:
         self._act = ACTIVATIONS[activation]
         self.obs_keys = [str(k) for k in obs_keys]
         self.obs_offset, self.obs_scale = np.asarray(obs_offset, float), np.asarray(obs_scale, float)
+        self.obs_symlog = None if obs_symlog is None else np.asarray(obs_symlog, bool)
+        if self.obs_symlog is not None and self.obs_symlog.shape != (self.weights[0].shape[0],):
+            raise ValueError(f"obs_symlog must have one flag per feature ({self.weights[0].shape[0]}), "
+                             f"got shape {self.obs_symlog.shape}")
         self.action_low, self.action_high = np.asarray(action_low, float), np.asarray(action_high, float)
         self.meta = dict(meta or {})
 
@@ -144,12 +197,14 @@ class MLPPolicy:
             return cls([z[f"W{k}"] for k in range(n)], [z[f"b{k}"] for k in range(n)],
                        activation=str(z["activation"]), output=str(z["output"]),
                        obs_keys=[str(k) for k in z["obs_keys"]], obs_offset=z["obs_offset"], obs_scale=z["obs_scale"],
-                       action_low=z["action_low"], action_high=z["action_high"], meta=json.loads(str(z["meta"])))
+                       action_low=z["action_low"], action_high=z["action_high"], meta=json.loads(str(z["meta"])),
+                       obs_symlog=z["obs_symlog"] if "obs_symlog" in z.files else None)
 
     def save(self, path: str | Path) -> Path:
         return save_policy(path, self.weights, self.biases, activation=self.activation, output=self.output,
                            obs_keys=self.obs_keys, obs_offset=self.obs_offset, obs_scale=self.obs_scale,
-                           action_low=self.action_low, action_high=self.action_high, meta=self.meta)
+                           action_low=self.action_low, action_high=self.action_high, meta=self.meta,
+                           obs_symlog=self.obs_symlog)
 
     # -- acting --------------------------------------------------------------------------------
     @property
@@ -175,7 +230,7 @@ class MLPPolicy:
         return self.action_low + (a + 1.0) * 0.5 * (self.action_high - self.action_low)
 
     def features(self, obs) -> np.ndarray:
-        return features(obs, self.obs_keys, self.obs_offset, self.obs_scale)
+        return features(obs, self.obs_keys, self.obs_offset, self.obs_scale, self.obs_symlog)
 
     def reset(self, obs) -> None:
         pass
@@ -185,7 +240,7 @@ class MLPPolicy:
 
 
 def save_policy(path: str | Path, weights, biases, *, activation: str, output: str, obs_keys, obs_offset, obs_scale,
-                action_low=-1.0, action_high=1.0, meta: dict | None = None) -> Path:
+                action_low=-1.0, action_high=1.0, meta: dict | None = None, obs_symlog=None) -> Path:
     """Write the ``.npz`` :class:`MLPPolicy` reads (plain arrays and strings: no pickles)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -197,6 +252,8 @@ def save_policy(path: str | Path, weights, biases, *, activation: str, output: s
                   action_low=np.broadcast_to(np.asarray(action_low, float), (n_out,)).copy(),
                   action_high=np.broadcast_to(np.asarray(action_high, float), (n_out,)).copy(),
                   meta=np.array(dumps(meta or {}, indent=None)))
+    if obs_symlog is not None:
+        arrays["obs_symlog"] = np.asarray(obs_symlog, bool)
     with path.open("wb") as f:
         np.savez(f, **arrays)
     return path

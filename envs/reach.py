@@ -18,8 +18,12 @@ gravity compensation (MuJoCo ``gravcomp``), as an industrial position-controlled
 motors (:mod:`mjmanip.envs.actuation`: a PD with the model's ``qfrc_bias`` fed forward, clipped to
 the controls' range above; no MuJoCo ``gravcomp``). ``action_mode`` names the same choice as
 VisualServo-v0 does (``"voltage"`` is ``"torque"``) and wins over ``action`` when given.
-Reward: −‖goal − tool‖ (m); ``terminated`` when within ``goal_tolerance`` (if
-``terminate_on_success``); truncation by the registered time limit.
+Reward: ``reward_mode="distance"`` (the default) −‖goal − tool‖ (m); ``"precision"``
+−ln(1 + d/σ) / ln(1 + L/σ) ∈ [−1, 0] (d = ‖goal − tool‖, σ = ``precision_m``, default
+``goal_tolerance``; L the diagonal of the workspace box, the largest d): every halving of d pays
+alike, 2 cm → 1 cm as much as 40 cm → 20 cm (the log-distance cost of guided policy search, Levine
+et al. 2016). ``terminated`` when within ``goal_tolerance`` (if ``terminate_on_success``);
+truncation by the registered time limit.
 """
 from __future__ import annotations
 
@@ -31,13 +35,15 @@ import numpy as np
 
 from mjmanip.model import robots
 from mjmanip.model.dh import DHRobot
-from mjmanip.util.checks import number, vector
+from mjmanip.util.checks import choice, number, vector
 from mjmanip.util.compat import full_inertia
 
 from .actuation import DEFAULT_MAX_DELTA_Q, DEFAULT_MAX_JOINT_SPEED, DEFAULT_SERVO_HZ, SETPOINT_MODES, JointServo
 from .base import QVEL_BOUND, MjManipEnv, action_box, joint_bounds, workspace_bounds, wrap_hinges, wrapped_joints
 
-__all__ = ["ReachEnv"]
+__all__ = ["ReachEnv", "REWARD_MODES"]
+
+REWARD_MODES = ("distance", "precision")
 
 
 class ReachEnv(MjManipEnv):
@@ -57,6 +63,8 @@ class ReachEnv(MjManipEnv):
         0.5 rad error, ``M_ii(home)·(2π·servo_hz)²·0.5``).
     goal_tolerance : success radius, m.
     normalize_action : actions in [−1, 1], mapped linearly onto the range above.
+    reward_mode : ``"distance"`` (default) or ``"precision"`` (the module docstring).
+    precision_m : σ of the precision reward, m (> 0; default ``goal_tolerance``).
     """
 
     metadata = {"render_modes": []}
@@ -76,6 +84,8 @@ class ReachEnv(MjManipEnv):
         max_joint_speed: float | np.ndarray = DEFAULT_MAX_JOINT_SPEED,
         max_delta_q: float | np.ndarray = DEFAULT_MAX_DELTA_Q,
         inner_servo_hz: float = DEFAULT_SERVO_HZ,
+        reward_mode: str = "distance",
+        precision_m: float | None = None,
     ) -> None:
         if action_mode is not None:
             if action_mode not in ("voltage", *SETPOINT_MODES):
@@ -85,6 +95,9 @@ class ReachEnv(MjManipEnv):
             raise ValueError(f"action must be 'torque' or 'position', or a set-point mode ('joint_velocity', "
                              f"'delta_q'), got {action!r}")
         goal_tolerance = number(goal_tolerance, "goal_tolerance", positive=True, what="a positive distance in m")
+        self.reward_mode = choice(reward_mode, "reward_mode", REWARD_MODES)
+        self.precision_m = float(goal_tolerance if precision_m is None else
+                                 number(precision_m, "precision_m", positive=True, what="a positive distance in m"))
         self.robot = robots.resolve("crs_a465_physical" if robot is None else robot)
         model = self.robot.to_model(scene=False, marker=False, gravcomp=(action == "position"))
         super().__init__(model, frame_skip=frame_skip)
@@ -126,6 +139,7 @@ class ReachEnv(MjManipEnv):
         self._o_clip = np.zeros_like(o)
         self._wrap_idx = np.flatnonzero(wrapped_joints(self.robot))
         self._obs_lo, self._obs_hi = self.observation_space.low, self.observation_space.high
+        self._log_reach = math.log1p(float(np.linalg.norm(whi - wlo)) / self.precision_m)  # the precision reward's −1
         self._tip = self.data.site_xpos[self._site]  # a view: always the current tool point
 
     # -- construction helpers ----------------------------------------------------------------------
@@ -225,7 +239,8 @@ class ReachEnv(MjManipEnv):
         delta = self._o_delta
         dist = math.sqrt(delta @ delta)
         success = dist < self.goal_tolerance
-        return -dist, bool(success and self.terminate_on_success), {"distance": dist, "is_success": success}
+        reward = -dist if self.reward_mode == "distance" else -math.log1p(dist / self.precision_m) / self._log_reach
+        return reward, bool(success and self.terminate_on_success), {"distance": dist, "is_success": success}
 
     def _reset_info(self) -> dict:
         return {"distance": float(np.linalg.norm(self._obs[-3:])), "is_success": False}

@@ -39,7 +39,7 @@ PRESETS = {
     "test-two": {"goal": (1850.0, 100.0, 200.0), "theta1": math.radians(22.5)},
 }
 _OBS_MODES = ("state", "pixels", "both")
-REWARD_MODES = ("pixels", "normalized")
+REWARD_MODES = ("pixels", "normalized", "precision")
 # "human" is offered only where a window can open (so env checkers don't try it headless)
 _HAS_DISPLAY = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
@@ -90,6 +90,10 @@ class VisualServoEnv(MjManipEnv):
     left to the time limit. Losing the marker never pays: every continuation of those k steps
     earns at least −1 a step, so its return is ≥ −(1 + k); and every reward lies in [−(1 + N),
     ``success_bonus``] (N = time_limit / control_period, the episode length in steps).
+    ``reward_mode="precision"``: the same rule with −ln(1 + ‖y − y_f‖/σ) / ln(1 + D/σ) ∈ [−1, 0]
+    while both cameras see the marker (σ = ``precision_px``, default ``goal_tolerance_px``): halving
+    the error pays as much at 10 px as at 1000 px, where −‖y − y_f‖/D pays 0.002 between 10 and
+    5 px (the log-distance cost of guided policy search, Levine et al. 2016); the same bounds.
     ``action_mode``: ``"voltage"`` (the default, as above), ``"joint_velocity"`` or ``"delta_q"``
     — set-points in [−1, 1] tracked by the robot's servo amplifier at the physics rate
     (:mod:`mjmanip.envs.actuation`; ``max_joint_speed`` rad/s, ``max_delta_q`` rad per step,
@@ -126,8 +130,10 @@ class VisualServoEnv(MjManipEnv):
     render_mode : ``"rgb_array"`` (both views side by side with overlays) or ``"human"``.
     action_mode : ``"voltage"`` (default), ``"joint_velocity"`` or ``"delta_q"`` (set-points in
         [−1, 1] for the servo amplifier, :mod:`mjmanip.envs.actuation`; ``normalize_action`` is then moot).
-    reward_mode : ``"pixels"`` or ``"normalized"``; default ``"pixels"`` for voltages, else ``"normalized"``.
-    success_bonus : added to the normalized reward on the step that reaches the goal (≥ 0).
+    reward_mode : ``"pixels"``, ``"normalized"`` or ``"precision"``; default ``"pixels"`` for voltages,
+        else ``"normalized"``.
+    success_bonus : added to the normalized or precision reward on the step that reaches the goal (≥ 0).
+    precision_px : σ of ``reward_mode="precision"``, px (> 0; default ``goal_tolerance_px``).
     max_joint_speed, max_delta_q, servo_hz : the set-point modes' scales (rad/s; rad per step) and
         the inner loop's natural frequency (Hz).
     goal_spread : the widest goal draw, in (0, 1]: goals are the marker of q_home + s·u/2, u uniform
@@ -168,6 +174,7 @@ class VisualServoEnv(MjManipEnv):
         max_delta_q: float | np.ndarray = DEFAULT_MAX_DELTA_Q,
         servo_hz: float = DEFAULT_SERVO_HZ,
         goal_spread: float = 1.0,
+        precision_px: float | None = None,
     ) -> None:
         self._check_arguments(measurement=measurement, obs_mode=obs_mode, render_mode=render_mode,
                               control_period=control_period, camera_fps=camera_fps,
@@ -184,6 +191,8 @@ class VisualServoEnv(MjManipEnv):
         self.reward_mode = choice("pixels" if reward_mode is None and action_mode == "voltage" else
                                   reward_mode or "normalized", "reward_mode", REWARD_MODES)
         self.success_bonus = number(success_bonus, "success_bonus", nonneg=True)
+        self.precision_px = float(goal_tolerance_px if precision_px is None else
+                                  number(precision_px, "precision_px", positive=True, what="a positive error in px"))
         self.set_goal_spread(goal_spread)
         xml = rig.to_mjcf(self.robot)
         model = mujoco.MjModel.from_xml_string(xml)
@@ -276,6 +285,7 @@ class VisualServoEnv(MjManipEnv):
         self.action_space = action_box(lo, hi, self.normalize_action or self._amp is not None)
         (W1, H1), (W2, H2) = rig[0].resolution, rig[1].resolution
         self._diag = math.sqrt(W1 * W1 + H1 * H1 + H2 * H2)  # the largest ‖y − y_f‖ (normalized rewards)
+        self._log_diag = math.log1p(self._diag / self.precision_px)  # the precision reward's −1
         qlo, qhi = joint_bounds(self.robot)
         # a coordinate is only ever taken from a frame that sees the marker inside the image
         spaces = {
@@ -513,7 +523,12 @@ class VisualServoEnv(MjManipEnv):
         if self.reward_mode == "pixels":
             reward, kind = (-err, "pixel_error") if both else (-lost, "marker_lost_penalty")
         else:
-            reward, kind = (-err / self._diag, "pixel_error") if both else (-1.0, "marker_lost_penalty")
+            if not both:
+                reward, kind = -1.0, "marker_lost_penalty"
+            elif self.reward_mode == "normalized":
+                reward, kind = -err / self._diag, "pixel_error"
+            else:  # "precision": ln(1 + e/σ) ≤ ln(1 + D/σ), since e ≤ D
+                reward, kind = -math.log1p(err / self.precision_px) / self._log_diag, "pixel_error"
             if termination == "goal_reached":
                 reward += self.success_bonus
         if termination == "marker_lost":  # as if lost for every step left: ending early never pays

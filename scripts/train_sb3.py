@@ -160,7 +160,7 @@ def export_policy(model, path: Path, *, env_name: str, env_kwargs: dict, spec: d
             "algo": type(model).__name__, **(extra or {})}
     return save_policy(path, W, b, activation=activation, output=output, obs_keys=spec["obs_keys"],
                        obs_offset=spec["obs_offset"], obs_scale=spec["obs_scale"],
-                       action_low=space.low, action_high=space.high, meta=meta)
+                       action_low=space.low, action_high=space.high, meta=meta, obs_symlog=spec.get("obs_symlog"))
 
 
 def train(args) -> dict:

@@ -30,8 +30,9 @@ def _warnings_of_check(env) -> list[str]:
 
 @pytest.mark.parametrize("kwargs", [
     dict(action_mode="joint_velocity"), dict(action_mode="delta_q"),
-    dict(action_mode="joint_velocity", reward_mode="pixels"), dict(reward_mode="normalized", normalize_action=True)],
-    ids=["jv", "dq", "jv-pixels", "voltage-normalized"])
+    dict(action_mode="joint_velocity", reward_mode="pixels"), dict(reward_mode="normalized", normalize_action=True),
+    dict(action_mode="joint_velocity", reward_mode="precision")],
+    ids=["jv", "dq", "jv-pixels", "voltage-normalized", "jv-precision"])
 def test_check_env_is_silent_on_visual_servo(kwargs):
     env = gym.make(VS, measurement="closed-form", time_limit=2.0, **kwargs)
     assert _warnings_of_check(env.unwrapped) == []
@@ -39,11 +40,13 @@ def test_check_env_is_silent_on_visual_servo(kwargs):
     env.close()
 
 
-@pytest.mark.parametrize("action", ["joint_velocity", "delta_q"])
-def test_check_env_is_silent_on_reach(action):
-    env = gym.make("mjmanip/Reach-v0", action=action)
+@pytest.mark.parametrize("action,reward_mode", [("joint_velocity", "distance"), ("delta_q", "distance"),
+                                                ("joint_velocity", "precision")])
+def test_check_env_is_silent_on_reach(action, reward_mode):
+    env = gym.make("mjmanip/Reach-v0", action=action, reward_mode=reward_mode)
     assert _warnings_of_check(env.unwrapped) == []
-    wrapped = _warnings_of_check(FeatureObservation(gym.make("mjmanip/Reach-v0", action_mode=action).unwrapped))
+    wrapped = _warnings_of_check(FeatureObservation(gym.make("mjmanip/Reach-v0", action_mode=action,
+                                                             reward_mode=reward_mode).unwrapped))
     assert [m for m in wrapped if "has a wrapper applied" not in m] == []  # the features: bounded, float32
     env.close()
 
@@ -156,6 +159,110 @@ def test_normalized_rewards_are_bounded_and_losing_the_marker_never_pays():
     lost.close()
 
 
+def test_precision_rewards_are_the_log_distance_bounded_and_losing_the_marker_never_pays():
+    """reward_mode="precision": −ln(1 + e/σ)/ln(1 + D/σ) ∈ [−1, 0]; the lost-marker rule as normalized."""
+    D = math.sqrt(2452**2 + 1026**2 + 1026**2)
+    env = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=3.0,
+                   reward_mode="precision", precision_px=8.0)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        _, r, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        assert -1.0 <= r <= 0.0 or info["termination"] == "goal_reached"
+        if info["reward_kind"] == "pixel_error":
+            assert r == pytest.approx(-math.log1p(info["pixel_error"] / 8.0) / math.log1p(D / 8.0), rel=1e-12)
+        if term or trunc:
+            break
+    env.close()
+    # halving the error pays alike at every scale (the normalized reward pays 0.0018 from 10 to 5 px)
+    u = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", reward_mode="precision").unwrapped
+    gain = [math.log1p(e / 5.0) - math.log1p(e / 10.0) for e in (10.0, 1000.0)]
+    assert u.precision_px == 5.0 and gain[0] / u._log_diag > 0.05 and gain[1] / gain[0] == pytest.approx(1.6, abs=0.1)
+    u.close()
+    lost = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=10.0,
+                    reward_mode="precision")
+    lost.reset(seed=0)
+    rewards = []
+    while True:
+        _, r, term, trunc, info = lost.step(np.array([1.0, 0.0, 0.0], np.float32))
+        rewards.append((r, info["reward_kind"]))
+        if term or trunc:
+            break
+    left = round(10.0 / 0.05) - len(rewards)
+    assert term and left > 0 and rewards[-1] == (-(1 + left), "marker_lost_terminal")
+    assert all(r == -1.0 for r, kind in rewards if kind == "marker_lost_penalty")
+    assert all(-1.0 <= r <= 0.0 for r, _ in rewards[:-1])
+    lost.close()
+    for bad, match in ((dict(reward_mode="log"), "reward_mode"), (dict(precision_px=0.0), "precision_px")):
+        with pytest.raises(ValueError, match=match):
+            gym.make(VS, measurement="closed-form", action_mode="joint_velocity", **bad)
+
+
+def test_reach_precision_reward_is_the_bounded_log_distance():
+    env = gym.make("mjmanip/Reach-v0", action="joint_velocity", reward_mode="precision")
+    u = env.unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        _, r, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        assert -1.0 <= r <= 0.0
+        assert r == pytest.approx(-math.log1p(info["distance"] / 0.01) / u._log_reach, rel=1e-12)
+    assert u.precision_m == 0.01 and env.unwrapped.reward_mode == "precision"
+    env.close()
+    default = gym.make("mjmanip/Reach-v0", action="joint_velocity")
+    default.reset(seed=0)
+    _, r, _, _, info = default.step(np.zeros(3, np.float32))
+    assert r == -info["distance"]
+    for bad, match in ((dict(reward_mode="log"), "reward_mode"), (dict(precision_m=-1.0), "precision_m")):
+        with pytest.raises(ValueError, match=match):
+            gym.make("mjmanip/Reach-v0", **bad)
+
+
+def test_precision_features_add_the_symlog_error_in_tolerances():
+    """feature_spec's precision features: sign(e)·ln(1 + |e|/tol) of the image error (VisualServo-v0)
+    and of goal − tool (Reach-v0), after the scaled ones; a policy file carries the mask."""
+    from mjmanip.envs.learned import feature_spec, symlog
+
+    vs = FeatureObservation(gym.make(VS, measurement="closed-form", action_mode="joint_velocity"))
+    obs, _ = vs.unwrapped.reset(seed=2)
+    x = vs.observation(obs)
+    e = obs["image_coords"][:3] - obs["goal"]
+    np.testing.assert_allclose(x[-3:], np.sign(e) * np.log1p(np.abs(e) / 5.0), rtol=1e-6)
+    np.testing.assert_allclose(x[:3], e / 250.0, rtol=1e-6)
+    assert vs.observation_space.shape == (18,) and vs.observation_space.contains(x)
+    plain = feature_spec(vs.env, precision=False)
+    assert "obs_symlog" not in plain and len(plain["obs_offset"]) == 15
+    vs.close()
+    reach = FeatureObservation(gym.make("mjmanip/Reach-v0", action="joint_velocity"))
+    o, _ = reach.env.reset(seed=0)
+    x = reach.observation(o)
+    np.testing.assert_allclose(x[-3:], symlog(o[-3:] / 0.01), rtol=1e-6)
+    assert reach.preprocessing["obs_keys"] == ["obs", "obs[-3:]"] and reach.observation_space.contains(x)
+    reach.close()
+    with pytest.raises(ValueError, match="obs\\[i:j\\]"):
+        from mjmanip.envs.learned import features
+        features(np.zeros(3), ["obs[a:]"], 0.0, 1.0)
+
+
+def test_a_policy_file_keeps_its_symlog_features(tmp_path):
+    rng = np.random.default_rng(4)
+    W, b = _random_mlp(rng, [4, 6, 2], "relu", "tanh")
+    mask = np.array([False, True, False, True])
+    path = save_policy(tmp_path / "s.npz", W, b, activation="relu", output="tanh", obs_keys=["obs"],
+                       obs_offset=np.zeros(4), obs_scale=np.full(4, 0.5), obs_symlog=mask)
+    pol = MLPPolicy.load(path)
+    obs = np.array([0.3, -40.0, 2.0, 7.0])
+    x = obs / 0.5
+    x[mask] = np.sign(x[mask]) * np.log1p(np.abs(x[mask]))
+    np.testing.assert_allclose(pol(obs), np.tanh(np.maximum(x @ W[0] + b[0], 0) @ W[1] + b[1]), atol=1e-12)
+    assert np.array_equal(MLPPolicy.load(pol.save(tmp_path / "t.npz")).obs_symlog, mask)
+    old = MLPPolicy.load(save_policy(tmp_path / "o.npz", W, b, activation="relu", output="tanh", obs_keys=["obs"],
+                                     obs_offset=np.zeros(4), obs_scale=np.ones(4)))
+    assert old.obs_symlog is None  # a file written before the mask: no transform
+    with pytest.raises(ValueError, match="obs_symlog"):
+        MLPPolicy(W, b, obs_symlog=[True])
+
+
 def _random_mlp(rng, sizes, activation, output):
     W = [rng.normal(size=(a, b)) / math.sqrt(a) for a, b in zip(sizes[:-1], sizes[1:])]
     b = [rng.normal(size=s) * 0.1 for s in sizes[1:]]
@@ -217,7 +324,7 @@ def test_learned_spec_runs_in_the_benchmark_with_its_action_mode(tmp_path):
     W, b = _random_mlp(rng, [n_in, 8, 3], "relu", "tanh")
     W[-1] *= 0.0  # a still policy: zero velocity, so the arm holds at home
     path = save_policy(tmp_path / "still.npz", W, b, activation="relu", output="tanh", obs_keys=p["obs_keys"],
-                       obs_offset=p["obs_offset"], obs_scale=p["obs_scale"],
+                       obs_offset=p["obs_offset"], obs_scale=p["obs_scale"], obs_symlog=p["obs_symlog"],
                        meta={"env_kwargs": {"action_mode": "joint_velocity"}, "control_period": 0.05})
     factory = resolve_controller(f"learned:{path}")
     assert factory.env_kwargs == {"action_mode": "joint_velocity"}
