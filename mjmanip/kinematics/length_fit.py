@@ -179,22 +179,6 @@ def _hermite_start(a, b, va, vb, ga, gb) -> np.ndarray:
     return np.where(np.isfinite(va) & np.isfinite(vb), a + t * h, 0.5 * (a + b))
 
 
-def _slope_hermite_start(a, b, ga, gb, ca, cb) -> np.ndarray:
-    """The root in (a, b) of the cubic through the slopes ga = S(a) < 0 < S(b) = gb with
-    derivatives ca, cb (bisection on the cubic; the midpoint where a derivative is not finite)."""
-    h = b - a
-    with np.errstate(invalid="ignore", over="ignore"):
-        ma, mb = np.where(np.isfinite(ca), ca, 0.0) * h, np.where(np.isfinite(cb), cb, 0.0) * h
-        lo, hi = np.zeros(len(a)), np.ones(len(a))
-        for _ in range(40):
-            t = 0.5 * (lo + hi)
-            t2, t3 = t * t, t * t * t
-            v = (2 * t3 - 3 * t2 + 1) * ga + (t3 - 2 * t2 + t) * ma + (-2 * t3 + 3 * t2) * gb + (t3 - t2) * mb
-            lo, hi = np.where(v < 0, t, lo), np.where(v < 0, hi, t)
-    t = 0.5 * (lo + hi)
-    return np.where(np.isfinite(ca) & np.isfinite(cb), a + t * h, 0.5 * (a + b))
-
-
 def _newton(fun: Callable, a: np.ndarray, b: np.ndarray, x0: np.ndarray):
     """Roots of slopes with S(a) < 0 < S(b), vectorised over groups: Newton from x0, each step kept
     inside the shrinking bracket (bisection otherwise). A group stops after a Newton step of at
@@ -331,8 +315,12 @@ def _two_norm_bounds(spec: FitSpec, Jt: np.ndarray, reg: np.ndarray, grid: np.nd
 
 def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray, grid: np.ndarray,
                   margin: np.ndarray):
-    """cn fit: the grid's argmin from the SVD at the points the lower bounds do not rule out, the
-    reference's bracket slopes, then Newton; returns x, fx and which groups it decided."""
+    """cn fit: the grid's argmin from the SVD at the points the lower bounds do not rule out, then
+    Newton from the vertex of the parabola through the argmin and its two neighbours (values only:
+    the slopes and curvatures at the bracket ends, two SVDs with singular vectors per group, started
+    it no closer — ≈ 2.8 Newton evaluations per group either way); returns x, fx and which groups it
+    decided (an interior argmin with finite neighbours: f(a) ≥ f(x_i) ≤ f(b) brackets a local
+    minimiser, which the safeguarded Newton keeps to)."""
     G, ng = grid.shape
     r = np.arange(G)
     sv = np.full(Jt.shape[:2] + (len(spec.rows),), np.nan)  # task singular values at x, where x is a root
@@ -344,9 +332,17 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
     if gsel.size:
         vals[gsel, jsel] = spec.objective(J[gsel], reg[gsel], grid[gsel, jsel][:, None])[:, 0]
     i = np.argmin(vals, axis=1)
-    a, b = grid[r, np.maximum(i - 1, 0)], grid[r, np.minimum(i + 1, ng - 1)]
-    (ga, ca), (gb, cb) = spec.slope(J, reg, a, curvature=True), spec.slope(J, reg, b, curvature=True)
-    decided = (ga < 0) & (gb > 0) & np.isfinite(vals[r, i])
+    ia, ib = np.maximum(i - 1, 0), np.minimum(i + 1, ng - 1)
+    # the bracket's values where the bounds ruled its points out (the parabola below needs them)
+    gsel = np.flatnonzero(~np.isfinite(vals[r, ia]) & np.isfinite(vals[r, i]) & (i > 0))
+    gsel2 = np.flatnonzero(~np.isfinite(vals[r, ib]) & np.isfinite(vals[r, i]) & (i < ng - 1))
+    if gsel.size or gsel2.size:
+        gg, jj = np.r_[gsel, gsel2], np.r_[ia[gsel], ib[gsel2]]
+        vals[gg, jj] = spec.objective(J[gg], reg[gg], grid[gg, jj][:, None])[:, 0]
+    a, b = grid[r, ia], grid[r, ib]
+    va, vi, vb = vals[r, ia], vals[r, i], vals[r, ib]
+    # an interior grid minimum brackets a local minimiser: f(a) >= f(x_i) <= f(b)
+    decided = (i > 0) & (i < ng - 1) & np.isfinite(va) & np.isfinite(vi) & np.isfinite(vb)
     x = grid[r, i].copy()
     fx = vals[r, i].copy()
     d = np.flatnonzero(decided)
@@ -354,7 +350,10 @@ def _fit_two_norm(spec: FitSpec, J: np.ndarray, Jt: np.ndarray, reg: np.ndarray,
         def fun(sel, y):
             return spec.slope(J[d[sel]], reg[d[sel]], y, curvature=True)
 
-        xr, conv = _newton(fun, a[d], b[d], _slope_hermite_start(a[d], b[d], ga[d], gb[d], ca[d], cb[d]))
+        with np.errstate(divide="ignore", invalid="ignore"):  # the parabola's vertex through the three values
+            den = va[d] - 2.0 * vi[d] + vb[d]
+            x0 = x[d] + 0.5 * (b[d] - x[d]) * np.where(den > 0, (va[d] - vb[d]) / den, 0.0)
+        xr, conv = _newton(fun, a[d], b[d], x0)
         fr, s_r = spec.objective_sv(J[d], reg[d], xr[:, None])
         fr = fr[:, 0]
         take_grid = ~(fr <= vals[d, i[d]])
