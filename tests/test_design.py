@@ -293,6 +293,27 @@ def test_results_do_not_depend_on_batch_size():
         np.testing.assert_array_equal(getattr(batch, f), getattr(single, f), err_msg=f)
 
 
+def test_the_quality_checks_rule():
+    """mjmanip.benchmarks.design.quality_verdict: median best fitness no worse (to round-off),
+    every pose reached as often, QEP no worse or within what converged IK allows."""
+    from mjmanip.benchmarks.design import FITNESS_RTOL, quality_summary, quality_verdict
+
+    def runs(fs, qeps, reached):
+        return quality_summary([{"best_fitness": f, "qep": q, "reached": r, "nfev": 100, "seconds": 1.0}
+                                for f, q, r in zip(fs, qeps, reached)])
+
+    full = [[True] * 5] * 3
+    old = runs([-4.0, -3.9, -3.8], [1e-15, 2e-15, 3e-15], full)
+    same = runs([-4.0, -3.9 * (1 - 0.1 * FITNESS_RTOL), -3.8], [1e-15, 2e-15, 3e-15], full)
+    assert quality_verdict(same, old, 5e-14)["passed"]
+    assert not quality_verdict(runs([-4.0, -3.85, -3.8], [1e-15] * 3, full), old, 5e-14)["fitness"]
+    missed = [[True] * 5, [True] * 5, [True, True, False, True, True]]
+    assert not quality_verdict(runs([-4.0, -3.9, -3.8], [1e-15] * 3, missed), old, 5e-14)["reach"]
+    # a QEP above the old one but under the converged-IK ceiling is no worse; above both it is
+    assert quality_verdict(runs([-4.0, -3.9, -3.8], [4e-14] * 3, full), old, 5e-14)["qep"]
+    assert not quality_verdict(runs([-4.0, -3.9, -3.8], [1e-12] * 3, full), old, 5e-14)["qep"]
+
+
 def test_executor_path_equals_serial():
     sp = D.DesignSpace(robots.angular3(), FREE3)
     pr = D.DesignProblem(sp, WELD_LINE)

@@ -1,17 +1,27 @@
-"""Benchmark of the design evaluation: in-place model editing against recompilation and RTB.
+"""Benchmark of the design evaluation: in-place model editing against recompilation and RTB, and
+the quality of the 6-DOF design against another version of the package.
 
     python -m mjmanip.benchmarks.design [--n 200] [--repeat 3] [--workers 2] [--no-full-run]
+    python -m mjmanip.benchmarks.design --against OLD_TREE [--seeds 5] [--repeat 10]
 
 Design evaluations per second on one EvoNorm-like population of N designs, 3-DOF on the weld line
 and 6-DOF on the tube weld: :class:`mjmanip.design.DesignEvaluator` in place against
 :class:`RecompilingEvaluator` (an MJCF per design), IKSolver + IndexEvaluator and Robotics Toolbox;
-then full EvoNorm runs. Prints markdown tables; rows and results: docs/design.md (*Benchmark*).
+then full EvoNorm runs. ``--against`` runs this file's 6-DOF rate and quality measurements in two
+processes, one on this package and one on the package under OLD_TREE (e.g. a ``git worktree`` of an
+earlier commit), side by side (:func:`compare`). Prints markdown tables; rows and results:
+docs/design.md (*Benchmark*).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 from concurrent.futures import ProcessPoolExecutor
 from typing import Callable
 
@@ -29,6 +39,7 @@ from mjmanip.model import robots
 from mjmanip.model.mjcf import to_mjcf, to_model
 from mjmanip.model.tasks import TUBE_WELD, WELD_LINE
 from mjmanip.model.transforms import rpy_to_matrix
+from mjmanip.design.reach import REACH_TOLERANCE_M
 
 PI = np.pi
 PROBLEMS = {
@@ -190,6 +201,177 @@ def full_run(workers):
     return res
 
 
+# --------------------------------------------------------------------------------------------
+# quality of the 6-DOF design, and old against new side by side
+# --------------------------------------------------------------------------------------------
+SIX = "6-DOF (FANUC seed, tube weld)"
+#: The quality check's runs: the tube-weld design (FANUC seed and bounds, weighted fitness),
+#: population 100 × 100, these EvoNorm seeds.
+QUALITY_SEEDS = (0, 1, 2, 3, 4)
+#: Relative difference of two best fitnesses below which they are the same: the index values a
+#: fitness rests on are fixed to ~1e-12 relative (the characteristic lengths to round-off).
+FITNESS_RTOL = 1e-9
+
+
+def quality_run(seed: int, pop_size: int = 100, generations: int = 100) -> dict:
+    """One tube-weld design (:data:`PROBLEMS` 6-DOF, weighted fitness, seeded with the FANUC): its
+    best fitness, the best design's QEP and reached poses, evaluations, wall time. Uses only API
+    every version of the package has, so :func:`compare` can run it on an older one."""
+    ctor, task, free = PROBLEMS[SIX]
+    robot = ctor()
+    problem = D.DesignProblem(D.DesignSpace(robot, free), task)
+    t = time.perf_counter()
+    res = D.design(problem, fitness="weighted", pop_size=pop_size, generations=generations, seed=seed, x0=robot)
+    dt = time.perf_counter() - t
+    ev = res.evaluation
+    return {"seed": seed, "best_fitness": float(res.fun), "qep": float(ev.qep[0]),
+            "reached": [bool(v) for v in ev.reached[0]], "nfev": int(res.nfev), "seconds": dt,
+            "reaching_evaluated": int(np.sum(res.archive_qep <= REACH_TOLERANCE_M ** 2))}
+
+
+def quality_summary(runs: list[dict]) -> dict:
+    """Over the seeds: the median best fitness, how often each pose is reached by the best
+    design, the median and largest QEP, evaluations per second."""
+    return {"median_best_fitness": float(np.median([r["best_fitness"] for r in runs])),
+            "reached_per_pose": np.sum([r["reached"] for r in runs], axis=0).tolist(),
+            "median_qep": float(np.median([r["qep"] for r in runs])), "max_qep": float(max(r["qep"] for r in runs)),
+            "evals_per_s": float(sum(r["nfev"] for r in runs) / sum(r["seconds"] for r in runs)), "seeds": len(runs)}
+
+
+def quality_verdict(new: dict, old: dict, qep_floor: float) -> dict:
+    """The project's rule (issue 29): the best fitness no worse at the median (to
+    :data:`FITNESS_RTOL`), every pose reached as often, the QEP no worse — at the median, or within
+    ``qep_floor``, what the IK tolerances allow (P (tol_p² + tol_o²)): below it a QEP is where the
+    solver's last step landed."""
+    f_new, f_old = new["median_best_fitness"], old["median_best_fitness"]
+    checks = {"fitness": f_new <= f_old + FITNESS_RTOL * abs(f_old),
+              "reach": all(a >= b for a, b in zip(new["reached_per_pose"], old["reached_per_pose"])),
+              "qep": new["median_qep"] <= max(old["median_qep"], qep_floor)}
+    return {**checks, "passed": all(checks.values())}
+
+
+def qep_floor(problem: D.DesignProblem) -> float:
+    """P (tol_p² + (w_o tol_o)²): the most a QEP of a design whose IK converged at every pose can be."""
+    return problem.n_poses * (problem.tol_position ** 2 + (problem.qep_orientation_weight * problem.tol_orientation) ** 2)
+
+
+def _six_dof_problem() -> D.DesignProblem:
+    ctor, task, free = PROBLEMS[SIX]
+    return D.DesignProblem(D.DesignSpace(ctor(), free), task)
+
+
+def _worker(argv: list[str]) -> None:
+    """A measurement process of :func:`compare` (this file loaded by path, the package from
+    PYTHONPATH): ``rate N`` answers each line on standard input with one timed evaluation of the
+    N-design 6-DOF population; ``quality SEED...`` prints one :func:`quality_run` per seed (JSON)."""
+    print(json.dumps({"package": str(Path(D.__file__).resolve().parents[2])}), flush=True)
+    if argv[0] == "rate":
+        ctor, task, free = PROBLEMS[SIX]
+        robot = ctor()
+        problem = D.DesignProblem(D.DesignSpace(robot, free), task)
+        X = population(problem.space, robot, int(argv[1]))
+        ev = D.DesignEvaluator(problem)
+        warm = ev.evaluate(X[:1]).q[0]
+        ev.evaluate(X[:2], warm)  # warm-up
+        for _ in sys.stdin:
+            t = time.perf_counter()
+            r = ev.evaluate(X, warm)
+            print(json.dumps({"seconds": time.perf_counter() - t, "reached": int(r.reached.sum())}), flush=True)
+    else:
+        for seed in argv[1:]:
+            print(json.dumps(quality_run(int(seed))), flush=True)
+
+
+def _spawn(tree: Path, *args: str) -> subprocess.Popen:
+    loader = ("import importlib.util, sys; s = importlib.util.spec_from_file_location('_bench_design', sys.argv[1]); "
+              "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); m._worker(sys.argv[2:])")
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    p = subprocess.Popen([sys.executable, "-c", loader, __file__, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True, env=env, cwd=tempfile.gettempdir())  # neither tree in the cwd
+    head = json.loads(p.stdout.readline())
+    if Path(head["package"]) != tree.resolve():
+        p.kill()
+        raise RuntimeError(f"the process meant for {tree} imported mjmanip from {head['package']}")
+    return p
+
+
+def compare(against: str | Path, *, n: int = 200, repeat: int = 10, seeds=QUALITY_SEEDS) -> dict:
+    """This package against the one under ``against``, side by side: the 6-DOF evaluations per
+    second (two processes evaluating the same N designs, one evaluation each in turn, ``repeat``
+    rounds: the best and the median of the per-round ratios) and the quality runs of ``seeds``
+    (both processes at once, so they share the machine's load)."""
+    trees = {"old": Path(against), "new": Path(D.__file__).resolve().parents[2]}
+    procs = {k: _spawn(t, "rate", str(n)) for k, t in trees.items()}
+    times: dict[str, list[float]] = {k: [] for k in procs}
+    reached = {}
+    try:
+        for _ in range(repeat):
+            for k, p in procs.items():
+                p.stdin.write("go\n")
+                p.stdin.flush()
+                out = json.loads(p.stdout.readline())
+                times[k].append(out["seconds"])
+                reached[k] = out["reached"]
+    finally:
+        for p in procs.values():
+            p.stdin.close()
+            p.wait()
+    t_old, t_new = np.array(times["old"]), np.array(times["new"])
+    rate = {"old_best": n / t_old.min(), "new_best": n / t_new.min(), "old_median": n / np.median(t_old),
+            "new_median": n / np.median(t_new), "ratio_best": t_old.min() / t_new.min(),
+            "ratio_median_of_rounds": float(np.median(t_old / t_new)), "reached_old": reached["old"],
+            "reached_new": reached["new"], "population": n, "rounds": repeat}
+    runs = {}
+    procs = {k: _spawn(t, "quality", *map(str, seeds)) for k, t in trees.items()}
+    for k, p in procs.items():
+        runs[k] = [json.loads(line) for line in p.stdout]
+        p.wait()
+    summary = {k: quality_summary(v) for k, v in runs.items()}
+    verdict = quality_verdict(summary["new"], summary["old"], qep_floor(_six_dof_problem()))
+    return {"trees": {k: str(v) for k, v in trees.items()}, "rate": rate, "runs": runs, "summary": summary,
+            "verdict": verdict}
+
+
+def compare_tables(res: dict) -> list[str]:
+    """Markdown lines of a :func:`compare` result: the rates, each seed's run, the verdict."""
+    r, s = res["rate"], res["summary"]
+    lines = [f"6-DOF evaluations/s, {r['population']} designs, old and new evaluating in turn, {r['rounds']} rounds:", "",
+             "| | old | new | new / old |", "|---|---|---|---|",
+             f"| best round | {r['old_best']:.0f} | {r['new_best']:.0f} | {r['ratio_best']:.2f} |",
+             f"| median round | {r['old_median']:.0f} | {r['new_median']:.0f} | {r['ratio_median_of_rounds']:.2f} (median of the rounds' ratios) |",
+             f"| (design, pose) pairs reached | {r['reached_old']} | {r['reached_new']} | |", "",
+             f"Quality, tube weld, weighted fitness, 100 × 100, seeds {', '.join(str(x['seed']) for x in res['runs']['new'])}:", "",
+             "| seed | old best fitness | new best fitness | old QEP (m²) | new QEP (m²) | old reached | new reached | old evals/s | new evals/s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for a, b in zip(res["runs"]["old"], res["runs"]["new"]):
+        lines.append(f"| {a['seed']} | {a['best_fitness']:.6g} | {b['best_fitness']:.6g} | {a['qep']:.3g} | {b['qep']:.3g} | "
+                     f"{sum(a['reached'])}/{len(a['reached'])} | {sum(b['reached'])}/{len(b['reached'])} | "
+                     f"{a['nfev'] / a['seconds']:.0f} | {b['nfev'] / b['seconds']:.0f} |")
+    v = res["verdict"]
+    f_old, f_new = s["old"]["median_best_fitness"], s["new"]["median_best_fitness"]
+    lines += ["", f"Median best fitness old {f_old:.6g}, new {f_new:.6g}, new − old {f_new - f_old:.2g} "
+                  f"({'no worse' if v['fitness'] else 'WORSE'}); poses reached per pose over the seeds old "
+                  f"{s['old']['reached_per_pose']}, new {s['new']['reached_per_pose']} ({'as often' if v['reach'] else 'LESS OFTEN'}); "
+                  f"median QEP old {s['old']['median_qep']:.3g}, new {s['new']['median_qep']:.3g} m² "
+                  f"({'no worse' if v['qep'] else 'WORSE'}); quality check {'passed' if v['passed'] else 'FAILED'}."]
+    return lines
+
+
+def quality_rows(against: str | Path, quick: bool = False) -> list[dict]:
+    """The ``design_quality_6dof`` row: :func:`compare` with the package under ``against``; value 1
+    when the quality check passes (--quick: 3 seeds, 4 rate rounds)."""
+    res = compare(against, repeat=4 if quick else 10, seeds=QUALITY_SEEDS[:3] if quick else QUALITY_SEEDS)
+    print("\n".join("  " + line for line in compare_tables(res)), flush=True)
+    s, v, r = res["summary"], res["verdict"], res["rate"]
+    return [{"name": "design_quality_6dof",
+             "what": f"6-DOF tube-weld design quality, weighted fitness, 100 × 100, {s['new']['seeds']} seeds, "
+                     f"against {against}: 1 if the check passes",
+             "value": float(v["passed"]), "unit": "check passed", "anchor": f"the package under {against}",
+             "anchor_value": 1.0, "ratio": r["ratio_median_of_rounds"],
+             "ratio_is": "6-DOF evaluations/s, this package / the other, median of interleaved rounds",
+             "checks": v, "summary": s, "rate": r}]
+
+
 def rate_table(results) -> list[str]:
     labs = list(results)
     short = [lab.split(" (")[0] for lab in labs]
@@ -231,9 +413,21 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per row (the best counts)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--no-full-run", action="store_true", help="skip the full EvoNorm runs")
+    ap.add_argument("--against", metavar="TREE", help="compare the 6-DOF rate and design quality with the package "
+                    "under TREE (e.g. a git worktree of an earlier commit), side by side")
+    ap.add_argument("--seeds", type=int, default=len(QUALITY_SEEDS), help="quality runs per tree with --against")
+    ap.add_argument("--json", metavar="FILE", help="with --against: write the comparison as JSON")
     args = ap.parse_args(argv)
     if args.n < 10 or args.repeat < 1:
         ap.error("--n must be >= 10 and --repeat >= 1")
+    if args.against:
+        if not (Path(args.against) / "mjmanip" / "__init__.py").is_file():
+            ap.error(f"--against: {args.against} holds no mjmanip package")
+        res = compare(args.against, n=args.n, repeat=args.repeat, seeds=tuple(range(args.seeds)))
+        print("\n".join(compare_tables(res)))
+        if args.json:
+            Path(args.json).write_text(json.dumps(res, indent=1))
+        return 0
     t0 = time.perf_counter()
     results = {lab: bench_problem(lab, *spec, args.n, args.repeat) for lab, spec in PROBLEMS.items()}
     runs = {} if args.no_full_run else full_run(args.workers)
