@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -24,6 +23,8 @@ from mjmanip.util.files import check_output_dir
 from mjmanip.util.journal import RunJournal
 from mjmanip.util.jsonio import write_json
 from mjmanip.util.parallel import process_pool
+
+from .common import cwd_on_path, executor_for, resumed, start_journal
 from mjmanip.util.progress import advance, progress_bar
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
@@ -182,60 +183,6 @@ def default_controllers(measurement: str = "closed-form") -> list[str]:
     return [c for c in CONTROLLERS if not (measurement == "rendered" and c == "thesis-continuous")]
 
 
-def _cwd_on_path() -> None:
-    """The current directory on ``sys.path``, first, as ``python -m`` puts it (when it is not there
-    already, e.g. ``main(argv)`` called from a script elsewhere): a ``module:callable`` controller
-    in it imports here and in the spawned workers, which start with this ``sys.path``."""
-    cwd = os.getcwd()
-    if "" not in sys.path and cwd not in sys.path:
-        sys.path.insert(0, cwd)
-
-
-def _executor(args):
-    from contextlib import nullcontext
-
-    if args.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise SystemExit("--scheduler needs dask.distributed: pip install distributed") from None
-        client = Client(args.scheduler)
-        return client, client.get_executor(retries=1)  # a lost worker's episode runs again elsewhere
-    if args.workers > 1:
-        ex = process_pool(args.workers)  # spawned: rendered episodes render in the workers
-        return ex, ex
-    return nullcontext(), None
-
-
-def _options(argv) -> list[str]:
-    """The options the run was started with (for ``--resume DIR`` alone)."""
-    opts = list(sys.argv[1:] if argv is None else argv)
-    if "--resume" in opts:
-        k = opts.index("--resume")
-        del opts[k:k + 2]
-    return [str(o) for o in opts]
-
-
-def _resumed_args(ap, args, given: list[str]):
-    """``--resume DIR``: the options the run in DIR was started with, then the ones given now on top
-    (those that change the results must match the run's: :func:`_resume_journal` checks)."""
-    from mjmanip.util.jsonio import read_json
-
-    run = args.resume / "journal" / "run.json"
-    if not run.is_file():
-        ap.error(f"--resume {args.resume}: no interrupted run there (no journal/run.json)")
-    args = ap.parse_args([*read_json(run)["config"]["argv"], *given])
-    args.out = args.resume
-    return args
-
-
-def _resume_journal(out: Path, config: dict) -> RunJournal:
-    from mjmanip.util.jsonio import read_json
-
-    recorded = read_json(out / "journal" / "run.json")["config"]
-    return RunJournal.start(out, config | {"argv": recorded.get("argv", [])}, resume=True)
-
-
 def _interrupted(args, journal: RunJournal, episodes, families, goals: int, measurement: str, exc) -> int:
     """Ctrl-C or SIGTERM: the table of what finished (written as a partial result), the resume command."""
     finished = journal.finished()
@@ -286,7 +233,7 @@ def main(argv=None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
     if args.resume is not None:
-        args = _resumed_args(ap, args, list(sys.argv[1:] if argv is None else argv))
+        args = resumed(ap, args, argv, "servo suite")
     measurement = args.measurement
     if args.controllers is None:
         controllers = default_controllers(measurement)
@@ -299,7 +246,7 @@ def main(argv=None) -> int:
         ap.error(f"--controllers: name at least one of {', '.join(CONTROLLERS)} (or module:callable)")
     goals = args.goals or (3 if args.quick else 20)
     if any(":" in c and c not in CONTROLLERS for c in controllers):
-        _cwd_on_path()
+        cwd_on_path()
     try:
         episodes = episodes_for(controllers, families, goals, measurement=measurement, robot=args.robot)
     except ValueError as exc:
@@ -308,15 +255,12 @@ def main(argv=None) -> int:
         check_output_dir(args.out)
         config = {"controllers": controllers, "families": families, "goals": goals, "measurement": measurement,
                   "robot": args.robot, "episodes": len(episodes)}
-        if args.resume is None:
-            journal = RunJournal.start(args.out, config | {"argv": _options(argv)})
-        else:
-            journal = _resume_journal(args.out, config)
+        journal = start_journal(args, config, argv)
     except ValueError as exc:
         ap.error(str(exc))
     done = {int(k): v for k, v in journal.finished().items()}
     t0 = time.perf_counter()
-    owner, executor = _executor(args)
+    owner, executor = executor_for(args.workers, args.scheduler)
     bar = progress_bar(len(episodes), "servo suite", unit="episode", enabled=not args.no_progress)
     advance(bar, len(done))
     try:

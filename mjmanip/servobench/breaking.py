@@ -4,9 +4,11 @@ rate falls below 50 %, by bisection over the family's magnitude.
 The magnitude ``m`` is a fraction of the family's severe level (:data:`LEVEL_VALUES`): ``m = 1``
 is "severe", ``m = 0`` the nominal case; camera_pose scales both its offset and its angle,
 latency rounds to whole frames, frame_rate goes from 22 frames/s at 0 down to 5 at 1 (and below
-at m > 1, floored at 0.5 frames/s). :func:`bisect` is the search on any success-rate function
-(assumed non-increasing in m); :func:`breaking_point` runs the benchmark's episodes (``goals`` seeds
-per magnitude) through it.
+at m > 1, floored at 0.5 frames/s). :func:`physical_end` is the largest magnitude a family's value
+means something at (a frame lost with probability 1; the 0.5 frames/s floor), else
+:data:`DEFAULT_M_MAX` × severe. :func:`bisect` is the search on any success-rate function (assumed
+non-increasing in m); :func:`breaking_point` runs the benchmark's episodes (``goals`` seeds per
+magnitude) through it; ``mjmanip bench breaking-points`` runs it for every controller and family.
 """
 from __future__ import annotations
 
@@ -17,7 +19,13 @@ from ..util.checks import choice, number
 from .runner import Episode, run_suite
 from .scenarios import FAMILIES, LEVEL_VALUES
 
-__all__ = ["value_at", "bisect", "Breaking", "breaking_point"]
+__all__ = ["value_at", "physical_end", "DEFAULT_M_MAX", "bisect", "Breaking", "breaking_point"]
+
+#: The search's upper end, × the family's severe level, where the family has no physical end
+#: nearer: 4 × severe is 40 cm and 40° of camera motion, 60 % focal error, 180° of roll, 20 px of
+#: noise, 16 frames (0.73 s) of latency, 40 % link-length error.
+DEFAULT_M_MAX = 4.0
+_FRAME_RATE_FLOOR = 0.5  # frames/s: value_at's floor
 
 
 def value_at(family: str, m: float):
@@ -31,8 +39,22 @@ def value_at(family: str, m: float):
         return int(round(m * severe))
     if family == "frame_rate":
         nominal = LEVEL_VALUES[family][0]
-        return max(nominal - m * (nominal - severe), 0.5)
+        return max(nominal - m * (nominal - severe), _FRAME_RATE_FLOOR)
+    if family == "dropped_frames":
+        return min(m * severe, 1.0)
     return m * severe
+
+
+def physical_end(family: str) -> float:
+    """The largest magnitude the search goes to in ``family``: dropped_frames up to a frame lost with
+    probability 1, frame_rate down to 0.5 frames/s, the others :data:`DEFAULT_M_MAX` × severe."""
+    choice(family, "family", FAMILIES)
+    if family == "dropped_frames":
+        return 1.0 / LEVEL_VALUES[family][-1]
+    if family == "frame_rate":
+        nominal, severe = LEVEL_VALUES[family][0], LEVEL_VALUES[family][-1]
+        return (nominal - _FRAME_RATE_FLOOR) / (nominal - severe)
+    return DEFAULT_M_MAX
 
 
 @dataclass(frozen=True)
@@ -76,15 +98,19 @@ def bisect(rate: Callable[[float], float], m_max: float = 4.0, *, threshold: flo
     return 0.5 * (lo + hi), lo, hi, seen
 
 
-def breaking_point(controller: str, family: str, goals: int = 10, *, m_max: float = 4.0, iterations: int = 5,
-                   measurement: str = "closed-form", time_limit_s: float = 30.0, executor=None) -> Breaking:
+def breaking_point(controller: str, family: str, goals: int = 10, *, m_max: float | None = None, iterations: int = 5,
+                   measurement: str = "closed-form", time_limit_s: float = 30.0, executor=None,
+                   robot: str | None = None) -> Breaking:
     """The breaking point of ``controller`` in ``family``: :func:`bisect` on the success rate of
-    ``goals`` seeded episodes per magnitude (the same seeds at every magnitude)."""
+    ``goals`` seeded episodes per magnitude (the same seeds at every magnitude), up to ``m_max``
+    (default :func:`physical_end`)."""
     number(goals, "goals", integer=True, minimum=1)
+    m_max = physical_end(family) if m_max is None else number(m_max, "m_max", positive=True)
+    extra = {} if robot is None else {"robot": robot}
 
     def rate(m: float) -> float:
         v = value_at(family, m)
-        eps = [Episode(controller, family, f"m={m:g}", seed, measurement, time_limit_s, value=v)
+        eps = [Episode(controller, family, f"m={m:g}", seed, measurement, time_limit_s, value=v, **extra)
                for seed in range(goals)]
         return sum(r["success"] for r in run_suite(eps, executor)) / goals
 

@@ -1,0 +1,72 @@
+"""What the long benchmarks share: the options a run was started with (``--resume DIR`` alone takes
+them), its journal, and where its units run (worker processes or a dask scheduler)."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from contextlib import nullcontext
+
+from mjmanip.util.jsonio import read_json
+from mjmanip.util.journal import RunJournal
+from mjmanip.util.parallel import process_pool
+
+__all__ = ["run_options", "resumed", "start_journal", "executor_for", "cwd_on_path"]
+
+
+def run_options(argv) -> list[str]:
+    """The options of this invocation without ``--resume DIR`` (what the journal records)."""
+    opts = [str(o) for o in (sys.argv[1:] if argv is None else argv)]
+    if "--resume" in opts:
+        k = opts.index("--resume")
+        del opts[k:k + 2]
+    return opts
+
+
+def resumed(ap: argparse.ArgumentParser, args: argparse.Namespace, argv, what: str) -> argparse.Namespace:
+    """``--resume DIR``: the options the run in DIR was started with, then the ones given now on top
+    (the journal refuses those that change the results); ``out`` is DIR, ``recorded_argv`` the
+    recorded options. ``what`` names the run in the error for a DIR without a journal."""
+    run = args.resume / "journal" / "run.json"
+    if not run.is_file():
+        ap.error(f"--resume {args.resume}: no interrupted {what} there (no journal/run.json)")
+    recorded = read_json(run)["config"].get("argv", [])
+    new = ap.parse_args([*recorded, *run_options(argv)])
+    new.resume, new.out, new.recorded_argv = args.resume, args.resume, recorded
+    return new
+
+
+def start_journal(args: argparse.Namespace, config: dict, argv) -> RunJournal:
+    """The run's journal in ``args.out``: a fresh one recording ``config`` and this invocation's
+    options, or — with ``--resume`` — the one there, refused (ValueError, the differences named)
+    when ``config`` differs from the one it was started with."""
+    if getattr(args, "resume", None) is None:
+        return RunJournal.start(args.out, config | {"argv": run_options(argv)})
+    return RunJournal.start(args.out, config | {"argv": args.recorded_argv}, resume=True)
+
+
+def executor_for(workers: int, scheduler: str | None = None):
+    """``(owner, executor)``: ``with owner:`` around the run; ``executor`` None for one worker (the
+    units run in this process), a spawned process pool, or a dask client's executor (a lost
+    worker's unit runs again elsewhere)."""
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise SystemExit("--scheduler needs dask.distributed: pip install distributed") from None
+        client = Client(scheduler)
+        return client, client.get_executor(retries=1)
+    if workers > 1:
+        pool = process_pool(workers)  # spawned: rendered episodes render in the workers
+        return pool, pool
+    return nullcontext(), None
+
+
+
+def cwd_on_path() -> None:
+    """The current directory on ``sys.path``, first, as ``python -m`` puts it (when it is not there
+    already, e.g. ``main(argv)`` called from a script elsewhere): a ``module:callable`` controller
+    in it imports here and in the spawned workers, which start with this ``sys.path``."""
+    cwd = os.getcwd()
+    if "" not in sys.path and cwd not in sys.path:
+        sys.path.insert(0, cwd)
