@@ -140,14 +140,17 @@ def _alive(pid: int) -> bool:
 
 
 def test_a_suite_killed_at_a_random_point_resumes_to_the_same_results_and_leaves_no_worker(tmp_path, uninterrupted):
-    seed = random.randrange(10**6)
+    seed = int(os.environ.get("LONG_RUNS_KILL_SEED") or random.randrange(10**6))
     rng = random.Random(seed)
     k, delay = rng.randint(0, 3), rng.uniform(0.0, 1.0)
-    print(f"SIGKILL after {k} of 4 episodes + {delay:.2f} s (random seed {seed})")
+    print(f"SIGKILL after {k} of 4 episodes + {delay:.2f} s (LONG_RUNS_KILL_SEED={seed} repeats it)")
     cut = tmp_path / "cut"
     proc = _suite(cut, wait=False)
     units = cut / "journal" / "units"
     deadline = time.time() + 300
+    # from when the run has recorded its options (killed before, there is no run to resume)
+    while time.time() < deadline and not (cut / "journal" / "run.json").is_file() and proc.poll() is None:
+        time.sleep(0.02)
     while time.time() < deadline and len(list(units.glob("*.json"))) < k and proc.poll() is None:
         time.sleep(0.05)
     time.sleep(delay)
@@ -304,9 +307,9 @@ def test_a_dask_worker_killed_mid_unit_has_its_unit_run_again_and_the_run_comple
     import dask
 
     failed = []
+    cluster_kw = dict(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
-            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+            distributed.LocalCluster(**cluster_kw) as cluster, distributed.Client(cluster) as client:
         killer = threading.Thread(target=kill_when_started, daemon=True)
         killer.start()
         out = run_units(unit, list(range(6)), executor=client.get_executor(retries=1),

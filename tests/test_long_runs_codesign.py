@@ -4,6 +4,7 @@ run; a resume with other options is refused naming them."""
 from __future__ import annotations
 
 import json
+import os
 import random
 import signal
 import subprocess
@@ -31,7 +32,11 @@ def _units(out: Path) -> int:
 
 
 def _wait_for(proc: subprocess.Popen, out: Path, n: int, timeout: float = 300) -> None:
+    """Until the run has recorded its options (killed before, there is no run to resume) and
+    finished ``n`` units."""
     deadline = time.time() + timeout
+    while time.time() < deadline and not (out / "journal" / "run.json").is_file() and proc.poll() is None:
+        time.sleep(0.02)
     while time.time() < deadline and _units(out) < n and proc.poll() is None:
         time.sleep(0.05)
 
@@ -52,10 +57,10 @@ def test_a_codesign_benchmark_killed_at_a_random_point_resumes_to_the_same_resul
     done = subprocess.run([*BENCH, "--out", str(full)], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert done.returncode == 0, done.stderr
     n = _units(full)  # 2 × (search.json, 2 generations, 1 validation run, the row) = 10
-    seed = random.randrange(10**6)
+    seed = int(os.environ.get("LONG_RUNS_KILL_SEED") or random.randrange(10**6))
     rng = random.Random(seed)
     k, delay = rng.randint(0, n - 3), rng.uniform(0.0, 1.0)  # leaves work for the Ctrl-C below
-    print(f"SIGKILL after {k} of {n} units + {delay:.2f} s (random seed {seed})")
+    print(f"SIGKILL after {k} of {n} units + {delay:.2f} s (LONG_RUNS_KILL_SEED={seed} repeats it)")
 
     proc = subprocess.Popen([*BENCH, "--out", str(cut)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=ROOT)
