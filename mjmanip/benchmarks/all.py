@@ -1,11 +1,14 @@
 """Every benchmark's headline rows in one run, each beside its anchor measured in the same run.
 
-    mjmanip bench all [--quick] [--only env,vision,throughput,design] [--json FILE] [--markdown FILE]
+    mjmanip bench all [--quick] [--only env,vision,throughput,design] [--design-against TREE]
+                      [--json FILE] [--markdown FILE]
 
 The :data:`SECTIONS` come from :mod:`mjmanip.benchmarks.env`, :mod:`mjmanip.benchmarks.vision`,
 :mod:`mjmanip.benchmarks.servo_suite` (``throughput``) and :mod:`mjmanip.benchmarks.design`; a row
 has ``name``, ``what``, ``value``, ``unit``, ``anchor``, ``anchor_value``, ``ratio`` and ``target`` /
 ``met`` where :data:`TARGETS` sets one. ``--markdown`` writes docs/benchmarks.md's table.
+``--design-against TREE`` adds ``design_quality_6dof``: the 6-DOF design's quality check against
+the package in another checkout (e.g. ``git worktree add TREE <commit>``), about 4 minutes.
 """
 from __future__ import annotations
 
@@ -29,12 +32,13 @@ TARGETS = {
     "thesis_policy_rendered_floor_fraction": ("value", ">=", 0.75),
     "thesis_loop_rendered_realtime": ("value", ">=", 8.0),
     "design_evals_6dof": ("value", ">=", 2500.0),
+    "design_quality_6dof": ("value", ">=", 1.0),
     "roi_measurement_ms": ("value", "<=", 1.5),
 }
 SECTIONS = ("env", "vision", "throughput", "design")
 
 
-def _section_rows(section: str, quick: bool) -> list[dict]:
+def _section_rows(section: str, quick: bool, design_against=None) -> list[dict]:
     if section == "env":
         from . import env
         return env.rows(quick)
@@ -46,7 +50,8 @@ def _section_rows(section: str, quick: bool) -> list[dict]:
         return servo_suite.throughput_rows(2.0 if quick else 5.0)
     if section == "design":
         from . import design
-        return design.rows(quick)
+        rows = design.rows(quick)
+        return rows + (design.quality_rows(design_against, quick) if design_against is not None else [])
     raise ValueError(f"bench all: unknown section {section!r}; sections: {', '.join(SECTIONS)}")
 
 
@@ -75,8 +80,9 @@ def _judge(row: dict) -> dict:
     return row
 
 
-def collect(quick: bool = False, sections=SECTIONS, progress=None) -> dict:
-    """Run the sections (in order, one process) and return the document ``--json`` writes."""
+def collect(quick: bool = False, sections=SECTIONS, progress=None, design_against=None) -> dict:
+    """Run the sections (in order, one process) and return the document ``--json`` writes;
+    ``design_against``: a checkout to run the design quality check against (module docstring)."""
     bad = [s for s in sections if s not in SECTIONS]
     if bad:
         raise ValueError(f"bench all: unknown section {bad[0]!r}; sections: {', '.join(SECTIONS)}")
@@ -87,7 +93,7 @@ def collect(quick: bool = False, sections=SECTIONS, progress=None) -> dict:
         if progress:
             progress(f"bench all: {section} …")
         t = time.perf_counter()
-        for row in _section_rows(section, quick):
+        for row in _section_rows(section, quick, design_against):
             row["section"] = section
             rows.append(_judge(row))
         walls[section] = time.perf_counter() - t
@@ -140,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="mjmanip bench all", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps, frames and designs (a few minutes)")
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections of {', '.join(SECTIONS)}")
+    ap.add_argument("--design-against", type=Path, metavar="TREE", default=None,
+                    help="also run the 6-DOF design quality check against the package in TREE (a checkout)")
     ap.add_argument("--json", type=Path, metavar="FILE", help="write the rows as JSON")
     ap.add_argument("--markdown", type=Path, metavar="FILE", help="write the table as markdown")
     args = ap.parse_args(argv)
@@ -148,7 +156,12 @@ def main(argv: list[str] | None = None) -> int:
     if bad or not sections:
         what = f"unknown section {bad[0]!r}" if bad else "no section given"
         ap.error(f"--only: {what}; sections: {', '.join(SECTIONS)}")
-    doc = collect(args.quick, sections, progress=lambda text: print(text, file=sys.stderr, flush=True))
+    if args.design_against is not None and not (args.design_against / "mjmanip" / "__init__.py").is_file():
+        ap.error(f"--design-against {args.design_against}: not a checkout of mjmanip (no mjmanip/__init__.py there)")
+    if args.design_against is not None and "design" not in sections:
+        ap.error("--design-against needs the design section (--only ...,design)")
+    doc = collect(args.quick, sections, progress=lambda text: print(text, file=sys.stderr, flush=True),
+                  design_against=args.design_against)
     text = markdown(doc)
     print(text)
     if args.json:

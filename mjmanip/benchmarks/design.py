@@ -40,6 +40,7 @@ from mjmanip.model.mjcf import to_mjcf, to_model
 from mjmanip.model.tasks import TUBE_WELD, WELD_LINE
 from mjmanip.model.transforms import rpy_to_matrix
 from mjmanip.design.reach import REACH_TOLERANCE_M
+from mjmanip.util.jsonio import dumps, write_json
 
 PI = np.pi
 PROBLEMS = {
@@ -264,7 +265,7 @@ def _worker(argv: list[str]) -> None:
     """A measurement process of :func:`compare` (this file loaded by path, the package from
     PYTHONPATH): ``rate N`` answers each line on standard input with one timed evaluation of the
     N-design 6-DOF population; ``quality SEED...`` prints one :func:`quality_run` per seed (JSON)."""
-    print(json.dumps({"package": str(Path(D.__file__).resolve().parents[2])}), flush=True)
+    print(dumps({"package": str(Path(D.__file__).resolve().parents[2])}, indent=None), flush=True)
     if argv[0] == "rate":
         ctor, task, free = PROBLEMS[SIX]
         robot = ctor()
@@ -276,10 +277,10 @@ def _worker(argv: list[str]) -> None:
         for _ in sys.stdin:
             t = time.perf_counter()
             r = ev.evaluate(X, warm)
-            print(json.dumps({"seconds": time.perf_counter() - t, "reached": int(r.reached.sum())}), flush=True)
+            print(dumps({"seconds": time.perf_counter() - t, "reached": int(r.reached.sum())}, indent=None), flush=True)
     else:
         for seed in argv[1:]:
-            print(json.dumps(quality_run(int(seed))), flush=True)
+            print(dumps(quality_run(int(seed)), indent=None), flush=True)
 
 
 def _spawn(tree: Path, *args: str) -> subprocess.Popen:
@@ -426,7 +427,7 @@ def main(argv=None) -> int:
         res = compare(args.against, n=args.n, repeat=args.repeat, seeds=tuple(range(args.seeds)))
         print("\n".join(compare_tables(res)))
         if args.json:
-            Path(args.json).write_text(json.dumps(res, indent=1))
+            write_json(args.json, res)
         return 0
     t0 = time.perf_counter()
     results = {lab: bench_problem(lab, *spec, args.n, args.repeat) for lab, spec in PROBLEMS.items()}
