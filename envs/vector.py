@@ -14,8 +14,8 @@ from __future__ import annotations
 import itertools
 from copy import deepcopy
 import os
-import queue
 import threading
+import weakref
 from typing import Any, Callable, Sequence
 
 import gymnasium as gym
@@ -45,54 +45,68 @@ def _renders(env: gym.Env) -> bool:
 
 class _Pool:
     """``nthread − 1`` worker threads and the caller: :meth:`run` calls ``fn(i)`` for i = 0 … n−1,
-    each thread taking the next index of a shared counter (a slow core takes fewer copies)."""
+    each thread taking the next index of a shared counter, so that a thread the OS runs late (a
+    busy machine) takes fewer copies, or none: the caller waits for the copies, not the threads.
+
+    Threads wake each other through pipes: ``os.write`` releases the GIL, so a thread preempted by
+    the one it wakes is never preempted holding the GIL (with a lock or a queue the woken thread
+    would wait, on a busy machine for milliseconds, for the GIL held by the preempted one).
+    """
 
     def __init__(self, nthread: int) -> None:
-        self._jobs = [queue.SimpleQueue() for _ in range(nthread - 1)]
-        self._done: queue.SimpleQueue = queue.SimpleQueue()
-        self._threads = [threading.Thread(target=self._serve, args=(q,), name=f"mjmanip-vector-{k + 1}", daemon=True)
-                         for k, q in enumerate(self._jobs)]
+        self._job = None
+        self._wake = [os.pipe() for _ in range(nthread - 1)]
+        self._done_r, self._done_w = os.pipe()
+        self._threads = [threading.Thread(target=self._serve, args=(r,), name=f"mjmanip-vector-{k + 1}", daemon=True)
+                         for k, (r, _) in enumerate(self._wake)]
         for t in self._threads:
             t.start()
 
-    @staticmethod
-    def _drain(fn: Callable[[int], None], counter, n: int):
-        """Copies from the counter until none is left; the first failure as (index, exception)."""
-        failed = None
-        for i in counter:  # itertools.count: each next() is one atomic step under the GIL
+    def _drain(self, job, caller: bool) -> bool:
+        """Copies from the job's counter until none is left; whether this thread finished the last."""
+        fn, todo, finished, n, failures = job
+        last = False
+        for i in todo:  # itertools.count: each next() is one atomic step under the GIL
             if i >= n:
                 break
-            if failed is None:
-                try:
-                    fn(i)
-                except BaseException as exc:  # noqa: BLE001 - re-raised by run() in the caller
-                    failed = (i, exc)
-        return failed
+            try:
+                fn(i)
+            except BaseException as exc:  # noqa: BLE001 - re-raised by run() in the caller
+                failures.append((i, exc))
+            if next(finished) == n - 1:
+                last = True
+        if last and not caller:
+            os.write(self._done_w, b"\0")
+        return last
 
-    def _serve(self, jobs: queue.SimpleQueue) -> None:
-        while True:
-            job = jobs.get()
-            if job is None:
-                return
-            self._done.put(self._drain(*job))
+    def _serve(self, wake: int) -> None:
+        while os.read(wake, 1) == b"\0":
+            job = self._job  # None, or a job already done, if this thread woke late: nothing to do
+            if job is not None:
+                self._drain(job, caller=False)
+            del job  # no reference to the environment while this thread sleeps
 
     def run(self, fn: Callable[[int], None], n: int) -> None:
-        counter = itertools.count()
-        for q in self._jobs:
-            q.put((fn, counter, n))
-        failures = [self._drain(fn, counter, n)] + [self._done.get() for _ in self._jobs]
-        failures = [f for f in failures if f is not None]
+        failures: list = []
+        self._job = job = (fn, itertools.count(), itertools.count(), n, failures)
+        for _, w in self._wake:
+            os.write(w, b"\0")
+        if not self._drain(job, caller=True):
+            os.read(self._done_r, 1)  # a worker finished the last copy
+        self._job = None  # no reference to fn (the environment) left behind
         if failures:
             i, exc = min(failures, key=lambda f: f[0])
             exc.add_note(f"(in copy {i} of the vector environment; its other copies were stepped: reset it)")
             raise exc
 
     def close(self) -> None:
-        for q in self._jobs:
-            q.put(None)
+        for _, w in self._wake:
+            os.write(w, b"\1")
         for t in self._threads:
             t.join()
-        self._jobs, self._threads = [], []
+        for fd in [fd for pair in self._wake for fd in pair] + [self._done_r, self._done_w]:
+            os.close(fd)
+        self._wake, self._threads = [], []
 
 
 class ThreadedVectorEnv(SyncVectorEnv):
@@ -131,6 +145,8 @@ class ThreadedVectorEnv(SyncVectorEnv):
                              f"pixel observations: OpenGL contexts stay on the thread that made them), got {nthread}")
         self.nthread = 1 if renders else min(self.num_envs, int(nthread or default_nthread(self.num_envs)))
         self._pool = _Pool(self.nthread) if self.nthread > 1 else None
+        # the threads stop when the environment is closed or collected (they hold no reference to it)
+        self._stop_pool = weakref.finalize(self, self._pool.close) if self._pool is not None else None
         n = self.num_envs
         self._step_infos: list[dict] = [{}] * n
         self._final_infos: list[dict | None] = [None] * n
@@ -181,9 +197,8 @@ class ThreadedVectorEnv(SyncVectorEnv):
         return obs, np.copy(self._rewards), np.copy(self._terminations), np.copy(self._truncations), infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        pool = getattr(self, "_pool", None)
-        if pool is not None:
-            pool.close()
+        if getattr(self, "_stop_pool", None) is not None:
+            self._stop_pool()  # once: a finalizer runs at most once
             self._pool = None
         super().close_extras(**kwargs)
 

@@ -134,3 +134,23 @@ def test_rendering_copies_are_stepped_on_the_calling_thread():
     envs.reset(seed=0)
     envs.step(np.zeros((2, 3), np.float32))
     envs.close()
+
+
+def test_threads_stop_when_the_env_is_closed_or_dropped():
+    import gc
+    import threading
+    import weakref
+
+    before = threading.active_count()
+    envs = make_vector_env("mjmanip/Reach-v0", 3, nthread=2)
+    envs.reset(seed=0)
+    envs.step(np.zeros((3, 3), np.float32))
+    assert threading.active_count() == before + 1
+    ref = weakref.ref(envs)
+    del envs
+    gc.collect()
+    assert ref() is None and threading.active_count() == before
+    envs = make_vector_env("mjmanip/Reach-v0", 3, nthread=2)
+    envs.close()
+    envs.close()
+    assert threading.active_count() == before
