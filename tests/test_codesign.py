@@ -194,12 +194,12 @@ def test_local_workers_render_after_the_parent_has_rendered(problem, seed_scores
     the parent has rendered (llvmpipe's threads). The worker's rendered run equals the parent's."""
     import dataclasses
 
-    from mjmanip.codesign.run import executor_for
+    from mjmanip.util.parallel import executor_for
 
     x0 = seed_scores[0]
     prob = dataclasses.replace(problem, validation_starts=4)
     here = evaluate_candidate(prob, x0, "rendered")  # the parent renders first
-    with executor_for(None, 2) as ex:
+    with executor_for(2) as ex:
         there = ex.submit(evaluate_candidate, prob, x0, "rendered").result(timeout=300)
     a, b = here.as_dict(), there.as_dict()
     a.pop("wall_s"), b.pop("wall_s")

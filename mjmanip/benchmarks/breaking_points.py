@@ -23,12 +23,12 @@ from mjmanip.servobench.runner import NOT_APPLICABLE
 from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.jsonio import write_json
-from mjmanip.util.parallel import process_pool, run_units
+from mjmanip.util.parallel import executor_for, process_pool, run_units
 from mjmanip.util.progress import advance, progress_bar
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
 
-from .common import cwd_on_path, executor_for, resumed, start_journal
+from .common import check_scheduler, cwd_on_path, resumed, start_journal
 
 __all__ = ["main", "search", "table_markdown", "plot_breaking", "UNITS"]
 
@@ -206,6 +206,7 @@ def main(argv=None) -> int:
     if args.resume is not None:
         args = resumed(ap, args, argv, "breaking-point run")
     units = _units(ap, args)
+    check_scheduler(ap, args.scheduler)
     try:
         check_output_dir(args.out)
         journal = start_journal(args, {"units": units}, argv)
@@ -222,9 +223,8 @@ def main(argv=None) -> int:
         journal.record(keys[i], r)
         advance(bar, 1)
 
-    owner, executor = executor_for(args.workers, args.scheduler)
     try:
-        with sigterm_as_interrupt(), owner:
+        with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
             records = run_units(search, units, executor=executor, done=done, on_result=record, on_failure=_failed,
                                 new_executor=(lambda: process_pool(args.workers)) if executor is not None
                                 and not args.scheduler else None)

@@ -23,13 +23,16 @@ from pathlib import Path
 import numpy as np
 
 from mjmanip.codesign.optimizers import OPTIMIZERS
-from mjmanip.codesign.run import executor_for, run_co_design
+from mjmanip.codesign.run import run_co_design
 from mjmanip.design.case_studies import default_design
 from mjmanip.design.task_file import load_task
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.journal import RunJournal
-from mjmanip.util.jsonio import read_json, write_json
+from mjmanip.util.jsonio import write_json
+from mjmanip.util.parallel import executor_for
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
+
+from .common import resumed, start_journal
 
 __all__ = ["main", "compare", "table"]
 
@@ -47,7 +50,7 @@ def compare(seeds, population: int, generations: int, workers: int = 1, *, optim
     spec = default_design(task)
     kept = {} if journal is None else journal.finished()
     rows = []
-    with executor_for(None, workers) as ex:
+    with executor_for(workers) as ex:
         for optimizer in optimizers:
             for seed in seeds:
                 key = _key(optimizer, seed)
@@ -128,27 +131,11 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _options(argv) -> list[str]:
-    """The options the run was started with, for ``--resume DIR`` alone (without ``--resume DIR``)."""
-    opts = [str(o) for o in (sys.argv[1:] if argv is None else argv)]
-    if "--resume" in opts:
-        k = opts.index("--resume")
-        del opts[k:k + 2]
-    return opts
-
-
 def main(argv=None) -> int:
     ap = _parser()
-    given = _options(argv)
     args = ap.parse_args(argv)
-    resume = args.resume
-    if resume is not None:
-        run = resume / "journal" / "run.json"
-        if not run.is_file():
-            ap.error(f"--resume {resume}: no interrupted codesign benchmark there (no journal/run.json)")
-        recorded = read_json(run)["config"]["argv"]
-        args = ap.parse_args([*recorded, *given])
-        args.out = resume
+    if args.resume is not None:
+        args = resumed(ap, args, argv, "codesign benchmark")
     optimizers = [o.strip() for o in args.optimizers.split(",") if o.strip()]
     bad = [o for o in optimizers if o not in OPTIMIZERS]
     if bad or not optimizers:
@@ -158,10 +145,7 @@ def main(argv=None) -> int:
               "finalists": args.finalists, "sample": args.sample}
     try:
         check_output_dir(args.out)
-        if resume is None:
-            journal = RunJournal.start(args.out, config | {"argv": given})
-        else:
-            journal = RunJournal.start(args.out, config | {"argv": recorded}, resume=True)
+        journal = start_journal(args, config, argv)
     except ValueError as exc:
         ap.error(str(exc))
     n = len(optimizers) * len(seeds)

@@ -1,17 +1,15 @@
 """What the long benchmarks share: the options a run was started with (``--resume DIR`` alone takes
-them), its journal, and where its units run (worker processes or a dask scheduler)."""
+them), its journal, and the working directory on ``sys.path`` for module controllers."""
 from __future__ import annotations
 
 import argparse
 import os
 import sys
-from contextlib import nullcontext
 
 from mjmanip.util.jsonio import read_json
 from mjmanip.util.journal import RunJournal
-from mjmanip.util.parallel import process_pool
 
-__all__ = ["run_options", "resumed", "start_journal", "executor_for", "cwd_on_path"]
+__all__ = ["run_options", "resumed", "start_journal", "cwd_on_path", "check_scheduler"]
 
 
 def run_options(argv) -> list[str]:
@@ -45,24 +43,6 @@ def start_journal(args: argparse.Namespace, config: dict, argv) -> RunJournal:
     return RunJournal.start(args.out, config | {"argv": args.recorded_argv}, resume=True)
 
 
-def executor_for(workers: int, scheduler: str | None = None):
-    """``(owner, executor)``: ``with owner:`` around the run; ``executor`` None for one worker (the
-    units run in this process), a spawned process pool, or a dask client's executor (a lost
-    worker's unit runs again elsewhere)."""
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise SystemExit("--scheduler needs dask.distributed: pip install distributed") from None
-        client = Client(scheduler)
-        return client, client.get_executor(retries=1)
-    if workers > 1:
-        pool = process_pool(workers)  # spawned: rendered episodes render in the workers
-        return pool, pool
-    return nullcontext(), None
-
-
-
 def cwd_on_path() -> None:
     """The current directory on ``sys.path``, first, as ``python -m`` puts it (when it is not there
     already, e.g. ``main(argv)`` called from a script elsewhere): a ``module:callable`` controller
@@ -70,3 +50,12 @@ def cwd_on_path() -> None:
     cwd = os.getcwd()
     if "" not in sys.path and cwd not in sys.path:
         sys.path.insert(0, cwd)
+
+
+def check_scheduler(ap: argparse.ArgumentParser, scheduler: str | None) -> None:
+    """``--scheduler``: refused before the run when dask.distributed is not installed."""
+    if scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            ap.error("--scheduler needs dask.distributed: pip install 'distributed'")

@@ -22,9 +22,9 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.journal import RunJournal
 from mjmanip.util.jsonio import write_json
-from mjmanip.util.parallel import process_pool
+from mjmanip.util.parallel import executor_for, process_pool
 
-from .common import cwd_on_path, executor_for, resumed, start_journal
+from .common import check_scheduler, cwd_on_path, resumed, start_journal
 from mjmanip.util.progress import advance, progress_bar
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
@@ -245,6 +245,7 @@ def main(argv=None) -> int:
     if not controllers:
         ap.error(f"--controllers: name at least one of {', '.join(CONTROLLERS)} (or module:callable)")
     goals = args.goals or (3 if args.quick else 20)
+    check_scheduler(ap, args.scheduler)
     if any(":" in c and c not in CONTROLLERS for c in controllers):
         cwd_on_path()
     try:
@@ -260,11 +261,10 @@ def main(argv=None) -> int:
         ap.error(str(exc))
     done = {int(k): v for k, v in journal.finished().items()}
     t0 = time.perf_counter()
-    owner, executor = executor_for(args.workers, args.scheduler)
     bar = progress_bar(len(episodes), "servo suite", unit="episode", enabled=not args.no_progress)
     advance(bar, len(done))
     try:
-        with sigterm_as_interrupt(), owner:
+        with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
             results = run_suite(episodes, executor, on_done=lambda k: advance(bar, k), done=done,
                                 on_result=lambda i, r: journal.record(f"{i:06d}", r),
                                 new_executor=(lambda: process_pool(args.workers)) if args.workers > 1 and

@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import Executor
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -16,39 +14,17 @@ from ..design.space import DesignSpace
 from ..design.task_file import DesignSpec
 from ..kinematics.indices import verdict_indices
 from ..model.dh import DHRobot
-from ..util.parallel import process_pool
 from .evaluate import CoDesignProblem, evaluate_candidate
 from .fitness import CoDesignFitness
 from .search import CoDesignResult, co_design
 from .space import CoDesignSpace
 
-__all__ = ["co_design_budget", "executor_for", "run_co_design", "plot_tradeoff"]
+__all__ = ["co_design_budget", "run_co_design", "plot_tradeoff"]
 
 
 def co_design_budget(quick: bool) -> tuple[int, int]:
     """(population, generations) of the surrogate search: quick 16 × 10, else 32 × 25."""
     return (16, 10) if quick else (32, 25)
-
-
-@contextmanager
-def executor_for(scheduler: str | None, workers: int) -> Iterator[Executor | None]:
-    """A dask cluster's executor when ``scheduler`` (an address such as ``tcp://host:8786``) is
-    given, else worker processes when ``workers`` > 1 (:func:`mjmanip.util.parallel.process_pool`,
-    spawned: the rendered validation renders in them), else None (serial). A dask worker lost
-    mid-candidate has the candidate run again on another (the scheduler's rescheduling, plus
-    ``retries=1``)."""
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise ValueError("--scheduler needs dask.distributed: pip install 'distributed'") from None
-        with Client(scheduler) as client:
-            yield client.get_executor(retries=1)  # a lost worker's candidate runs again elsewhere
-    elif workers > 1:
-        with process_pool(workers) as ex:
-            yield ex
-    else:
-        yield None
 
 
 def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot | None = None,

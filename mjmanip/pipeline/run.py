@@ -50,6 +50,7 @@ from ..model.dh import DHRobot
 from ..util.checks import choice
 from ..util.files import atomic_write_bytes
 from ..util.jsonio import to_builtin, write_json
+from ..util.parallel import executor_for
 from ..util.progress import progress_bar
 from ..vision.sensors import MEASUREMENTS
 from ..control.gains import THESIS_GAINS
@@ -285,14 +286,14 @@ def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say, unit
     """``--co-design``: the servo loop and the cameras in the fitness (:mod:`mjmanip.codesign`);
     its generations and validation runs kept in ``units/codesign/`` and continued from there."""
     # imported here: co-design is built on this package's set-up and servo (mjmanip.codesign)
-    from ..codesign.run import co_design_budget, executor_for, run_co_design
+    from ..codesign.run import co_design_budget, run_co_design
 
     cpop, cgens = co_design_budget(config.quick)
     cpop, cgens = config.co_population or cpop, config.co_generations or cgens
     say(f"co-design: {config.optimizer} {cpop} × {cgens} on the two-step surrogate (closed-form cameras), "
         "then the finalists over the whole task" + (", closed-form and rendered" if config.measurement == "rendered"
                                                     else ""))
-    with executor_for(config.scheduler, config.workers) as executor:
+    with executor_for(config.workers, config.scheduler) as executor:
         return run_co_design(spec, config.task.waypoints, designed=designed, optimizer=config.optimizer,
                              seed=config.seed, quick=config.quick, time_limit_s=config.limit, executor=executor,
                              population=config.co_population, generations=config.co_generations,

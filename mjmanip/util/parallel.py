@@ -11,9 +11,10 @@ import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Callable, Iterable, Sequence, TypeVar
+from contextlib import contextmanager
+from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
-__all__ = ["map_in_order", "process_pool", "run_units", "stop_workers"]
+__all__ = ["map_in_order", "process_pool", "executor_for", "run_units", "stop_workers"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -40,6 +41,26 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     candidate: no result in 60 s), and a pool forks new workers whenever it needs them."""
     return ProcessPoolExecutor(min(int(workers), os.cpu_count() or 1), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init, initargs=(os.getpid(),))
+
+
+@contextmanager
+def executor_for(workers: int, scheduler: str | None = None) -> Iterator[Executor | None]:
+    """Where a run's units go: a dask cluster's executor when ``scheduler`` (an address such as
+    ``tcp://host:8786``) is given — a lost worker's unit runs again on another (the scheduler's
+    rescheduling, plus ``retries=1``) —, else :func:`process_pool` when ``workers`` > 1, else None
+    (serial, in this process). Raises ValueError for a scheduler without dask.distributed."""
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ValueError("--scheduler needs dask.distributed: pip install 'distributed'") from None
+        with Client(scheduler) as client:
+            yield client.get_executor(retries=1)
+    elif workers > 1:
+        with process_pool(workers) as ex:
+            yield ex
+    else:
+        yield None
 
 
 def _worker_init(parent: int) -> None:
