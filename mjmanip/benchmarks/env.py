@@ -212,12 +212,50 @@ def vector_row(num_envs: int, n: int, *, nthread: int | None = None, env: str = 
             "anchor_value": num_envs / sync, "ratio": sync / sec, "nthread": threads, "num_envs": num_envs}
 
 
+def parallel_physics_row(num_envs: int, n: int, nthread: int | None = None) -> dict:
+    """How many cores the run had: the physics alone of ``num_envs`` Reach-v0 copies (20 steps
+    each, random volts) in one ``mujoco.rollout`` call on ``nthread`` C threads (default one per
+    CPU) against the same call on the calling thread, alternately. No Python, no GIL: a ratio near
+    1 says the other cores were busy, and bounds what the vector environment could gain."""
+    from mujoco import rollout
+
+    from mjmanip.envs.vector import default_nthread
+
+    threads = default_nthread(num_envs) if nthread is None else int(nthread)
+    env = gym.make("mjmanip/Reach-v0").unwrapped
+    model = env.model
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty((num_envs, mujoco.mj_stateSize(model, spec)))
+    for i in range(num_envs):
+        env.reset(seed=i)
+        mujoco.mj_getState(model, env.data, state[i], spec)
+    rng = np.random.default_rng(0)
+    ctrl = rng.uniform(env.action_space.low, env.action_space.high, (num_envs, 1, model.nu)).repeat(env.frame_skip, 1)
+    env.close()
+    pools = [rollout.Rollout(nthread=threads), rollout.Rollout(nthread=0)]
+    datas = [[mujoco.MjData(model) for _ in range(threads)], [mujoco.MjData(model)]]
+    outs = [np.empty((num_envs, ctrl.shape[1], state.shape[1])) for _ in pools]
+
+    def call(k: int) -> None:
+        pools[k].rollout(model, datas[k], state, ctrl, state=outs[k])
+
+    par, one = paired(lambda _: call(0), lambda _: call(1), n)
+    for p in pools:
+        p.close()
+    return {"name": f"parallel_physics_n{num_envs}", "what": f"the physics alone of {num_envs} Reach-v0 copies, "
+            f"mujoco.rollout on {threads} C threads (the cores the run had)", "value": num_envs / par,
+            "unit": "env steps/s", "anchor": "the same rollout on the calling thread", "anchor_value": num_envs / one,
+            "ratio": one / par, "nthread": threads, "num_envs": num_envs}
+
+
 def vector_rows(quick: bool = False) -> list[dict]:
     """The vector environment against SyncVectorEnv: Reach-v0 at N = 1, 8, 64 on every CPU, at
-    N = 64 on one thread (the scaling with cores), VisualServo-v0 closed-form at N = 64."""
+    N = 64 on one thread (the scaling with cores), VisualServo-v0 closed-form at N = 64, and the
+    cores the run had (:func:`parallel_physics_row`)."""
     scale = 1 if quick else 2
     return [vector_row(1, 1000 * scale), vector_row(8, 250 * scale), vector_row(64, 40 * scale),
-            vector_row(64, 40 * scale, nthread=1), vector_row(64, 10 * scale, env="visual_servo")]
+            vector_row(64, 40 * scale, nthread=1), vector_row(64, 10 * scale, env="visual_servo"),
+            parallel_physics_row(64, 40 * scale)]
 
 
 def rows(quick: bool = False) -> list[dict]:
