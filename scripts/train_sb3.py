@@ -29,7 +29,9 @@ keywords from a TOML file::
 At each evaluation the agent is saved (``model.zip``) and its actor exported to ``policy.npz``
 (:class:`mjmanip.envs.learned.MLPPolicy`: SAC — the actor's mean, tanh-squashed; PPO — the
 Gaussian's mean, clipped), ``best_model.zip`` / ``best_policy.npz`` for the best evaluation so far
-(success rate, then mean return); ``--export`` exports any saved agent. The benchmark runs such a
+(success rate, then mean return); ``--export`` exports any saved agent; ``--resume RUN`` goes on
+training a saved run (its ``model.zip``, its ``curve.csv`` and, when saved, ``replay_buffer.pkl``)
+to ``--steps`` environment steps in all. The benchmark runs such a
 file torch-free: ``learned:PATH`` (``scripts/eval_learned.py PATH --goals 100``).
 A ``[curriculum]`` table (``goal_spread_start``, ``goal_spread_steps``) widens VisualServo-v0's goal
 draws from near home to the full distribution (:meth:`VisualServoEnv.set_goal_spread`).
@@ -191,17 +193,39 @@ def train(args) -> dict:
     hyper = dict(cfg.get("hyperparameters", {}))
     if "net_arch" in hyper:
         hyper["policy_kwargs"] = {"net_arch": list(hyper.pop("net_arch"))}
-    model = algo(policy, env, seed=args.seed, verbose=0, device="cpu", **hyper)
+    resume = getattr(args, "resume", None)
+    if resume is None:
+        model = algo(policy, env, seed=args.seed, verbose=0, device="cpu", **hyper)
+    else:  # the saved agent (its networks, optimisers, step count), its replay buffer if it was saved
+        model = algo.load(resume / "model.zip", env=env, device="cpu")
+        if (resume / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(resume / "replay_buffer.pkl")
+        elif hasattr(model, "learning_starts"):  # an empty buffer: a few batches of (random) steps first
+            model.learning_starts = model.num_timesteps + 4 * model.batch_size
+        if model.num_timesteps >= args.steps:
+            raise SystemExit(f"--resume {resume}: the agent has trained {model.num_timesteps} steps already, "
+                             f"--steps {args.steps} asks for no more")
     if curriculum:  # the evaluations draw from the full distribution (a fresh environment)
         model.get_env().env_method("set_goal_spread", float(curriculum["goal_spread_start"]))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
-    train_wall = [0.0]
-    best = [(-1.0, -np.inf)]  # (success rate, mean return) of the best evaluation so far
+    if resume is not None:  # the run's curve so far: its evaluations and training wall time go on
+        with (resume / "curve.csv").open() as f:
+            rows = [{k: (int(v) if k == "step" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+    train_wall = [rows[-1]["train_wall_s"] if rows else 0.0]
+    best = [max([(r["success_rate"], r["mean_return"]) for r in rows], default=(-1.0, -np.inf))]  # the best so far
+    if resume is not None and resume.resolve() != out.resolve():
+        import shutil
+
+        for name in ("best_model.zip", "best_policy.npz"):
+            if (resume / name).exists():
+                shutil.copy2(resume / name, out / name)
 
     def checkpoint(row: dict) -> None:
         model.save(out / "model.zip")
+        if hasattr(model, "save_replay_buffer"):  # what --resume needs to go on as if never stopped
+            model.save_replay_buffer(out / "replay_buffer.pkl")
         if spec is not None:
             extra = {"steps": row["step"], "eval": row}
             export_policy(model, out / "policy.npz", env_name=args.env, env_kwargs=env_kwargs, spec=spec, extra=extra)
@@ -219,7 +243,7 @@ def train(args) -> dict:
         def __init__(self) -> None:
             super().__init__()
             self.t0 = time.perf_counter()
-            self.next = args.eval_every
+            self.next = (model.num_timesteps // args.eval_every + 1) * args.eval_every
 
         def _on_step(self) -> bool:
             if curriculum and self.num_timesteps % 1000 < n_envs:  # the goal curriculum: widen the draws
@@ -239,10 +263,14 @@ def train(args) -> dict:
                 self.t0 = time.perf_counter()
             return True
 
-    first = {"step": 0, "train_wall_s": 0.0, **evaluate(model, args.env, args.eval_episodes, env_kwargs)}
-    rows.append(first)
-    print(f"step       0: return {first['mean_return']:10.1f}  success {first['success_rate']:.2f}", flush=True)
-    model.learn(total_timesteps=args.steps, callback=Curve())
+    if resume is None:
+        first = {"step": 0, "train_wall_s": 0.0, **evaluate(model, args.env, args.eval_episodes, env_kwargs)}
+        rows.append(first)
+        print(f"step       0: return {first['mean_return']:10.1f}  success {first['success_rate']:.2f}", flush=True)
+    else:
+        first = rows[0]
+        print(f"resumed {resume} at step {model.num_timesteps}", flush=True)
+    model.learn(total_timesteps=args.steps - model.num_timesteps, callback=Curve(), reset_num_timesteps=resume is None)
     checkpoint(rows[-1])
     summary = {"env": ENVS[args.env][0], "env_kwargs": {**ENVS[args.env][1], **env_kwargs}, "algo": args.algo,
                "seed": args.seed, "n_envs": n_envs, "hyperparameters": cfg.get("hyperparameters", {}),
@@ -332,6 +360,8 @@ def main(argv=None) -> int:
                     "--env, --algo, --steps, --seed, --eval-every, --eval-episodes (the flags win)")
     ap.add_argument("--export", type=Path, default=None, help="a saved model.zip to export to --policy (.npz)")
     ap.add_argument("--policy", type=Path, default=Path("policy.npz"))
+    ap.add_argument("--resume", type=Path, default=None, help="a run directory (model.zip, curve.csv, its replay "
+                    "buffer if saved) to go on training to --steps in all, with the same --config")
     args = ap.parse_args(argv)
     if args.plot:
         plot(args.plot, args.figure)
@@ -353,6 +383,10 @@ def main(argv=None) -> int:
         import stable_baselines3  # noqa: F401
     except ImportError:
         ap.error("Stable-Baselines3 is not installed: pip install -e '.[rl]' (the optional 'rl' extra)")
+    if args.resume is not None:
+        missing = [n for n in ("model.zip", "curve.csv") if not (args.resume / n).is_file()]
+        if missing:
+            ap.error(f"--resume {args.resume}: not a run directory (no {', '.join(missing)})")
     args.out = args.out or Path("out/rl") / f"{args.env}_{args.algo}_seed{args.seed}"
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "run.json", {"env": args.env, "algo": args.algo, "seed": args.seed,

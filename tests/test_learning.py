@@ -382,3 +382,35 @@ def test_the_exported_actor_acts_as_stable_baselines3_predicts(tmp_path, algo):
         np.testing.assert_allclose(pol.act(o.astype(float)), a, atol=1e-5)
         o, *_ = env.step(a)
     env.close()
+
+
+def test_eval_learned_runs_a_reach_policy_on_reach_itself(tmp_path):
+    """scripts/eval_learned.py's Reach-v0 path: the environment built with the policy's recorded
+    keywords, the episodes the same as a loop written out here (NumPy only)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("eval_learned", Path(__file__).parents[1] / "scripts" / "eval_learned.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    kw = {"action": "joint_velocity", "reward_mode": "precision"}
+    env = FeatureObservation(gym.make("mjmanip/Reach-v0", **kw))
+    p = env.preprocessing
+    rng = np.random.default_rng(5)
+    W, b = _random_mlp(rng, [env.observation_space.shape[0], 8, 3], "relu", "tanh")
+    path = save_policy(tmp_path / "r.npz", W, b, activation="relu", output="tanh", obs_keys=p["obs_keys"],
+                       obs_offset=p["obs_offset"], obs_scale=p["obs_scale"], obs_symlog=p["obs_symlog"],
+                       meta={"env_id": "mjmanip/Reach-v0", "env_kwargs": kw})
+    out = mod.eval_reach(path, 2, 300)
+    pol = MLPPolicy.load(path)
+    raw = env.env  # the policy computes its own features from the raw observation
+    for ep in out["episodes"]:
+        o, _ = raw.reset(seed=ep["seed"])
+        done, steps = False, 0
+        while not done:
+            x, _, term, trunc, info = raw.step(pol(o).astype(np.float32))
+            o, done, steps = x, term or trunc, steps + 1
+        assert (ep["final_m"], ep["steps"], ep["success"]) == (info["distance"], steps, info["is_success"])
+    assert [e["seed"] for e in out["episodes"]] == [300, 301]
+    assert out["summary"]["success_rate"] == np.mean([e["success"] for e in out["episodes"]])
+    env.close()
