@@ -12,10 +12,10 @@ of a copy is computed twice or elsewhere, hence bit-identical results (``tests/t
 from __future__ import annotations
 
 import itertools
-from copy import deepcopy
 import os
 import threading
 import weakref
+from copy import deepcopy
 from typing import Any, Callable, Sequence
 
 import gymnasium as gym
@@ -55,6 +55,7 @@ class _Pool:
 
     def __init__(self, nthread: int) -> None:
         self._job = None
+        self._broken = False
         self._wake = [os.pipe() for _ in range(nthread - 1)]
         self._done_r, self._done_w = os.pipe()
         self._threads = [threading.Thread(target=self._serve, args=(r,), name=f"mjmanip-vector-{k + 1}", daemon=True)
@@ -87,12 +88,19 @@ class _Pool:
             del job  # no reference to the environment while this thread sleeps
 
     def run(self, fn: Callable[[int], None], n: int) -> None:
+        if self._broken:
+            raise RuntimeError("a step of this vector environment was interrupted while its threads were stepping "
+                               "copies; make a new one")
         failures: list = []
         self._job = job = (fn, itertools.count(), itertools.count(), n, failures)
         for _, w in self._wake:
             os.write(w, b"\0")
-        if not self._drain(job, caller=True):
-            os.read(self._done_r, 1)  # a worker finished the last copy
+        try:
+            if not self._drain(job, caller=True):
+                os.read(self._done_r, 1)  # a worker finished the last copy
+        except BaseException:  # e.g. KeyboardInterrupt: a worker may still be stepping a copy
+            self._broken = True
+            raise
         self._job = None  # no reference to fn (the environment) left behind
         if failures:
             i, exc = min(failures, key=lambda f: f[0])
