@@ -274,12 +274,16 @@ def rows(quick: bool = False) -> list[dict]:
 def markdown(rows_: list[dict]) -> str:
     vector = [r for r in rows_ if r["unit"] == "env steps/s"]
     steps = [r for r in rows_ if r["unit"] != "env steps/s"]
-    lines = ["| what | µs per step | anchor | anchor µs | ratio | real-time factor |", "|---|---|---|---|---|---|"] if steps else []
+    lines = []
+    if steps:
+        lines = ["| what | µs per step | anchor | anchor µs | ratio | real-time factor |", "|---|---|---|---|---|---|"]
     for r in steps:
         lines.append(f"| {r['what']} | {r['value']:.1f} | {r['anchor']} | {r['anchor_value']:.1f} | {r['ratio']:.2f} "
                      f"| {r['realtime_factor']:.1f}× |")
     if vector:
-        lines += [""] * bool(lines) + ["| what | env steps/s | anchor | anchor steps/s | speed-up |", "|---|---|---|---|---|"]
+        if lines:
+            lines.append("")
+        lines += ["| what | env steps/s | anchor | anchor steps/s | speed-up |", "|---|---|---|---|---|"]
         lines += [f"| {r['what']} | {r['value']:.0f} | {r['anchor']} | {r['anchor_value']:.0f} | {r['ratio']:.2f}× |"
                   for r in vector]
     return "\n".join(lines)
