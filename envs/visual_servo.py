@@ -31,7 +31,7 @@ from .actuation import (DEFAULT_MAX_DELTA_Q, DEFAULT_MAX_JOINT_SPEED, DEFAULT_SE
                         check_action_mode)
 from .base import MjManipEnv, action_box, joint_bounds, wrap_hinges, wrapped_joints
 
-__all__ = ["VisualServoEnv", "PRESETS"]
+__all__ = ["VisualServoEnv", "PRESETS", "NoGoalInView"]
 
 #: The thesis' experiments [V §4]: start at home, goal (1850, 100, 200) px, camera one rolled.
 PRESETS = {
@@ -42,6 +42,11 @@ _OBS_MODES = ("state", "pixels", "both")
 REWARD_MODES = ("pixels", "normalized", "precision")
 # "human" is offered only where a window can open (so env checkers don't try it headless)
 _HAS_DISPLAY = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class NoGoalInView(RuntimeError):
+    """No configuration near home puts the marker inside both images (and, rendering, unoccluded):
+    the cameras do not see the workspace, so there is no goal to servo to."""
 
 
 class VisualServoEnv(MjManipEnv):
@@ -450,7 +455,7 @@ class VisualServoEnv(MjManipEnv):
                 continue
             self.goal_point = d.geom_xpos[self._marker].copy()
             return image_point(uv)
-        raise RuntimeError("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
+        raise NoGoalInView("could not sample a goal visible in both cameras in 1000 attempts; check the rig")
 
     def _apply_action(self, action: np.ndarray) -> None:
         if self._amp is not None:

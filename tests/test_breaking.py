@@ -99,3 +99,22 @@ def test_the_command_writes_the_table_and_resumes_a_finished_run(tmp_path):
     assert read_json(out / "breaking.json")["records"] == doc["records"]
     changed = _bench("--resume", str(out), "--goals", "2")
     assert changed.returncode == 2 and "started with other options" in changed.stderr
+
+
+def test_an_episode_whose_cameras_see_no_goal_has_no_task():
+    """A magnitude past the workspace (a 21-fold focal length: no configuration near home puts the
+    marker in both images) is an episode without a task, recorded as such — not a crash of the run."""
+    from mjmanip.servobench.runner import Episode, run_episode
+
+    r = run_episode(Episode("calibrated-oracle", "focal_length", "x", 0, "closed-form", 5.0, value=20.0))
+    assert r["stop"] == "no_goal_in_view" and not r["success"] and "could not sample a goal" in r["error"]
+
+
+def test_the_table_tells_a_lost_workspace_from_a_broken_controller():
+    from mjmanip.benchmarks.breaking_points import table_markdown
+
+    rec = {"controller": "a", "family": "focal_length", "m": 3.75, "lo": 3.5, "hi": 4.0, "value": 0.5625,
+           "m_end": 4.0, "value_at_end": 0.6, "value_at_hi": 0.6, "goals": 2, "no_task": [[3.5, 0], [4.0, 2]]}
+    assert "holds until the cameras lose the workspace (60.0 %)" in table_markdown([rec], ["focal_length"], ["a"], "")
+    rec["no_task"] = [[3.5, 0], [4.0, 1]]  # one episode of two still had a task there: the controller broke
+    assert "56.2 % (m = 3.75)" in table_markdown([rec], ["focal_length"], ["a"], "")

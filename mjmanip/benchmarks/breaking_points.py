@@ -47,7 +47,9 @@ def search(unit: dict) -> dict:
     return {"controller": b.controller, "family": b.family, "m": b.m, "lo": b.lo, "hi": b.hi,
             "m_end": physical_end(b.family), "value": _plain(b.value),
             "value_at_end": _plain(value_at(b.family, physical_end(b.family))),
-            "rates": [[m, r] for m, r in sorted(b.rates.items())]}
+            "rates": [[m, r] for m, r in sorted(b.rates.items())],
+            "no_task": [[m, k] for m, k in sorted(b.no_task.items())], "goals": unit["goals"],
+            "value_at_hi": _plain(value_at(b.family, b.hi))}
 
 
 def _failed(unit: dict, exc: BaseException) -> dict:
@@ -81,6 +83,9 @@ def _cell(rec: dict | None) -> str:
         return f"holds to the end ({_value_text(f, rec['value_at_end'])})"
     if rec["m"] == 0:
         return "fails at nominal"
+    if dict((m, k) for m, k in rec.get("no_task", [])).get(rec["hi"], 0) == rec.get("goals"):
+        # the first magnitude it failed at had no task in any episode: it broke with the workspace
+        return f"holds until the cameras lose the workspace ({_value_text(f, rec['value_at_hi'])})"
     return f"{_value_text(f, rec['value'])} (m = {rec['m']:.2f})"
 
 

@@ -12,7 +12,7 @@ magnitude) through it; ``mjmanip bench breaking-points`` runs it for every contr
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 from ..util.checks import choice, number
@@ -61,7 +61,8 @@ def physical_end(family: str) -> float:
 class Breaking:
     """A bisection's outcome: ``m`` the magnitude where the success rate crosses ``threshold``
     (within ``lo``, ``hi``: the last magnitude at or above it and the first below), ``None`` when the
-    rate stays at or above it up to ``m_max``; ``value`` the family's value at ``m``; the rates seen."""
+    rate stays at or above it up to ``m_max``; ``value`` the family's value at ``m``; the rates seen
+    and, per magnitude, how many episodes had no task (the cameras saw no goal region)."""
 
     family: str
     controller: str
@@ -70,6 +71,7 @@ class Breaking:
     hi: float
     value: object
     rates: dict
+    no_task: dict = field(default_factory=dict)
 
 
 def bisect(rate: Callable[[float], float], m_max: float = 4.0, *, threshold: float = 0.5, iterations: int = 6,
@@ -107,12 +109,15 @@ def breaking_point(controller: str, family: str, goals: int = 10, *, m_max: floa
     number(goals, "goals", integer=True, minimum=1)
     m_max = physical_end(family) if m_max is None else number(m_max, "m_max", positive=True)
     extra = {} if robot is None else {"robot": robot}
+    no_task: dict[float, int] = {}
 
     def rate(m: float) -> float:
         v = value_at(family, m)
         eps = [Episode(controller, family, f"m={m:g}", seed, measurement, time_limit_s, value=v, **extra)
                for seed in range(goals)]
-        return sum(r["success"] for r in run_suite(eps, executor)) / goals
+        results = run_suite(eps, executor)
+        no_task[m] = sum(r["stop"] == "no_goal_in_view" for r in results)
+        return sum(r["success"] for r in results) / goals
 
     m, lo, hi, rates = bisect(rate, m_max, iterations=iterations)
-    return Breaking(family, controller, m, lo, hi, None if m is None else value_at(family, m), rates)
+    return Breaking(family, controller, m, lo, hi, None if m is None else value_at(family, m), rates, no_task)

@@ -60,7 +60,7 @@ class Episode:
 def run_episode(ep: Episode) -> dict:
     """Run one episode (module docstring) and return its metrics."""
     from ..envs.base import SimulationDiverged
-    from ..envs.visual_servo import VisualServoEnv
+    from ..envs.visual_servo import NoGoalInView, VisualServoEnv
 
     t0 = time.perf_counter()
     factory = resolve_controller(ep.controller)  # a name that does not resolve is the set-up's error, not a stop
@@ -75,12 +75,20 @@ def run_episode(ep: Episode) -> dict:
     # A moved camera may not see the arm's start at all, and then no visual controller can begin:
     # such a draw is not a perturbation to be robust to but a set-up without a task, so it is
     # drawn again (the same draws for every controller: the generator is the episode's).
+    # So is a draw whose cameras see no goal region at all; when no draw does (a magnitude past where
+    # the cameras lose the workspace) the episode has no task: recorded as such, not a success.
     for draws in range(1, MAX_RIG_DRAWS + 1):
         true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
         env = VisualServoEnv(robot, rig=true_rig, measurement=ep.measurement,
                              control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0,
                              terminate_on_goal=False, **env_kwargs)
-        obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
+        try:
+            obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
+        except NoGoalInView as exc:
+            env.close()
+            if true_rig is pl.rig or draws == MAX_RIG_DRAWS:
+                return _without_task(ep, f"{exc} ({draws} camera draw{'s' if draws > 1 else ''})", draws, t0)
+            continue
         if true_rig is pl.rig or np.all(obs["visible"]) or draws == MAX_RIG_DRAWS:
             break
         env.close()
@@ -192,10 +200,19 @@ def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done
 def failed_episode(ep: Episode, error: str) -> dict:
     """The record of an episode that could not run to its end (its worker process died twice):
     not a success, ``stop`` = ``"worker_failed"`` and the reason in ``error``."""
+    return _not_run(ep, "worker_failed", error, None, 0.0)
+
+
+def _without_task(ep: Episode, error: str, draws: int, t0: float) -> dict:
+    """The record of an episode whose cameras see no goal region (``stop`` = ``"no_goal_in_view"``)."""
+    return _not_run(ep, "no_goal_in_view", error, draws, time.perf_counter() - t0)
+
+
+def _not_run(ep: Episode, stop: str, error: str, draws, wall: float) -> dict:
     return {"controller": ep.controller, "family": ep.family, "level": ep.level, "seed": ep.seed, "robot": ep.robot,
             "success": False, "time_s": None, "final_px": math.nan, "final_mm": math.nan, "overshoot_px": math.nan,
-            "peak_v": math.nan, "stop": "worker_failed", "error": error, "rig_draws": None,
-            "measurement": ep.measurement, "wall_s": 0.0}
+            "peak_v": math.nan, "stop": stop, "error": error, "rig_draws": draws,
+            "measurement": ep.measurement, "wall_s": wall}
 
 
 def _nan_pct(values, q):
