@@ -52,7 +52,7 @@ def test_the_searches_end_where_the_family_does():
 
     assert value_at("dropped_frames", physical_end("dropped_frames")) == pytest.approx(1.0)  # every frame lost
     assert value_at("dropped_frames", 3.0) == 1.0  # never past a probability of one
-    assert value_at("frame_rate", physical_end("frame_rate")) == pytest.approx(0.5)  # the frame-rate floor
+    assert value_at("frame_rate", physical_end("frame_rate")) == pytest.approx(1.25)  # inside the 1 s lost stop
     assert physical_end("pixel_noise") == DEFAULT_M_MAX and value_at("pixel_noise", DEFAULT_M_MAX) == 20.0
     with pytest.raises(ValueError, match="family must be one of"):
         physical_end("gravity")

@@ -6,7 +6,7 @@
 
 The breaking point of a controller in a family is the magnitude at which its success rate over
 ``--goals`` seeded goals falls below 50 %, found by bisection up to the family's physical end
-(:mod:`mjmanip.servobench.breaking`: a frame lost with probability 1, 0.5 frames/s, else 4 × the
+(:mod:`mjmanip.servobench.breaking`: a frame lost with probability 1, 1.25 frames/s, else 4 × the
 severe level). Each (controller, family) search is one unit of the run, kept in ``DIR/journal`` as
 it finishes. Writes ``DIR/breaking.json``, ``DIR/breaking.md`` (the table) and ``DIR/breaking.png``.
 """
@@ -33,7 +33,7 @@ from .common import check_scheduler, cwd_on_path, resumed, start_journal
 __all__ = ["main", "search", "table_markdown", "plot_breaking", "UNITS"]
 
 #: How each family's value reads in the table.
-UNITS = {"camera_pose": "(m, °)", "focal_length": "relative", "theta1": "°", "pixel_noise": "px σ",
+UNITS = {"camera_pose": "offset, angle", "focal_length": "relative", "theta1": "°", "pixel_noise": "px σ",
          "dropped_frames": "probability", "latency": "frames", "kinematics": "relative", "frame_rate": "frames/s"}
 #: The controllers of the default run (every built-in one).
 DEFAULT_CONTROLLERS = tuple(CONTROLLERS)

@@ -4,8 +4,8 @@ rate falls below 50 %, by bisection over the family's magnitude.
 The magnitude ``m`` is a fraction of the family's severe level (:data:`LEVEL_VALUES`): ``m = 1``
 is "severe", ``m = 0`` the nominal case; camera_pose scales both its offset and its angle,
 latency rounds to whole frames, frame_rate goes from 22 frames/s at 0 down to 5 at 1 (and below
-at m > 1, floored at 0.5 frames/s). :func:`physical_end` is the largest magnitude a family's value
-means something at (a frame lost with probability 1; the 0.5 frames/s floor), else
+at m > 1, floored at 1.25 frames/s). :func:`physical_end` is the largest magnitude a family's value
+means something at (a frame lost with probability 1; the 1.25 frames/s floor), else
 :data:`DEFAULT_M_MAX` × severe. :func:`bisect` is the search on any success-rate function (assumed
 non-increasing in m); :func:`breaking_point` runs the benchmark's episodes (``goals`` seeds per
 magnitude) through it; ``mjmanip bench breaking-points`` runs it for every controller and family.
@@ -25,7 +25,10 @@ __all__ = ["value_at", "physical_end", "DEFAULT_M_MAX", "bisect", "Breaking", "b
 #: nearer: 4 × severe is 40 cm and 40° of camera motion, 60 % focal error, 180° of roll, 20 px of
 #: noise, 16 frames (0.73 s) of latency, 40 % link-length error.
 DEFAULT_M_MAX = 4.0
-_FRAME_RATE_FLOOR = 0.5  # frames/s: value_at's floor
+#: frames/s: the slowest camera the search goes to — 0.8 s between frames, inside the benchmark's
+#: 1 s lost-marker stop (``VisualServoEnv(lost_timeout=1)``): below 1 frame/s every episode of every
+#: controller stops at its first gap, which measures that rule, not the controller
+_FRAME_RATE_FLOOR = 1.25
 
 
 def value_at(family: str, m: float):
@@ -47,7 +50,7 @@ def value_at(family: str, m: float):
 
 def physical_end(family: str) -> float:
     """The largest magnitude the search goes to in ``family``: dropped_frames up to a frame lost with
-    probability 1, frame_rate down to 0.5 frames/s, the others :data:`DEFAULT_M_MAX` × severe."""
+    probability 1, frame_rate down to 1.25 frames/s, the others :data:`DEFAULT_M_MAX` × severe."""
     choice(family, "family", FAMILIES)
     if family == "dropped_frames":
         return 1.0 / LEVEL_VALUES[family][-1]
