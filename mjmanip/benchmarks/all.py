@@ -34,6 +34,9 @@ TARGETS = {
     "design_evals_6dof": ("value", ">=", 2500.0),
     "design_quality_6dof": ("value", ">=", 1.0),
     "roi_measurement_ms": ("value", "<=", 1.5),
+    # the vector environment's ratio is its speed-up over SyncVectorEnv of the same copies (higher is better);
+    # parallel_physics_n64 beside it says how many cores the run had
+    "vector_env_reach_steps_per_s_n64": ("ratio", ">=", 1.7),
 }
 SECTIONS = ("env", "vision", "throughput", "design")
 
