@@ -308,9 +308,24 @@ THESIS_BASELINE_SUCCESS = 100.0
 
 def _variant(s: dict) -> str:
     kw = s["env_kwargs"]
+    reward = f", {kw['reward_mode']} reward" if "reward_mode" in kw else ""
     if s["env"].endswith("Reach-v0"):
-        return f"{kw.get('action', 'torque')} actions"
-    return "CRS A465 at 9.81 m/s²" if kw.get("robot") == "crs_a465_physical" else "thesis plant"
+        return f"{kw.get('action', 'torque')} actions{reward}"
+    plant = "CRS A465 at 9.81 m/s²" if kw.get("robot") == "crs_a465_physical" else "thesis plant"
+    mode = f", {kw['action_mode']}" if kw.get("action_mode", "voltage") != "voltage" else ""
+    return plant + mode + reward
+
+
+def _run_summary(d: Path, data: list[dict]) -> dict:
+    """What the figure needs of a run: its summary.json, or — for a run stopped before it wrote one —
+    its run.json and the training rate of its curve."""
+    if (d / "summary.json").is_file():
+        return from_jsonable(json.loads((d / "summary.json").read_text()))
+    run = from_jsonable(json.loads((d / "run.json").read_text()))
+    env_id, kwargs = ENVS[run["env"]][:2]
+    last = data[-1]
+    return {"env": env_id, "algo": run["algo"], "seed": run["seed"], "env_kwargs": {**kwargs, **run["env_kwargs"]},
+            "train_steps_per_s": int(last["step"]) / float(last["train_wall_s"])}
 
 
 def plot(dirs: list[Path], figure: Path) -> None:
@@ -318,12 +333,13 @@ def plot(dirs: list[Path], figure: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker  # noqa: F401  (matplotlib.ticker.FuncFormatter)
 
     fig, axes = plt.subplots(len(dirs), 2, figsize=(9, 2.8 * len(dirs)), dpi=90, squeeze=False)
     for row, d in zip(axes, dirs):
-        s = from_jsonable(json.loads((d / "summary.json").read_text()))
         with (d / "curve.csv").open() as f:
             data = list(csv.DictReader(f))
+        s = _run_summary(d, data)
         x = [int(r["step"]) for r in data]
         row[0].plot(x, [float(r["mean_return"]) for r in data], marker="o", ms=3)
         row[0].set_ylabel("mean return")
@@ -336,7 +352,8 @@ def plot(dirs: list[Path], figure: Path) -> None:
             row[1].legend(fontsize=7, loc="center right")
         for ax in row:
             ax.set_xlabel("training steps")
-            ax.set_title(f"{s['env'].split('/')[-1]} ({_variant(s)}) — {s['algo'].upper()}, seed {s['seed']}, "
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1000:g}k"))
+            ax.set_title(f"{s['env'].split('/')[-1]} ({_variant(s)})\n{s['algo'].upper()}, seed {s['seed']}, "
                          f"{s['train_steps_per_s']:.0f} steps/s", fontsize=8)
             ax.grid(alpha=0.3)
     fig.tight_layout()
