@@ -118,3 +118,11 @@ def test_the_table_tells_a_lost_workspace_from_a_broken_controller():
     assert "holds until the cameras lose the workspace (60.0 %)" in table_markdown([rec], ["focal_length"], ["a"], "")
     rec["no_task"] = [[3.5, 0], [4.0, 1]]  # one episode of two still had a task there: the controller broke
     assert "56.2 % (m = 3.75)" in table_markdown([rec], ["focal_length"], ["a"], "")
+
+
+def test_latency_is_quoted_in_whole_frames():
+    from mjmanip.benchmarks.breaking_points import table_markdown
+
+    rec = {"controller": "a", "family": "latency", "m": 0.625, "lo": 0.5, "hi": 0.75, "value": 2, "m_end": 4.0,
+           "value_at_end": 16, "value_at_hi": 3, "goals": 5, "no_task": []}
+    assert "| `a` | 3 frames (2 hold) |" in table_markdown([rec], ["latency"], ["a"], "")

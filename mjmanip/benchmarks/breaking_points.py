@@ -86,6 +86,8 @@ def _cell(rec: dict | None) -> str:
     if dict((m, k) for m, k in rec.get("no_task", [])).get(rec["hi"], 0) == rec.get("goals"):
         # the first magnitude it failed at had no task in any episode: it broke with the workspace
         return f"holds until the cameras lose the workspace ({_value_text(f, rec['value_at_hi'])})"
+    if f == "latency":  # whole frames: the first that fails, and the last that holds
+        return f"{_value_text(f, rec['value_at_hi'])} ({value_at(f, rec['lo'])} hold)"
     return f"{_value_text(f, rec['value'])} (m = {rec['m']:.2f})"
 
 
