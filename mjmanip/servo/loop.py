@@ -253,7 +253,7 @@ class ServoLoop:
         self._scene_now(t)
         y, vis = self.sensor.measure(self.data)
         self.frame_time, self.frame_y, self.frame_vis = t, y, vis
-        self._frame_complete = bool(np.all(vis))
+        self._frame_complete = None  # whether every coordinate was seen: computed when the goal rule asks
         if self.on_frame is not None:
             self.on_frame(self, y, vis)
         return y, vis
@@ -276,7 +276,7 @@ class ServoLoop:
         y0 = y_meas if y0 is None else np.asarray(y0, dtype=float)
         t0 = float(d.time)
         self.frame_time, self.frame_y, self.frame_vis = t0, y0, vis0
-        self._frame_complete = bool(np.all(vis0))
+        self._frame_complete = None
         if self.on_frame is not None:
             self.on_frame(self, y0, vis0)
         goal = self.goals.current if self.goals is not None else None
@@ -445,6 +445,8 @@ class ServoLoop:
             rot = d.site_xmat[self._site].reshape(3, 3) if self.goals.current.rotation is not None else None
             # a frame is judged when complete — or, for a law that degrades to the visible features, when
             # those determine the pose (the schedule then bounds the visible features' errors)
+            if self._frame_complete is None:  # once per frame, not per physics step
+                self._frame_complete = bool(np.all(self.frame_vis))
             usable = self._frame_complete or self.servo.determined
             event = self.goals.update(t, self.frame_time, self.frame_y, usable, rot)
             if event is not None and self.goals.advance_goals:
