@@ -167,7 +167,7 @@ class ObserverPID:
         # sub-step, and the linear signals are rows on z[:6m] = [x, y] (a benchmark showed the per-call
         # overhead of a dozen small numpy operations dominating the 1 kHz step)
         self._z = np.zeros((_NVAR + _NIN) * m)
-        self._zx, self._zy = self._z[:_NVAR * m], self._z[_NVAR * m:(_NVAR + 1) * m]
+        self._zy = self._z[_NVAR * m:(_NVAR + 1) * m]
         self._zc, self._zf = self._z[(_NVAR + 1) * m:(_NVAR + 2) * m], self._z[(_NVAR + 2) * m:(_NVAR + 3) * m]
         self._zs, self._zxy = self._z[(_NVAR + 3) * m:], self._z[:(_NVAR + 1) * m]
         eye, lzkd = np.eye(m), np.diag(self._lzkd)
@@ -311,9 +311,8 @@ class ObserverPID:
         c = np.subtract(y, self.y_goal, out=self._zc)
         c *= -self.gains.k0 / (math.sqrt(c.dot(c)) + self.gains.eps)  # [V 3.3], the field's first term
         bl = self.boundary_layer
-        x = self.x
         for _ in range(n):
-            s1 = self._S1.dot(zxy)  # .dot: a third of matmul's dispatch cost on these small products
+            s1 = self._S1.dot(zxy)  # .dot: about half of matmul's dispatch cost on these small products
             if bl > 0:
                 np.clip(s1 / bl, -1.0, 1.0, out=zs)  # sat(s1/φ)
             else:
