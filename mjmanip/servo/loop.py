@@ -421,7 +421,7 @@ class ServoLoop:
         except ValueError as exc:  # a non-finite input reached the controller
             self.stop_reason = f"controller input rejected at t = {t:.3f} s: {exc}"
             return None
-        ul = u.tolist()
+        ul = np.asarray(u, dtype=float).tolist()  # any sequence a LoopServo returns
         total = sum(ul)  # NaN if any control is NaN or infinite
         if total - total != 0.0:
             self.stop_reason = f"non-finite control at t = {t:.3f} s"
