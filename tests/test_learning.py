@@ -128,6 +128,22 @@ def test_reach_set_points_hold_and_move():
     env.close()
 
 
+def _turn_until_lost(**kwargs) -> tuple[list, bool]:
+    """VisualServo-v0's base turned at full speed until the episode ends: the marker leaves camera
+    one's view and is lost for 1 s. Returns the (reward, reward kind) of every step and whether the
+    episode terminated."""
+    lost = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=10.0, **kwargs)
+    lost.reset(seed=0)
+    rewards = []
+    while True:
+        _, r, term, trunc, info = lost.step(np.array([1.0, 0.0, 0.0], np.float32))
+        rewards.append((r, info["reward_kind"]))
+        if term or trunc:
+            break
+    lost.close()
+    return rewards, term
+
+
 def test_normalized_rewards_are_bounded_and_losing_the_marker_never_pays():
     env = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=3.0, success_bonus=2.0)
     env.reset(seed=3)
@@ -141,14 +157,7 @@ def test_normalized_rewards_are_bounded_and_losing_the_marker_never_pays():
             break
     env.close()
     # the base turned at full speed: the marker leaves camera one's view, lost for 1 s ends the episode
-    lost = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=10.0)
-    lost.reset(seed=0)
-    rewards = []
-    while True:
-        _, r, term, trunc, info = lost.step(np.array([1.0, 0.0, 0.0], np.float32))
-        rewards.append((r, info["reward_kind"]))
-        if term or trunc:
-            break
+    rewards, term = _turn_until_lost()
     n_total = round(10.0 / 0.05)
     left = n_total - len(rewards)
     assert term and left > 0 and rewards[-1] == (-(1 + left), "marker_lost_terminal")
@@ -156,7 +165,6 @@ def test_normalized_rewards_are_bounded_and_losing_the_marker_never_pays():
     # continuing instead would have earned >= -1 a step for the `left` steps: -(1 + left) is the worst
     # such return, and the terminal reward is bounded by the episode length
     assert all(-1.0 <= r <= 0.0 for r, _ in rewards[:-1]) and rewards[-1][0] >= -(1 + n_total)
-    lost.close()
 
 
 def test_precision_rewards_are_the_log_distance_bounded_and_losing_the_marker_never_pays():
@@ -179,20 +187,11 @@ def test_precision_rewards_are_the_log_distance_bounded_and_losing_the_marker_ne
     gain = [math.log1p(e / 5.0) - math.log1p(e / 10.0) for e in (10.0, 1000.0)]
     assert u.precision_px == 5.0 and gain[0] / u._log_diag > 0.05 and gain[1] / gain[0] == pytest.approx(1.6, abs=0.1)
     u.close()
-    lost = gym.make(VS, measurement="closed-form", action_mode="joint_velocity", time_limit=10.0,
-                    reward_mode="precision")
-    lost.reset(seed=0)
-    rewards = []
-    while True:
-        _, r, term, trunc, info = lost.step(np.array([1.0, 0.0, 0.0], np.float32))
-        rewards.append((r, info["reward_kind"]))
-        if term or trunc:
-            break
+    rewards, term = _turn_until_lost(reward_mode="precision")
     left = round(10.0 / 0.05) - len(rewards)
     assert term and left > 0 and rewards[-1] == (-(1 + left), "marker_lost_terminal")
     assert all(r == -1.0 for r, kind in rewards if kind == "marker_lost_penalty")
     assert all(-1.0 <= r <= 0.0 for r, _ in rewards[:-1])
-    lost.close()
     for bad, match in ((dict(reward_mode="log"), "reward_mode"), (dict(precision_px=0.0), "precision_px")):
         with pytest.raises(ValueError, match=match):
             gym.make(VS, measurement="closed-form", action_mode="joint_velocity", **bad)
