@@ -23,12 +23,12 @@ from mjmanip.servobench.runner import NOT_APPLICABLE
 from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.jsonio import write_json
-from mjmanip.util.parallel import executor_for, process_pool, run_units
+from mjmanip.util.parallel import executor_for, run_units
 from mjmanip.util.progress import advance, progress_bar
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
 
-from .common import check_scheduler, cwd_on_path, resumed, start_journal
+from .common import check_scheduler, cwd_on_path, parse_run, start_journal
 
 __all__ = ["main", "search", "table_markdown", "plot_breaking", "UNITS"]
 
@@ -209,9 +209,7 @@ def _write(args, records: list[dict], units: list[dict], wall: float, partial: b
 
 def main(argv=None) -> int:
     ap = _parser()
-    args = ap.parse_args(argv)
-    if args.resume is not None:
-        args = resumed(ap, args, argv, "breaking-point run")
+    args = parse_run(ap, argv, "breaking-point run")
     units = _units(ap, args)
     check_scheduler(ap, args.scheduler)
     try:
@@ -232,9 +230,7 @@ def main(argv=None) -> int:
 
     try:
         with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
-            records = run_units(search, units, executor=executor, done=done, on_result=record, on_failure=_failed,
-                                new_executor=(lambda: process_pool(args.workers)) if executor is not None
-                                and not args.scheduler else None)
+            records = run_units(search, units, executor=executor, done=done, on_result=record, on_failure=_failed)
     except KeyboardInterrupt as exc:
         bar.close()
         finished = journal.finished()

@@ -32,7 +32,7 @@ from mjmanip.util.jsonio import write_json
 from mjmanip.util.parallel import executor_for
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 
-from .common import resumed, start_journal
+from .common import parse_run, start_journal
 
 __all__ = ["main", "compare", "table"]
 
@@ -133,9 +133,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     ap = _parser()
-    args = ap.parse_args(argv)
-    if args.resume is not None:
-        args = resumed(ap, args, argv, "codesign benchmark")
+    args = parse_run(ap, argv, "codesign benchmark")
     optimizers = [o.strip() for o in args.optimizers.split(",") if o.strip()]
     bad = [o for o in optimizers if o not in OPTIMIZERS]
     if bad or not optimizers:

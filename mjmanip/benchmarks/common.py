@@ -9,7 +9,7 @@ import sys
 from mjmanip.util.jsonio import read_json
 from mjmanip.util.journal import RunJournal
 
-__all__ = ["run_options", "resumed", "start_journal", "cwd_on_path", "check_scheduler"]
+__all__ = ["run_options", "parse_run", "resumed", "start_journal", "cwd_on_path", "check_scheduler"]
 
 
 def run_options(argv) -> list[str]:
@@ -19,6 +19,13 @@ def run_options(argv) -> list[str]:
         k = opts.index("--resume")
         del opts[k:k + 2]
     return opts
+
+
+def parse_run(ap: argparse.ArgumentParser, argv, what: str) -> argparse.Namespace:
+    """The run's options: ``argv`` parsed, or with ``--resume DIR`` those of the run there
+    (:func:`resumed`; ``what`` names the run in its errors)."""
+    args = ap.parse_args(argv)
+    return resumed(ap, args, argv, what) if args.resume is not None else args
 
 
 def resumed(ap: argparse.ArgumentParser, args: argparse.Namespace, argv, what: str) -> argparse.Namespace:

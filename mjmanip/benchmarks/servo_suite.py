@@ -22,9 +22,9 @@ from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES, LEVELS
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.journal import RunJournal
 from mjmanip.util.jsonio import write_json
-from mjmanip.util.parallel import executor_for, process_pool
+from mjmanip.util.parallel import executor_for
 
-from .common import check_scheduler, cwd_on_path, resumed, start_journal
+from .common import check_scheduler, cwd_on_path, parse_run, start_journal
 from mjmanip.util.progress import advance, progress_bar
 from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
@@ -231,9 +231,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     ap = _parser()
-    args = ap.parse_args(argv)
-    if args.resume is not None:
-        args = resumed(ap, args, argv, "servo suite")
+    args = parse_run(ap, argv, "servo suite")
     measurement = args.measurement
     if args.controllers is None:
         controllers = default_controllers(measurement)
@@ -266,9 +264,7 @@ def main(argv=None) -> int:
     try:
         with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
             results = run_suite(episodes, executor, on_done=lambda k: advance(bar, k), done=done,
-                                on_result=lambda i, r: journal.record(f"{i:06d}", r),
-                                new_executor=(lambda: process_pool(args.workers)) if args.workers > 1 and
-                                not args.scheduler else None)
+                                on_result=lambda i, r: journal.record(f"{i:06d}", r))
     except KeyboardInterrupt as exc:
         bar.close()
         return _interrupted(args, journal, episodes, families, goals, measurement, exc)

@@ -36,7 +36,7 @@ import dataclasses
 import math
 import pickle
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -49,7 +49,7 @@ from ..util.checks import number
 from ..util.files import atomic_write_bytes, atomic_write_text
 from ..util.journal import differences
 from ..util.jsonio import dumps, read_json
-from ..util.parallel import process_pool, run_units
+from ..util.parallel import pool_like, run_units
 from ..util.progress import advance, progress_bar
 from .evaluate import CoDesignProblem, ServoScore, evaluate_candidate
 from .fitness import CoDesignFitness
@@ -157,16 +157,7 @@ def evaluate_many(problem: CoDesignProblem, X, horizon: str, executor: Executor 
     def failed(job, exc: BaseException) -> ServoScore:
         return ServoScore(False, job[2], reason=f"not evaluated: its worker process died twice ({exc})")
 
-    return run_units(_job, jobs, executor=executor, new_executor=_fresh_pool(executor), done=done,
-                     on_result=finished, on_failure=failed)
-
-
-def _fresh_pool(executor: Executor | None) -> Callable[[], Executor] | None:
-    """A maker of pools like ``executor`` (a process pool) to run a dead worker's candidates again."""
-    if isinstance(executor, ProcessPoolExecutor):
-        workers = int(getattr(executor, "_max_workers", 2))
-        return lambda: process_pool(workers)
-    return None
+    return run_units(_job, jobs, executor=executor, done=done, on_result=finished, on_failure=failed)
 
 
 def _settings(problem: CoDesignProblem, fitness: CoDesignFitness, **run) -> dict:
@@ -189,7 +180,7 @@ class _Executor:
         self.given, self.own = executor, None
 
     def get(self) -> Executor | None:
-        if self.own is None and getattr(self.given, "_broken", False) and (make := _fresh_pool(self.given)):
+        if self.own is None and getattr(self.given, "_broken", False) and (make := pool_like(self.given)):
             self.own = make()
         return self.own or self.given
 
@@ -271,6 +262,56 @@ def _pareto(scores: list[ServoScore], index: str) -> np.ndarray:
     return np.array(rows)[pareto_front(F)]
 
 
+def _generations(problem: CoDesignProblem, fitness: CoDesignFitness, opt, generations: int, journal: "_Journal",
+                 runner: "_Executor", bar, callback, t0: float):
+    """The surrogate search: the generations ``journal`` kept from an interrupted search, then the
+    rest, each kept as it finishes. Returns the optimiser, the archive (X, f per generation, the
+    scores), the best fitness after each generation and the kept generations' wall time."""
+    space = problem.space
+    arch_x, arch_f, arch_s, best = [], [], [], []
+    before = 0.0  # the wall time of the generations kept from an interrupted search
+    g = 0
+    while g < generations and (kept := journal.load("gen", g)) is not None:
+        arch_x.append(kept["X"])
+        arch_f.append(kept["f"])
+        arch_s.extend(kept["scores"])
+        opt, best, before = kept["optimizer"], kept["best"], kept["seconds"]
+        g += 1
+        advance(bar, g, note=f"best {best[-1]:.3g} (kept)")
+    for g in range(g, generations):
+        X = np.clip(opt.ask(), space.bounds[:, 0], space.bounds[:, 1])
+        scores = evaluate_many(problem, X, "short", runner.get())
+        f = np.array([fitness(s) for s in scores])
+        opt.tell(X, f)
+        arch_x.append(X)
+        arch_f.append(f)
+        arch_s.extend(scores)
+        best.append(float(np.min(np.concatenate(arch_f))))
+        journal.save("gen", g, {"X": X, "f": f, "scores": scores, "optimizer": opt, "best": list(best),
+                                "seconds": before + time.perf_counter() - t0})
+        advance(bar, g + 1, note=f"best {best[-1]:.3g}")
+        if callback is not None:
+            callback(g, X, f)
+    return opt, arch_x, arch_f, arch_s, best, before
+
+
+def _validation_set(AX: np.ndarray, AF: np.ndarray, finalists: int, sample: int) -> tuple[list[int], int]:
+    """Archive rows to run over the whole task: the best distinct finalists, then a sample spread
+    over the fitness range; and how many of them are finalists."""
+    order = np.argsort(np.where(np.isfinite(AF), AF, np.inf), kind="stable")
+    picked: list[int] = []
+    for i in order:
+        if len(picked) == finalists or not np.isfinite(AF[i]):
+            break
+        if all(not np.allclose(AX[i], AX[j], rtol=0, atol=1e-12) for j in picked):
+            picked.append(int(i))
+    n_fin = len(picked)
+    rest = [int(i) for i in order if np.isfinite(AF[i]) and int(i) not in picked]
+    if rest and sample:
+        picked += [rest[int(k)] for k in np.unique(np.linspace(0, len(rest) - 1, min(sample, len(rest))).round())]
+    return picked, n_fin
+
+
 def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: str = "evonorm",
               pop_size: int = 16, generations: int = 8, seed: int = 0, x0=None, finalists: int = 8,
               sample: int = 8, pareto_index: str | None = None, executor: Executor | None = None,
@@ -308,47 +349,12 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
                                               generations=generations, seed=seed, x0=X0, finalists=finalists,
                                               sample=sample, render_finalists=render_finalists, pareto_index=pidx))
         opt = make_optimizer(optimizer, space.bounds, pop_size=pop_size, seed=seed, x0=X0)
-        arch_x, arch_f, arch_s, best = [], [], [], []
-        before = 0.0  # the wall time of the generations kept from an interrupted search
         bar = progress_bar(generations, f"{label} ({optimizer})", unit="gen", enabled=progress)
-        g = 0
-        while g < generations and (kept := journal.load("gen", g)) is not None:
-            arch_x.append(kept["X"])
-            arch_f.append(kept["f"])
-            arch_s.extend(kept["scores"])
-            opt, best, before = kept["optimizer"], kept["best"], kept["seconds"]
-            g += 1
-            advance(bar, g, note=f"best {best[-1]:.3g} (kept)")
-        for g in range(g, generations):
-            X = np.clip(opt.ask(), space.bounds[:, 0], space.bounds[:, 1])
-            scores = evaluate_many(problem, X, "short", runner.get())
-            f = np.array([fitness(s) for s in scores])
-            opt.tell(X, f)
-            arch_x.append(X)
-            arch_f.append(f)
-            arch_s.extend(scores)
-            best.append(float(np.min(np.concatenate(arch_f))))
-            journal.save("gen", g, {"X": X, "f": f, "scores": scores, "optimizer": opt, "best": list(best),
-                                    "seconds": before + time.perf_counter() - t0})
-            advance(bar, g + 1, note=f"best {best[-1]:.3g}")
-            if callback is not None:
-                callback(g, X, f)
+        opt, arch_x, arch_f, arch_s, best, before = _generations(problem, fitness, opt, generations, journal, runner,
+                                                                 bar, callback, t0)
         bar.close()
         AX, AF = np.concatenate(arch_x), np.concatenate(arch_f)
-
-        # validation set: the best distinct finalists, then a sample spread over the fitness range
-        order = np.argsort(np.where(np.isfinite(AF), AF, np.inf), kind="stable")
-        picked: list[int] = []
-        for i in order:
-            if len(picked) == finalists or not np.isfinite(AF[i]):
-                break
-            if all(not np.allclose(AX[i], AX[j], rtol=0, atol=1e-12) for j in picked):
-                picked.append(int(i))
-        n_fin = len(picked)
-        rest = [int(i) for i in order if np.isfinite(AF[i]) and int(i) not in picked]
-        if rest and sample:
-            picked += [rest[int(k)] for k in
-                       np.unique(np.linspace(0, len(rest) - 1, min(sample, len(rest))).round())]
+        picked, n_fin = _validation_set(AX, AF, finalists, sample)
         if not picked:
             raise ValueError("co_design: no feasible candidate was found (every one was refused by the pipeline: "
                              f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")

@@ -178,12 +178,12 @@ def episodes_for(controllers, families, goals: int, *, levels=LEVELS, measuremen
 
 
 def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done=None, *, done=None,
-              on_result=None, new_executor=None) -> list[dict]:
+              on_result=None) -> list[dict]:
     """Run the episodes (in order), serially or through ``executor``; ``on_done(k)`` after each, with
     k the number finished. For a long run (:func:`mjmanip.util.parallel.run_units`): ``done``, the
     results already finished (index → result), are not run again; ``on_result(i, result)`` as each
-    finishes; with ``new_executor`` an episode whose worker process died runs again elsewhere, and
-    is recorded as failed (:func:`failed_episode`) if it kills a worker twice."""
+    finishes; an episode whose worker process died runs again on a fresh pool, and is recorded as
+    failed (:func:`failed_episode`) if it kills a worker twice."""
     finished = [len(done or {})]
 
     def record(i: int, r: dict) -> None:
@@ -193,7 +193,7 @@ def run_suite(episodes: list[Episode], executor: Executor | None = None, on_done
         if on_done is not None:
             on_done(finished[0])
 
-    return run_units(run_episode, episodes, executor=executor, new_executor=new_executor, done=done,
+    return run_units(run_episode, episodes, executor=executor, done=done,
                      on_result=record, on_failure=lambda ep, exc: failed_episode(ep, f"{type(exc).__name__}: {exc}"))
 
 

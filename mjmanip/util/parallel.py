@@ -14,7 +14,7 @@ from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
-__all__ = ["map_in_order", "process_pool", "executor_for", "run_units", "stop_workers"]
+__all__ = ["map_in_order", "process_pool", "executor_for", "pool_like", "run_units", "stop_workers"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -83,6 +83,15 @@ def _end_with_parent(parent: int) -> None:
     os._exit(1)
 
 
+def pool_like(executor: Executor | None) -> Callable[[], Executor] | None:
+    """A maker of pools like ``executor`` (a process pool; None for anything else), for running a
+    dead worker's units again."""
+    if isinstance(executor, ProcessPoolExecutor):
+        workers = int(getattr(executor, "_max_workers", 2))
+        return lambda: process_pool(workers)
+    return None
+
+
 def stop_workers(executor: Executor) -> None:
     """Cancel what has not started and end a process pool's workers now (other executors: cancel)."""
     terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
@@ -109,8 +118,9 @@ def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | 
     resumed run's journal) are not run again; ``on_result(i, r)`` is called as each one finishes
     (to record it); with ``executor``, units run in parallel.
 
-    A worker process that dies (killed, out of memory) breaks a process pool: with ``new_executor``
-    the units it had not finished run again on a fresh pool; if that breaks too, each remaining unit
+    A worker process that dies (killed, out of memory) breaks a process pool: the units it had not
+    finished run again on a fresh pool (``new_executor()``; default: a pool of as many workers as
+    ``executor`` when it is a process pool); if that breaks too, each remaining unit
     runs alone on its own one-worker pool, and a unit that breaks that one too is the cause:
     ``on_failure(item, error)`` makes its result (without ``on_failure`` the error is raised). On a
     dask cluster the scheduler runs a lost worker's units again elsewhere; a unit it gives up on
@@ -130,6 +140,8 @@ def run_units(fn: Callable[[T], R], items: Sequence[T], *, executor: Executor | 
         for i in todo:
             finish(i, fn(items[i]))
         return [results[i] for i in range(len(items))]
+    if new_executor is None:
+        new_executor = pool_like(executor)
     broken, lost = _run_on(executor, fn, items, todo, finish, on_failure)
     if broken and new_executor is not None:
         pool = new_executor()
