@@ -57,10 +57,40 @@ class Episode:
     value: object = None  # the family's value instead of the level's (mjmanip.servobench.breaking)
 
 
+def _environment(ep: Episode, sc, pl, rng: np.random.Generator, env_kwargs: dict):
+    """The episode's environment, reset: ``(env, obs, draws)`` — or ``(None, reason, draws)`` when
+    the episode has no task.
+
+    A moved camera may not see the arm's start at all, and then no visual controller can begin:
+    such a draw is not a perturbation to be robust to but a set-up without a task, so it is drawn
+    again (the same draws for every controller: the generator is the episode's). So is a draw whose
+    cameras see no goal region at all; when no draw does (a magnitude past where the cameras lose
+    the workspace) the episode has no task: recorded as such, not a success."""
+    from ..envs.visual_servo import NoGoalInView, VisualServoEnv
+
+    offset, angle = sc.rig_scale if sc.rig_scale else (0.0, 0.0)
+    draws = 0
+    while True:
+        draws += 1
+        true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
+        last = true_rig is pl.rig or draws == MAX_RIG_DRAWS  # an unperturbed rig is drawn once
+        env = VisualServoEnv(pl.robot, rig=true_rig, measurement=ep.measurement, control_period=CONTROL_PERIOD,
+                             time_limit=ep.time_limit_s + 1.0, terminate_on_goal=False, **env_kwargs)
+        try:
+            obs, _ = env.reset(seed=ep.seed, options=dict(sc.reset_options))
+        except NoGoalInView as exc:
+            env.close()
+            if last:
+                return None, f"{exc} ({draws} camera draw{'s' if draws > 1 else ''})", draws
+            continue
+        if last or np.all(obs["visible"]):
+            return env, obs, draws
+        env.close()
+
+
 def run_episode(ep: Episode) -> dict:
     """Run one episode (module docstring) and return its metrics."""
     from ..envs.base import SimulationDiverged
-    from ..envs.visual_servo import NoGoalInView, VisualServoEnv
 
     t0 = time.perf_counter()
     factory = resolve_controller(ep.controller)  # a name that does not resolve is the set-up's error, not a stop
@@ -68,30 +98,12 @@ def run_episode(ep: Episode) -> dict:
     rng = np.random.default_rng(1_000_003 * ep.seed + 7)
     pl = plant(ep.robot)
     robot = pl.robot
-    offset, angle = sc.rig_scale if sc.rig_scale else (0.0, 0.0)
     fps = camera_rate(ep.controller, sc.env_kwargs.get("camera_fps", 22.0))
     # a learned controller's action keywords (learned:PATH): the action mode it was trained with
     env_kwargs = {**sc.env_kwargs, "camera_fps": fps, **getattr(factory, "env_kwargs", {})}
-    # A moved camera may not see the arm's start at all, and then no visual controller can begin:
-    # such a draw is not a perturbation to be robust to but a set-up without a task, so it is
-    # drawn again (the same draws for every controller: the generator is the episode's).
-    # So is a draw whose cameras see no goal region at all; when no draw does (a magnitude past where
-    # the cameras lose the workspace) the episode has no task: recorded as such, not a success.
-    for draws in range(1, MAX_RIG_DRAWS + 1):
-        true_rig = perturbed_rig(pl.rig, offset, angle, sc.focal_error, rng)
-        env = VisualServoEnv(robot, rig=true_rig, measurement=ep.measurement,
-                             control_period=CONTROL_PERIOD, time_limit=ep.time_limit_s + 1.0,
-                             terminate_on_goal=False, **env_kwargs)
-        try:
-            obs, info = env.reset(seed=ep.seed, options=dict(sc.reset_options))
-        except NoGoalInView as exc:
-            env.close()
-            if true_rig is pl.rig or draws == MAX_RIG_DRAWS:
-                return _without_task(ep, f"{exc} ({draws} camera draw{'s' if draws > 1 else ''})", draws, t0)
-            continue
-        if true_rig is pl.rig or np.all(obs["visible"]) or draws == MAX_RIG_DRAWS:
-            break
-        env.close()
+    env, obs, draws = _environment(ep, sc, pl, rng, env_kwargs)
+    if env is None:  # obs: why there is no task
+        return _without_task(ep, obs, draws, t0)
     try:
         rig_now = env.rig  # the true rig as reset left it (θ1 applied)
         ctx = Context(model=perturbed_kinematics(robot, sc.kinematic_error), true_robot=robot, true_rig=rig_now,
