@@ -226,6 +226,18 @@ def test_spearman():
     assert math.isnan(spearman([1, 2, 3], [1.25, 1.25, 1.25]))  # constant: no ranking, no warning
 
 
+def test_the_co_design_compares_every_robot_with_its_own_gains_by_default():
+    from mjmanip.pipeline import PipelineConfig
+
+    co = PipelineConfig(co_design=True)
+    assert co.nested_gains is True and co.co_nested_budget == 4 and co.co_motors is True
+    plain = PipelineConfig()
+    assert plain.nested_gains is False and plain.co_nested_budget == 0
+    assert PipelineConfig(co_design=True, nested_gains=False, co_nested_budget=0).co_nested_budget == 0
+    with pytest.raises(ValueError, match="co_motors must be True or False"):
+        PipelineConfig(co_design=True, co_motors="yes")
+
+
 def test_pipeline_refuses_co_design_on_a_pose_task():
     from mjmanip.pipeline import PipelineConfig
 
@@ -239,8 +251,10 @@ def test_pipeline_compares_a_co_designed_robot(tmp_path):
 
     cfg = PipelineConfig(task="weld-line", quick=True, population=8, generations=2, robots=("designed", "angular3"),
                          measurement="closed-form", time_limit_s=6.0, video=False, progress=False, co_design=True,
-                         co_population=4, co_generations=2)
+                         co_population=4, co_generations=2, co_nested_budget=1, nested_budget=2)
     report = run_pipeline(cfg, tmp_path, say=lambda s: None)
+    assert report["co_design"]["motors"]["gear_factor"] and report["config"]["co_motors"] is True
+    assert all("nested_gains" in r for r in report["robots"])  # with the co-design, every robot's own gains
     roles = [r["role"] for r in report["robots"]]
     assert roles[0] == "co-designed" and "designed" in roles
     for r in report["robots"]:
@@ -277,8 +291,9 @@ def test_ablation_arms_and_interval():
 
     free = {"a2": (0.5, 2.0)}
     assert arm_space("cameras", SEED, free).names == ("clearance", "lens_fraction")
-    assert arm_space("body", SEED, free).names == ("a2",)
-    assert arm_space("joint", SEED, free).names == ("a2", "clearance", "lens_fraction")
+    motors = tuple(f"log2_gear{j}" for j in range(1, SEED.n + 1)) + ("motor_size",)
+    assert arm_space("body", SEED, free).names == ("a2", *motors)  # the motors are part of the body
+    assert arm_space("joint", SEED, free).names == ("a2", "clearance", "lens_fraction", *motors)
     iv = interval([1.0, 2.0, 3.0])
     assert iv["mean"] == 2.0 and iv["lo"] == pytest.approx(2.0 - 4.302653 / math.sqrt(3), rel=1e-5)
     rows = [{"arm": a, "seed": s, "time_per_waypoint_s": t, "worst_cartesian_mm": 1.0, "peak_v": 1.0,

@@ -45,9 +45,10 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
                               scheduler=getattr(args, "scheduler", None), workers=getattr(args, "workers", 1),
                               co_population=getattr(args, "co_population", None),
                               co_generations=getattr(args, "co_generations", None),
-                              nested_gains=getattr(args, "nested_gains", False),
+                              nested_gains=getattr(args, "nested_gains", None),
                               nested_budget=getattr(args, "nested_budget", None),
-                              co_nested_budget=getattr(args, "co_nested_budget", 0))
+                              co_nested_budget=getattr(args, "co_nested_budget", None),
+                              co_motors=getattr(args, "co_motors", True))
     except ValueError as exc:  # a bad task file names its field; a bad option names itself
         msg = str(exc)
         if msg.startswith("co-design"):
@@ -64,7 +65,7 @@ def pipeline_config(args: argparse.Namespace, *, quick: bool):
 #: The options that decide a pipeline's results: a resumed run must have the same.
 RESULT_OPTIONS = ("task", "quick", "seed", "population", "generations", "fitness", "robots", "measurement",
                   "time_limit", "co_design", "optimizer", "co_population", "co_generations", "nested_gains",
-                  "nested_budget", "co_nested_budget")
+                  "nested_budget", "co_nested_budget", "co_motors")
 
 
 def cmd_pipeline(args: argparse.Namespace) -> dict:
@@ -82,7 +83,7 @@ def cmd_pipeline(args: argparse.Namespace) -> dict:
     try:
         report = run_pipeline(config, args.out, say=say, units=journal.units)
     except KeyboardInterrupt:
-        print(f"pipeline interrupted: the design's generations"
+        print("pipeline interrupted: the design's generations"
               + (", the co-design's generations and validation runs" if args.co_design else "")
               + f" and every finished servo run are kept in "
               f"{journal.directory}; resume with: mjmanip pipeline --resume {args.out}", file=sys.stderr, flush=True)
@@ -135,13 +136,17 @@ def add_parser(sub) -> None:
                     help="the co-design's surrogate generations (quick 10, else 25; at least 1)")
     pp.add_argument("--workers", type=int, default=2,
                     help="local worker processes for co-design candidates (default 2, as bench servo-suite; 1: serial)")
-    pp.add_argument("--nested-gains", action="store_true",
+    pp.add_argument("--nested-gains", action=argparse.BooleanOptionalAction, default=None,
                     help="also servo every robot with its own gains (Kp, k1 searched on its closed loop under the "
-                         "same voltage/overshoot/visibility constraints) beside the transferred ones")
+                         "same voltage/overshoot/visibility constraints) beside the transferred ones (default: with "
+                         "--co-design)")
     pp.add_argument("--nested-budget", type=int, default=None,
                     help="closed-loop runs of the nested gain search per robot (quick 12, else 16)")
-    pp.add_argument("--co-nested-budget", type=int, default=0,
+    pp.add_argument("--co-nested-budget", type=int, default=None,
                     help="with --co-design: score every candidate with its own nested gains from this many runs "
-                         "(default 0: the transferred gains)")
+                         "(default 4; 0: the transferred gains)")
+    pp.add_argument("--co-motors", action=argparse.BooleanOptionalAction, default=True,
+                    help="with --co-design: the motors (gear per joint, motor size) in the decision vector too "
+                         "(default; --no-co-motors: the motor rule's)")
     add_json(pp)
     pp.set_defaults(func=cmd_pipeline, outcome=pipeline_outcome)

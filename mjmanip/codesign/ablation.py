@@ -5,13 +5,17 @@ candidate servoed with its own nested gains (:func:`mjmanip.plant.gains.nested_g
 ``inner`` closed-loop runs on the surrogate's horizon):
 
 * ``cameras`` — the template's body (angular3 on the weld line), the two camera parameters searched;
-* ``body`` — the cameras of the placement rule (clearance 1.089 m, the longest lens), the body searched;
-* ``joint`` — both, as ``pipeline --co-design``.
+* ``body`` — the cameras of the placement rule (clearance 1.089 m, the longest lens), the body and its
+  motors searched (the motors are part of the body: gear per joint and motor size,
+  :class:`~mjmanip.plant.motors.MotorChoice`);
+* ``joint`` — body, motors and cameras, as ``pipeline --co-design``.
 
 Each arm's chosen design is then measured over the whole task (closed-form cameras) with nested
 gains from ``final`` runs; the body's contribution is, per seed, the cameras arm's time per
 waypoint minus the joint arm's (what the body adds on top of the best cameras), reported with the
-mean and a 95 % Student-t interval over the seeds. ``python -m mjmanip.codesign.ablation --help``.
+mean and a 95 % Student-t interval over the seeds. The defaults are the quick pipeline's budget
+(16 × 10 surrogate evaluations, 4 nested runs per candidate, 12 for the chosen design, 8 finalists
+and 8 more validated). ``python -m mjmanip.codesign.ablation --help``.
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ from ..model import robots
 from ..model.dh import DHRobot
 from ..model.tasks import WELD_LINE
 from ..util.jsonio import dumps, from_jsonable, write_json
+from ..util.parallel import executor_for
 from .evaluate import CoDesignProblem, evaluate_candidate
 from .fitness import CoDesignFitness
 from .search import co_design
@@ -47,29 +52,31 @@ def arm_space(arm: str, template: DHRobot, free: dict) -> CoDesignSpace:
         return CoDesignSpace(DesignSpace(template, {}, name=f"{template.name}_cameras"))
     if arm == "body":
         return CoDesignSpace(DesignSpace(template, free, name=f"{template.name}_body"), clearance=None,
-                             lens_fraction=None)
+                             lens_fraction=None, motors=True)
     if arm == "joint":
-        return CoDesignSpace(DesignSpace(template, free, name=f"{template.name}_codesign"))
+        return CoDesignSpace(DesignSpace(template, free, name=f"{template.name}_codesign"), motors=True)
     raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
 
 
 def run_arm(arm: str, seed: int, *, template: DHRobot, free: dict, task: np.ndarray, pop: int, gens: int,
-            inner: int, final: int, finalists: int = 4, sample: int = 4) -> dict:
-    """One arm, one seed: the search (surrogate, nested gains from ``inner`` runs), then its chosen
-    design over the whole task with nested gains from ``final`` runs (closed-form cameras)."""
+            inner: int, final: int, finalists: int = 4, sample: int = 4, executor=None) -> dict:
+    """One arm, one seed: the search (surrogate, nested gains from ``inner`` runs; candidates through
+    ``executor``), then its chosen design over the whole task with nested gains from ``final`` runs
+    (closed-form cameras)."""
     space = arm_space(arm, template, free)
     problem = CoDesignProblem(space, task, THESIS_INDICES, nested_budget=inner)
     x0 = [space.encode(template)]
     if "lens_fraction" in space.camera_free:
-        x0.append(space.encode(template, {"lens_fraction": float(space.bounds[-1, 0])}))
+        x0.append(space.encode(template, {"lens_fraction": space.bound("lens_fraction")[0]}))
     ref = evaluate_candidate(problem, x0[0], "full")
     fitness = CoDesignFitness(THESIS_INDICES, reference=ref.indices, reference_cartesian_mm=ref.worst_cartesian_mm)
     t0 = time.perf_counter()
     res = co_design(problem, fitness, pop_size=pop, generations=gens, seed=seed, x0=np.array(x0),
-                    finalists=finalists, sample=sample, progress=False, label=f"ablation {arm}")
+                    finalists=finalists, sample=sample, progress=False, label=f"ablation {arm}", executor=executor)
     score = evaluate_candidate(replace(problem, nested_budget=final), res.x, "full")
     return {"arm": arm, "seed": seed, "nfev": res.nfev, "search_s": res.seconds, "wall_s": time.perf_counter() - t0,
             "x": res.x.tolist(), "cameras": res.candidate.cameras, "spearman": res.spearman.get("rho"),
+            "motors": None if res.candidate.motors is None else res.candidate.motors.as_dict(),
             "search_full": res.full.as_dict(), "final": score.as_dict(),
             "time_per_waypoint_s": score.time_per_waypoint_s, "all_reached": score.all_reached,
             "worst_cartesian_mm": score.worst_cartesian_mm, "peak_v": score.peak_v,
@@ -115,12 +122,13 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(prog="python -m mjmanip.codesign.ablation", description=__doc__.split("\n")[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
-    p.add_argument("--pop", type=int, default=8)
-    p.add_argument("--gens", type=int, default=8)
+    p.add_argument("--pop", type=int, default=16)
+    p.add_argument("--gens", type=int, default=10)
     p.add_argument("--inner", type=int, default=4, help="nested gain runs per candidate (surrogate)")
     p.add_argument("--final", type=int, default=12, help="nested gain runs of each chosen design (whole task)")
-    p.add_argument("--finalists", type=int, default=2, help="finalists re-run over the whole task per arm")
-    p.add_argument("--sample", type=int, default=2, help="more validated candidates (the rank correlation)")
+    p.add_argument("--finalists", type=int, default=8, help="finalists re-run over the whole task per arm")
+    p.add_argument("--sample", type=int, default=8, help="more validated candidates (the rank correlation)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes for the candidates (1: serial)")
     p.add_argument("--out", default="ablation.json")
     a = p.parse_args(argv)
     template = robots.angular3()
@@ -129,13 +137,17 @@ def main(argv=None) -> dict:
     done = {(r["arm"], r["seed"]) for r in rows}
     settings = {"template": template.name, "task": "weld line", "pop": a.pop, "gens": a.gens, "inner": a.inner,
                 "final": a.final, "finalists": a.finalists, "sample": a.sample, "optimizer": "evonorm",
-                "measurement": "closed-form"}
-    for seed in a.seeds:
-        for arm in a.arms:
-            if (arm, seed) in done:
-                continue
+                "measurement": "closed-form", "motors": "body and joint arms"}
+    if out.exists():
+        before = from_jsonable(json.loads(out.read_text()))["settings"]
+        if before != settings:
+            p.error(f"--out {out}: its rows were measured with other settings ({before}); use another --out")
+    todo = [(seed, arm) for seed in a.seeds for arm in a.arms if (arm, seed) not in done]
+    with executor_for(a.workers) as executor:
+        for seed, arm in todo:
             r = run_arm(arm, seed, template=template, free=WELD_FREE["angular3"], task=WELD_LINE, pop=a.pop,
-                        gens=a.gens, inner=a.inner, final=a.final, finalists=a.finalists, sample=a.sample)
+                        gens=a.gens, inner=a.inner, final=a.final, finalists=a.finalists, sample=a.sample,
+                        executor=executor)
             rows.append(r)
             print(f"{arm} seed {seed}: {r['time_per_waypoint_s']:.3f} s/waypoint, {r['worst_cartesian_mm']:.1f} mm, "
                   f"{r['peak_v']:.1f} V, reached {r['all_reached']}, gains {r['gains'].get('log2_factors')}, "

@@ -166,7 +166,7 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
     measurement = "rendered" if horizon == "rendered" else "closed-form"
     s = prepare("candidate", "co-design candidate", "co-designed", cand.robot, problem.task, measurement=measurement,
                 n_starts=problem.validation_starts if measurement == "rendered" else problem.n_starts,
-                cameras=cand.cameras)
+                cameras=cand.cameras, motors=cand.motors)
     if s.refused is not None or s.Q is None:
         return ServoScore(False, horizon, reason=s.refused or "no IK", wall_s=time.perf_counter() - t0)
     qep = float(np.sum(np.asarray(s.ik_error) ** 2))

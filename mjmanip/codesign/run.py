@@ -32,7 +32,7 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
                   population: int | None = None, generations: int | None = None,
                   executor: Executor | None = None, render_finalists: bool = False,
                   progress: bool = True, nested_budget: int = 0, finalists: int = 8, sample: int = 8,
-                  journal: str | Path | None = None) -> CoDesignResult:
+                  journal: str | Path | None = None, motors: bool = False) -> CoDesignResult:
     """Co-design a robot for a position task from ``spec`` (template, bounds, pins): the search of
     :func:`mjmanip.codesign.search.co_design` on the template's design space plus the cameras,
     seeded with the template (and ``designed``, the index-designed robot), its index terms and
@@ -43,19 +43,21 @@ def run_co_design(spec: DesignSpec, waypoints: np.ndarray, *, designed: DHRobot 
     closed-loop runs (:class:`~mjmanip.codesign.evaluate.CoDesignProblem`). ``finalists``,
     ``sample``: the validation set (:func:`~mjmanip.codesign.search.co_design`). ``journal``: a
     folder the search keeps each finished generation and validation run in, and continues from
-    (the reference run is deterministic and made again)."""
+    (the reference run is deterministic and made again). ``motors``: the motors in the decision vector
+    too (:class:`~mjmanip.codesign.space.CoDesignSpace`; the seeds start from the rule's)."""
     W = np.asarray(waypoints, float)
     if W.shape[1] != 3:
         raise ValueError("co-design servoes position tasks: its surrogate runs the one-marker law, and a pose task "
                          "(x, y, z, μ, β, γ) needs the three-marker tool of mjmanip.plant.pose, not co-designed "
                          "yet; use a position task")
-    space = CoDesignSpace(DesignSpace(spec.template, spec.free, pin=spec.pin, name=f"{spec.template.name}_codesign"))
+    space = CoDesignSpace(DesignSpace(spec.template, spec.free, pin=spec.pin, name=f"{spec.template.name}_codesign"),
+                          motors=motors)
     indices = verdict_indices("position", [k == "P" for k in spec.template.kinds])
     problem = CoDesignProblem(space, W, indices, time_limit_s=time_limit_s, validation_starts=16 if quick else 32,
                               nested_budget=nested_budget)
     # seeds: the template and the index-designed robot, each with the rule's cameras and with the
     # widest lens allowed (the two ends of the image-scale trade-off)
-    wide = {"lens_fraction": float(space.bounds[-1, 0])} if "lens_fraction" in space.camera_free else {}
+    wide = {"lens_fraction": space.bound("lens_fraction")[0]} if "lens_fraction" in space.camera_free else {}
     x0 = [space.encode(spec.template), space.encode(spec.template, wide)]
     if designed is not None:
         x0 += [space.encode(designed), space.encode(designed, wide)]

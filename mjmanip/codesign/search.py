@@ -111,6 +111,7 @@ class CoDesignResult:
         """A JSON-friendly digest."""
         return {"optimizer": self.optimizer, "seed": self.seed, "generations": self.generations, "nfev": self.nfev,
                 "seconds": self.seconds, "x": self.x.tolist(), "cameras": self.candidate.cameras,
+                "motors": None if self.candidate.motors is None else self.candidate.motors.as_dict(),
                 "full": self.full.as_dict(), "rendered": None if self.rendered is None else self.rendered.as_dict(),
                 "chosen_on": self.chosen_on,
                 "spearman": self.spearman, "pareto_index": self.pareto_index,

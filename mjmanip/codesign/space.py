@@ -9,6 +9,11 @@ placement rule leaves to the designer.
   (and the marker) inside both images with the pipeline's 10 % margin
   (:func:`mjmanip.plant.setup.fit_rig`): a shorter lens sees the task smaller, so an image
   step is fewer pixels — and a pixel more millimetres.
+
+With ``motors=True`` the motors follow (:class:`~mjmanip.plant.motors.MotorChoice`): ``log2_gear1`` …
+``log2_gearN``, each joint's transmission as a log₂ factor on the CRS-motor rule's (−2 … 2: ¼× to
+4×, speed against torque on the DC motor's torque–speed line), and ``motor_size``, every motor × the
+CRS's (1 … 4; a larger motor adds its mass at its joint).
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ import numpy as np
 
 from ..design.space import DesignSpace
 from ..model.dh import DHRobot
+from ..plant.motors import GEAR_FACTOR_RANGE, MOTOR_SIZE_RANGE, MotorChoice
 from ..util.checks import vector
 
 __all__ = ["CAMERA_PARAMETERS", "CoDesignSpace", "Candidate"]
@@ -30,11 +36,13 @@ CAMERA_DEFAULTS = {"clearance": 1.089, "lens_fraction": 1.0}
 
 @dataclass(frozen=True)
 class Candidate:
-    """One decoded co-design: the robot (without motors: the pipeline's motor rule gives them)
-    and the keywords of :func:`~mjmanip.plant.setup.fit_rig` for its cameras."""
+    """One decoded co-design: the robot (without motors: the pipeline's motor rule gives them),
+    the keywords of :func:`~mjmanip.plant.setup.fit_rig` for its cameras, and its
+    :class:`~mjmanip.plant.motors.MotorChoice` on top of the rule (None: the rule alone)."""
 
     robot: DHRobot
     cameras: dict
+    motors: MotorChoice | None = None
 
 
 class CoDesignSpace:
@@ -45,10 +53,11 @@ class CoDesignSpace:
     design : the robot's :class:`~mjmanip.design.space.DesignSpace`.
     clearance : (lower, upper) bounds, m, or None to pin it at 1.089 m.
     lens_fraction : (lower, upper) within (0, 1], or None to pin it at 1.
+    motors : also the motors (module docstring), or False for the rule's.
     """
 
     def __init__(self, design: DesignSpace, *, clearance: tuple[float, float] | None = (0.6, 3.0),
-                 lens_fraction: tuple[float, float] | None = (0.4, 1.0)) -> None:
+                 lens_fraction: tuple[float, float] | None = (0.4, 1.0), motors: bool = False) -> None:
         if not isinstance(design, DesignSpace):
             raise ValueError(f"design must be a mjmanip.design.DesignSpace, got {type(design).__name__}")
         self.design = design
@@ -61,21 +70,38 @@ class CoDesignSpace:
                 raise ValueError(f"CoDesignSpace: {name} bounds must satisfy {lo_min:g} < lower < upper <= {hi_max:g}, "
                                  f"got ({lo:g}, {hi:g})")
             cams.append((name, float(lo), float(hi)))
+        if not isinstance(motors, bool):
+            raise ValueError(f"CoDesignSpace: motors must be True or False, got {motors!r}")
+        n = design.template.n
+        self.motor_free = (tuple(f"log2_gear{j + 1}" for j in range(n)) + ("motor_size",)) if motors else ()
+        g = np.log2(GEAR_FACTOR_RANGE)
+        mot = [list(g)] * n + [list(MOTOR_SIZE_RANGE)] if motors else []
         self.camera_free = tuple(c[0] for c in cams)
-        self._cam_bounds = np.array([[c[1], c[2]] for c in cams]).reshape(-1, 2)
+        self._cam_bounds = np.array([[c[1], c[2]] for c in cams] + mot).reshape(-1, 2)
 
     @property
     def names(self) -> tuple[str, ...]:
-        return self.design.names + self.camera_free
+        return self.design.names + self.camera_free + self.motor_free
 
     @property
     def dim(self) -> int:
-        return self.design.dim + len(self.camera_free)
+        return self.design.dim + len(self.camera_free) + len(self.motor_free)
 
     @property
     def bounds(self) -> np.ndarray:
         """(dim, 2) lower and upper bounds."""
         return np.vstack([self.design.bounds.reshape(-1, 2), self._cam_bounds])
+
+    def bound(self, name: str) -> tuple[float, float]:
+        """(lower, upper) of the decision variable ``name``."""
+        if name not in self.names:
+            raise ValueError(f"CoDesignSpace: no variable {name!r}; it has {', '.join(self.names)}")
+        lo, hi = self.bounds[self.names.index(name)]
+        return float(lo), float(hi)
+
+    @property
+    def _extra(self) -> tuple[str, ...]:
+        return self.camera_free + self.motor_free
 
     def check(self, x, name: str = "x") -> np.ndarray:
         """Validate decision vector(s) (dim,) or (k, dim): finite, inside the bounds."""
@@ -90,25 +116,36 @@ class CoDesignSpace:
         bad = (C < self._cam_bounds[:, 0]) | (C > self._cam_bounds[:, 1])
         if np.any(bad):
             j = int(np.flatnonzero(bad.any(axis=0))[0])
-            raise ValueError(f"{name}: camera parameter {self.camera_free[j]} = {C[bad[:, j], j][0]:.6g} is outside "
+            raise ValueError(f"{name}: parameter {self._extra[j]} = {C[bad[:, j], j][0]:.6g} is outside "
                              f"its bounds [{self._cam_bounds[j, 0]:.6g}, {self._cam_bounds[j, 1]:.6g}]")
         return X[0] if np.ndim(x) == 1 else X
 
     def decode(self, x, name: str | None = None) -> Candidate:
-        """The robot and camera keywords of one decision vector."""
+        """The robot, camera keywords and motor choice of one decision vector."""
         x = np.asarray(self.check(x), float)
         robot = self.design.decode(x[:self.design.dim], name=name)
         cams = dict(CAMERA_DEFAULTS)
-        cams.update({k: float(v) for k, v in zip(self.camera_free, x[self.design.dim:])})
-        return Candidate(robot, cams)
+        extra = x[self.design.dim:]
+        cams.update({k: float(v) for k, v in zip(self.camera_free, extra)})
+        motors = None
+        if self.motor_free:
+            m = extra[len(self.camera_free):]
+            motors = MotorChoice(tuple((2.0 ** m[:-1]).tolist()), float(m[-1]))
+        return Candidate(robot, cams, motors)
 
-    def encode(self, robot: DHRobot, cameras: dict | None = None, *, clip: bool = True) -> np.ndarray:
-        """Decision vector of a robot (clipped into the bounds by default) and camera keywords
-        (default: the placement rule's clearance and the longest lens, clipped too)."""
+    def encode(self, robot: DHRobot, cameras: dict | None = None, *, motors: MotorChoice | None = None,
+               clip: bool = True) -> np.ndarray:
+        """Decision vector of a robot (clipped into the bounds by default), camera keywords
+        (default: the placement rule's clearance and the longest lens, clipped too) and motors
+        (default: the rule's, γ = σ = 1)."""
         xr = self.design.encode(robot, clip=clip, strict=False)
         cams = dict(CAMERA_DEFAULTS)
         cams.update(cameras or {})
-        xc = np.array([cams[k] for k in self.camera_free], float)
+        xc = [cams[k] for k in self.camera_free]
+        if self.motor_free:
+            gamma, sigma = (motors or MotorChoice()).per_joint(robot.n)
+            xc += np.log2(gamma).tolist() + [float(np.mean(sigma))]
+        xc = np.array(xc, float)
         if clip:
             xc = np.clip(xc, self._cam_bounds[:, 0], self._cam_bounds[:, 1])
         return np.concatenate([xr, xc])

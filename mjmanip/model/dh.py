@@ -282,6 +282,24 @@ class Link:
             changes["inertia"] = None
         return replace(self, **changes)
 
+    def with_point_mass(self, mass: float, at=(0.0, 0.0, 0.0)) -> "Link":
+        """A copy carrying a point ``mass`` ≥ 0 (kg) at ``at`` (frame i, m), e.g. the motor of the next
+        joint at the frame's origin: mass, COM and inertia about the new COM combined by the parallel-axis
+        theorem (the inertia becomes explicit)."""
+        m = number(mass, "mass", where="Link.with_point_mass", minimum=0.0)
+        p = vector(at, "at", 3, where="Link.with_point_mass")
+        total = self.mass + m
+        if m == 0.0 or total == 0.0:
+            return self
+        c0 = np.asarray(self.com, float)
+        c = (self.mass * c0 + m * p) / total
+
+        def shift(mass_: float, d: np.ndarray) -> np.ndarray:
+            return mass_ * (float(d @ d) * np.eye(3) - np.outer(d, d))
+
+        inertia = np.asarray(self.inertia, float) + shift(self.mass, c0 - c) + shift(m, p - c)
+        return replace(self, mass=total, com=tuple(c.tolist()), inertia=inertia)
+
 
 # --------------------------------------------------------------------------------------------
 # DHRobot

@@ -70,6 +70,17 @@ def comparison_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _motor_choice_text(motors: dict) -> str:
+    """The design's motor choice on top of the rule, with the torque–speed line it gives (or nothing)."""
+    ch = motors.get("choice")
+    if not ch:
+        return ""
+    return (f" with the design's motors: gear × {np.round(ch['gear_factor'], 3).tolist()}, motor size × "
+            f"{np.round(ch['motor_size'], 3).tolist()} ({np.round(motors['added_mass'], 3).tolist()} kg more); stall "
+            f"torque {np.round(motors['stall_torque'], 0).tolist()} N·m, no-load speed "
+            f"{np.round(motors['no_load_speed'], 2).tolist()} rad/s")
+
+
 def nested_gains_table(report: dict) -> list[str]:
     """``--nested-gains``: each robot with the transferred gains (the comparison above) beside its own
     (:func:`mjmanip.plant.gains.nested_gains`)."""
@@ -210,7 +221,8 @@ def report_markdown(report: dict) -> str:
                   f"{np.round(r['cameras']['positions_m'][0], 3).tolist()} m, camera two at "
                   f"{np.round(r['cameras']['positions_m'][1], 3).tolist()} m, marker radius "
                   f"{1e3 * r['cameras']['marker_radius_m']:.1f} mm.",
-                  f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}; " + _kp_text(r), ""]
+                  f"Motors: gear scale k = {np.round(r['motors']['k'], 3).tolist()}" + _motor_choice_text(r['motors'])
+                  + "; " + _kp_text(r), ""]
         if r.get("markers"):
             mk = r["markers"]
             mount = mk["mounting"] or {}

@@ -56,7 +56,7 @@ from ..vision.sensors import MEASUREMENTS
 from ..control.gains import THESIS_GAINS
 from ..plant.gains import nested_gains
 from ..plant.servo import servo_waypoints
-from ..plant.setup import _CRS as CRS_REFERENCE
+from ..plant.motors import CRS_PLANT
 from ..plant.setup import PREDEFINED, TOLERANCE_PX, RobotSetup, crs_task, prepare, reference_loop_gain
 from ..servo.plant import ServoRun
 from .report import report_markdown, write_outputs
@@ -89,10 +89,13 @@ class PipelineConfig:
     workers : local worker processes for the co-design's candidates (1: serial).
     co_population, co_generations : the co-design's surrogate budget (quick 16 × 10, else 32 × 25).
     nested_gains : also servo every robot with its own nested gains (:func:`mjmanip.plant.gains.nested_gains`,
-        tuned with closed-form cameras, run with the pipeline's measurement) beside the transferred ones.
+        tuned with closed-form cameras, run with the pipeline's measurement) beside the transferred ones
+        (default: with ``co_design``).
     nested_budget : the nested search's closed-loop runs per robot (quick 12, else 16).
     co_nested_budget : the co-design scores each candidate with its own nested gains from this many
-        runs (0: the transferred gains, as before).
+        runs (default 4 with ``co_design``; 0: the transferred gains).
+    co_motors : the co-design's decision vector includes the motors (gear per joint, motor size;
+        :class:`~mjmanip.codesign.space.CoDesignSpace`), default True.
     """
 
     task: Task | str = "weld-line"
@@ -116,13 +119,21 @@ class PipelineConfig:
     workers: int = 1
     co_population: int | None = None
     co_generations: int | None = None
-    nested_gains: bool = False
+    nested_gains: bool | None = None
     nested_budget: int | None = None
-    co_nested_budget: int = 0
+    co_nested_budget: int | None = None
+    co_motors: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.task, Task):
             object.__setattr__(self, "task", load_task(self.task))
+        if self.nested_gains is None:  # the co-design compares every robot with its own gains
+            object.__setattr__(self, "nested_gains", bool(self.co_design))
+        if self.co_nested_budget is None:
+            object.__setattr__(self, "co_nested_budget", 4 if self.co_design else 0)
+        for key in ("nested_gains", "co_motors"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"{key} must be True or False, got {getattr(self, key)!r}")
         choice(self.measurement, "measurement", MEASUREMENTS)
         if self.sampling not in SAMPLINGS:
             raise ValueError(f"sampling must be one of {', '.join(SAMPLINGS)}, got {self.sampling!r}")
@@ -181,28 +192,29 @@ class PipelineConfig:
 
 
 def _contenders(config: PipelineConfig, designed: DHRobot | None, template: DHRobot, co_designed=None):
-    """(name, label, role, robot, waypoints, note, own motors, camera keywords) per selected robot."""
+    """(name, label, role, robot, waypoints, note, own motors, camera keywords, motor choice) per selected robot."""
     W = config.task.waypoints
     out = []
     if co_designed is not None:
         out.append((co_designed.robot.name, f"Co-designed ({co_designed.robot.kinds}, servo and cameras in the "
                     f"fitness, seed {template.name})", "co-designed", co_designed.robot, W,
-                    {"transform": "none (as given)"}, False, co_designed.cameras))
+                    {"transform": "none (as given)"}, False, co_designed.cameras,
+                    co_designed.motors))
     for name in config.selected():
         if name == "designed":
             out.append((designed.name, f"EvoNorm-designed ({designed.kinds}, seed {template.name})", "designed",
-                        designed, W, {"transform": "none (as given)"}, False, None))
+                        designed, W, {"transform": "none (as given)"}, False, None, None))
         elif name == "crs_a465":
             Wc, note = crs_task(W, template)
-            out.append(("crs_a465", "CRS A465 (thesis plant)", "reference", CRS_REFERENCE, Wc, note, True, None))
+            out.append(("crs_a465", "CRS A465 (thesis plant)", "reference", CRS_PLANT, Wc, note, True, None, None))
         elif name in PREDEFINED[config.task.kind]:
             r = robots.get(name)
             out.append((name, f"{name} (predefined, [D] ch. 4)", "predefined", r, W, {"transform": "none (as given)"},
-                        False, None))
+                        False, None, None))
         else:  # a robot file
             r = robots.resolve(name)
             out.append((r.name, f"{r.name} ({r.kinds}, robot file {name})", "user", r, W,
-                        {"transform": "none (as given)"}, False, None))
+                        {"transform": "none (as given)"}, False, None, None))
     return out
 
 
@@ -226,7 +238,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
                                "sampling": config.sampling, "time_limit_s": config.limit,
                                "tolerance_px": config.tolerance_px, "hold_s": config.hold_s,
                                "reference_loop_gain": reference_loop_gain(), "nested_gains": config.nested_gains,
-                               "co_nested_budget": config.co_nested_budget},
+                               "co_nested_budget": config.co_nested_budget, "co_motors": config.co_motors},
                     "robots": []}
     designed = None
     if "designed" in config.selected():
@@ -298,7 +310,7 @@ def _co_design(config: PipelineConfig, spec, designed: DHRobot | None, say, unit
                              seed=config.seed, quick=config.quick, time_limit_s=config.limit, executor=executor,
                              population=config.co_population, generations=config.co_generations,
                              render_finalists=config.measurement == "rendered", progress=config.progress,
-                             nested_budget=config.co_nested_budget,
+                             nested_budget=config.co_nested_budget, motors=config.co_motors,
                              journal=None if units is None else Path(units) / "codesign")
 
 
@@ -308,16 +320,16 @@ def _prepare_and_servo(config: PipelineConfig, contender: tuple, out: Path, say,
     at some waypoint is set up again for the closed-form projection, and labelled so) and, unless
     refused, its servo run through the waypoints — kept in ``units`` when it finishes, and taken from
     there by a resumed run (the set-up is deterministic and made again)."""
-    name, label, role, robot, W, note, own, cams = contender
+    name, label, role, robot, W, note, own, cams, motors = contender
     starts = 16 if config.quick else 32
     say(f"{name}: IK, motors, cameras, gains")
     s = prepare(name, label, role, robot, W, task_note=note, measurement=config.measurement, own_motors=own,
-                n_starts=starts, cameras=cams)
+                n_starts=starts, cameras=cams, motors=motors)
     if s.occluded:  # still compared, through the closed-form projection, and labelled so
         say(f"  {name}: {s.refused}; servoed with the closed-form projection instead")
         why = s.refused
         s = prepare(name, label, role, robot, W, task_note=note, measurement="closed-form", own_motors=own,
-                    n_starts=starts, cameras=cams)
+                    n_starts=starts, cameras=cams, motors=motors)
         s.task_note["cameras"] = f"closed-form projection, occlusion ignored: in the rendered views {why}"
     if s.refused:
         say(f"  {name} refused: {s.refused}")

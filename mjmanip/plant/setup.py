@@ -28,11 +28,11 @@ from ..vision.cameras import THESIS_FOCAL_LENGTH, CameraRig
 from ..vision.features import ImageFeatures, image_point
 from ..vision.sensors import MEASUREMENTS
 from ..vision.thesis_model import reach, thesis_placement
+from .motors import CRS_PLANT, MotorChoice, MotorScaling, crs_motors, scaled_crs_motors
 from .pose import (loop_map, marker_goals, marker_visibility, mounting_extent, pose_chain, pose_markers, relative_weight,
                    transfer_joint_gains)
 
-__all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "MotorScaling", "gravity_moments",
-           "scaled_crs_motors", "crs_motors", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
+__all__ = ["PREDEFINED", "TOLERANCE_PX", "TOLERANCE_RAD", "NULL_SAG", "marker_radius", "fit_rig", "scene_xml", "image_jacobian", "loop_gain",
            "reference_loop_gain", "transfer_gains", "crs_task", "ik_chain", "RobotSetup", "image_goals", "prepare"]
 
 #: The thesis' predefined robots per task kind ([D] Tables 4.2.2–4.2.4 for the weld line,
@@ -45,127 +45,14 @@ TOLERANCE_PX = SETTLING_BAND_PX
 TOLERANCE_RAD = math.radians(2.0)
 #: Gravity sag allowed by the null-space hold (rad for revolute joints, m for prismatic ones).
 NULL_SAG = 0.01
-#: The CRS A465's motors [V App. A]: the reference of the motor scaling (joint 1, 2, 3).
-_CRS = crs.crs_a465("thesis")
 
 
 
-# --------------------------------------------------------------------------------------------
-# motor terms
-# --------------------------------------------------------------------------------------------
-def _subtree(model: mujoco.MjModel, body: int) -> np.ndarray:
-    ids = []
-    for b in range(1, model.nbody):
-        a = b
-        while a > 0 and a != body:
-            a = model.body_parentid[a]
-        if a == body:
-            ids.append(b)
-    return np.array(ids)
-
-
-def gravity_moments(robot: DHRobot, Q: np.ndarray, *, g: float | None = None) -> np.ndarray:
-    """Worst-case static gravity load per joint over the configurations ``Q`` (k, n).
-
-    Revolute joint j: ``g · ‖z_j × Σ_{i ≥ j} m_i (c_i − p_j)‖`` — the gravity torque the joint would
-    carry if its axis were horizontal (N·m); prismatic joint: ``g · Σ_{i ≥ j} m_i`` (N). ``g``
-    defaults to the magnitude of the robot's gravity.
-    """
-    model = robot.to_model(scene=False, marker=False)
-    data = mujoco.MjData(model)
-    g = float(np.linalg.norm(robot.gravity)) if g is None else float(g)
-    subs = [_subtree(model, int(model.jnt_bodyid[j])) for j in range(model.njnt)]
-    S = np.zeros(model.njnt)
-    for q in np.atleast_2d(Q):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        for j, sub in enumerate(subs):
-            m = model.body_mass[sub]
-            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
-                first = (m[:, None] * (data.xipos[sub] - data.xanchor[j])).sum(axis=0)
-                S[j] = max(S[j], g * float(np.linalg.norm(np.cross(data.xaxis[j], first))))
-            else:
-                S[j] = max(S[j], g * float(m.sum()))
-    return S
-
-
-@dataclass(frozen=True)
-class MotorScaling:
-    """The motor terms given to a robot (per joint) and why.
-
-    ``k`` is the gear scale relative to the CRS A465 joint the motor is taken from (``crs_joint``,
-    1-based), ``moment`` the joint's worst-case gravity load over the task (N·m or N) and
-    ``crs_moment`` the CRS joint's at its home pose.
-    """
-
-    k: np.ndarray
-    crs_joint: np.ndarray
-    moment: np.ndarray
-    crs_moment: np.ndarray
-    gear: np.ndarray
-    ctrlrange: tuple[float, float]
-    armature: np.ndarray
-    damping: np.ndarray
-    frictionloss: np.ndarray
-    rule: str
-
-    def as_dict(self) -> dict:
-        return {f: (getattr(self, f).tolist() if isinstance(getattr(self, f), np.ndarray) else getattr(self, f))
-                for f in self.__dataclass_fields__}
-
-
-@lru_cache(maxsize=1)
-def _crs_reference_moments() -> np.ndarray:
-    return gravity_moments(_CRS, crs.Q_HOME)
-
-
-def scaled_crs_motors(robot: DHRobot, Q: np.ndarray, *, k_floor: float = 0.01) -> tuple[DHRobot, MotorScaling]:
-    """Give ``robot`` the CRS A465's motors [V App. A] behind gears scaled to its size and mass.
-
-    Joint j takes the motor of CRS joint min(j, 3) (voltage input, ±70 V, Ka/Ra of [V A.1]) behind a
-    transmission k_j times the CRS one, k_j = S_j / S_crs, with S the worst-case gravity load of
-    :func:`gravity_moments` (the robot's over the configurations ``Q``, the CRS's at home), so the
-    voltage range keeps the CRS's headroom over gravity. A transmission k times stronger reflects
-    the same motor as gear × k, rotor inertia (armature) and viscous friction × k², Coulomb
-    friction × k; a prismatic joint gets the same with k in 1/m (a screw). k_j is floored at
-    ``k_floor`` × max k (a joint without gravity load, e.g. a vertical-axis tool roll).
-    """
-    S = gravity_moments(robot, Q)
-    crs_joint = np.minimum(np.arange(robot.n), 2)
-    S_ref = _crs_reference_moments()[crs_joint]
-    k = S / S_ref
-    k = np.maximum(k, k_floor * max(float(k.max()), 1e-9))
-    base = [_CRS.links[j] for j in crs_joint]
-    gear = np.array([b.gear for b in base]) * k
-    arm = np.array([b.armature for b in base]) * k ** 2
-    damp = np.array([b.damping for b in base]) * k ** 2
-    fric = np.array([b.frictionloss for b in base]) * k
-    rng = _CRS.links[0].ctrlrange
-    links = [l.with_(gear=float(gear[j]), ctrlrange=rng, armature=float(arm[j]), damping=float(damp[j]),
-                     frictionloss=float(fric[j])) for j, l in enumerate(robot.links)]
-    scaling = MotorScaling(k, crs_joint + 1, S, S_ref, gear, rng, arm, damp, fric,
-                           "CRS A465 motor of joint min(j,3) behind a gear k_j = S_j/S_crs; gear×k, "
-                           "armature×k², damping×k², frictionloss×k; ±70 V")
-    return robot.replace(links=links), scaling
-
-
-def crs_motors(robot: DHRobot) -> MotorScaling:
-    """The CRS A465's own motor terms, in the :class:`MotorScaling` form (k = 1)."""
-    n = robot.n
-    one = np.ones(n)
-    return MotorScaling(one, np.arange(1, n + 1), _crs_reference_moments(), _crs_reference_moments(),
-                        np.array([l.gear for l in robot.links]), robot.links[0].ctrlrange,
-                        np.array([l.armature for l in robot.links]), np.array([l.damping for l in robot.links]),
-                        np.array([l.frictionloss for l in robot.links]), "the CRS A465's own motors [V App. A]")
-
-
-# --------------------------------------------------------------------------------------------
-# cameras, marker, scene
 # --------------------------------------------------------------------------------------------
 def marker_radius(robot: DHRobot) -> float:
     """Marker radius scaled with the robot: 10 mm (:data:`mjmanip.model.mjcf.MARKER_RADIUS`, the CRS A465's)
     × reach / the CRS's reach, so it covers a similar part of the images under the placement rule."""
-    return MARKER_RADIUS * reach(robot) / reach(_CRS)
+    return MARKER_RADIUS * reach(robot) / reach(CRS_PLANT)
 
 
 def fit_rig(robot: DHRobot, q0, points: np.ndarray, marker_r: float, *, margin: float = 0.1,
@@ -249,7 +136,7 @@ def loop_gain(robot: DHRobot, q, rig: CameraRig, *, theta1_assumed: float = 0.0)
 def reference_loop_gain() -> float:
     """κ of the loop the thesis' gains were tuned on: the CRS A465 (thesis plant) at home with the
     Table 4.3 cameras (test one)."""
-    return loop_gain(_CRS, crs.Q_HOME, CameraRig.thesis())
+    return loop_gain(CRS_PLANT, crs.Q_HOME, CameraRig.thesis())
 
 
 def transfer_gains(kappa: float, gains: Gains = THESIS_GAINS) -> tuple[Gains, float]:
@@ -282,12 +169,12 @@ def crs_task(waypoints: np.ndarray, reference: DHRobot) -> tuple[np.ndarray, dic
     the thesis' experiments work; below the shoulder its forearm hides the marker from camera two).
     """
     W = np.array(waypoints, float)
-    dist = np.linalg.norm(W[:, :3] - _CRS.base[:3, 3], axis=1)
-    if np.all(dist <= 0.8 * reach(_CRS)) and _reachable(_CRS, W[:, :3]):
+    dist = np.linalg.norm(W[:, :3] - CRS_PLANT.base[:3, 3], axis=1)
+    if np.all(dist <= 0.8 * reach(CRS_PLANT)) and _reachable(CRS_PLANT, W[:, :3]):
         return W, {"transform": "none (within 80 % of the CRS's reach as given)", "scale": 1.0, "offset_m": [0, 0, 0]}
-    s = reach(_CRS) / reach(reference)
-    P = _CRS.base[:3, 3] + s * (W[:, :3] - reference.base[:3, 3])
-    dz = float(_CRS.fk(crs.Q_HOME)[2, 3] - P[:, 2].mean())
+    s = reach(CRS_PLANT) / reach(reference)
+    P = CRS_PLANT.base[:3, 3] + s * (W[:, :3] - reference.base[:3, 3])
+    dz = float(CRS_PLANT.fk(crs.Q_HOME)[2, 3] - P[:, 2].mean())
     P[:, 2] += dz
     W[:, :3] = P
     return W, {"transform": f"scaled by s = {s:.4f} (CRS reach / {reference.name} reach) about the {reference.name}'s "
@@ -411,13 +298,19 @@ def image_goals(rig: CameraRig, points: np.ndarray) -> np.ndarray:
 
 def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndarray, *, task_note: dict | None = None,
             measurement: str = "rendered", own_motors: bool = False, n_starts: int = 16,
-            cameras: dict | None = None) -> RobotSetup:
+            cameras: dict | None = None, motors: MotorChoice | None = None) -> RobotSetup:
     """Steps 3 of the pipeline for one robot (see the module docstring); never raises for a robot
     that cannot do the task — ``refused`` says why. ``cameras``: keywords of :func:`fit_rig` beyond
-    the placement rule's defaults (``clearance``, ``lens_fraction``), e.g. a co-design's.
+    the placement rule's defaults (``clearance``, ``lens_fraction``), e.g. a co-design's. ``motors``:
+    a design's :class:`MotorChoice` on top of the CRS-motor rule (the robot carries its motors' mass
+    from the start: IK, indices and servo all see it).
     ``measurement``: ``"rendered"`` (the cameras must see the marker(s) at every waypoint: other IK
     branches are tried) or ``"closed-form"`` (:data:`mjmanip.vision.sensors.MEASUREMENTS`)."""
     choice(measurement, "measurement", MEASUREMENTS, where="prepare")
+    if motors is not None:
+        if own_motors:
+            raise ValueError("prepare: motors (a MotorChoice) and own_motors=True exclude each other")
+        robot = motors.with_masses(robot)
     W = np.asarray(waypoints, float)
     pose_task = W.shape[1] == 6
     s = RobotSetup(name, label, role, robot, W, dict(task_note or {}))
@@ -437,7 +330,7 @@ def prepare(name: str, label: str, role: str, robot: DHRobot, waypoints: np.ndar
         return s
     s.branch, s.Q, s.ik_error = chosen
     s.measurement = measurement
-    _motors_and_gains(s, robot, W, own_motors)
+    _motors_and_gains(s, robot, W, own_motors, motors)
     _task_indices(s, robot)
     return s
 
@@ -486,14 +379,14 @@ def _choose_chain(s: RobotSetup, robot: DHRobot, W, W_ik, ev, measurement: str, 
     return (chains[0][0], *chains[0][1])
 
 
-def _motors_and_gains(s: RobotSetup, robot: DHRobot, W, own_motors: bool) -> None:
+def _motors_and_gains(s: RobotSetup, robot: DHRobot, W, own_motors: bool, motors: MotorChoice | None = None) -> None:
     """The motor terms (the robot's own, or the CRS A465's scaled, :func:`scaled_crs_motors`), the
     scene, the gains (the transfer to test one's loop gain; per joint for the markers' law) with the
     null-space hold, and the image goals."""
     if own_motors:
         s.robot_m, s.motors = robot, crs_motors(robot)
     else:
-        s.robot_m, s.motors = scaled_crs_motors(robot, s.Q)
+        s.robot_m, s.motors = scaled_crs_motors(robot, s.Q, choice=motors)
     s.xml = scene_xml(s.robot_m, s.rig, s.marker_r, markers=s.markers)
     D = np.array([l.damping for l in s.robot_m.links])
     if s.markers is not None:  # the law on the stacked features: no joint-space term, Kp per joint

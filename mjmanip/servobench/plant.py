@@ -4,7 +4,7 @@ The default is the thesis' own case — the CRS A465 thesis plant [V App. A] wit
 cameras and the thesis gains [V Table 4.8], unchanged. Any other robot with at least 3 joints (a
 predefined name or a robot file) is set up the way the design-then-servo pipeline sets up a
 designed robot: the CRS A465's motors behind gears scaled to its gravity load at home
-(:func:`mjmanip.plant.setup.scaled_crs_motors`), the cameras of the placement rule [V §3.2]
+(:func:`mjmanip.plant.motors.scaled_crs_motors`), the cameras of the placement rule [V §3.2]
 at home (:func:`mjmanip.vision.thesis_model.thesis_placement`, what ``VisualServo-v0`` uses for it),
 and Kp transferred so that the loop gain equals test one's
 (:func:`mjmanip.plant.setup.transfer_gains`). The thesis law's image-space gains are kept.
@@ -19,7 +19,8 @@ import numpy as np
 from ..control.gains import Gains
 from ..model import robots
 from ..model.dh import DHRobot
-from ..plant.setup import loop_gain, scaled_crs_motors, transfer_gains
+from ..plant.motors import scaled_crs_motors
+from ..plant.setup import loop_gain, transfer_gains
 from ..vision.cameras import CameraRig
 from ..vision.thesis_model import thesis_placement
 
