@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from mjmanip.servobench.breaking import breaking_point, physical_end, value_at
@@ -23,12 +22,9 @@ from mjmanip.servobench.runner import NOT_APPLICABLE
 from mjmanip.servobench.scenarios import FAMILIES, LEVEL_VALUES
 from mjmanip.util.files import check_output_dir
 from mjmanip.util.jsonio import write_json
-from mjmanip.util.parallel import executor_for, run_units
-from mjmanip.util.progress import advance, progress_bar
-from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 from mjmanip.vision.sensors import MEASUREMENTS
 
-from .common import check_scheduler, cwd_on_path, parse_run, start_journal
+from .common import check_scheduler, cwd_on_path, parse_run, run_journaled, start_journal
 
 __all__ = ["main", "search", "table_markdown", "plot_breaking", "UNITS"]
 
@@ -217,31 +213,11 @@ def main(argv=None) -> int:
         journal = start_journal(args, {"units": units}, argv)
     except ValueError as exc:
         ap.error(str(exc))
-    keys = [f"{i:03d}" for i in range(len(units))]
-    finished = journal.finished()
-    done = {i: finished[k] for i, k in enumerate(keys) if k in finished}
-    bar = progress_bar(len(units), "breaking points", unit="search", enabled=not args.no_progress)
-    advance(bar, len(done))
-    t0 = time.perf_counter()
-
-    def record(i: int, r: dict) -> None:
-        journal.record(keys[i], r)
-        advance(bar, 1)
-
-    try:
-        with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
-            records = run_units(search, units, executor=executor, done=done, on_result=record, on_failure=_failed)
-    except KeyboardInterrupt as exc:
-        bar.close()
-        finished = journal.finished()
-        records = [finished[k] for k in keys if k in finished]
-        print(_write(args, records, units, time.perf_counter() - t0, partial=True))
-        print(f"\nbreaking points interrupted: {len(records)} of {len(units)} searches finished and kept in "
-              f"{args.out / 'journal'}; resume with: mjmanip bench breaking-points --resume {args.out}",
-              file=sys.stderr)
-        return interrupt_status(exc)
-    bar.close()
-    print(_write(args, records, units, time.perf_counter() - t0, partial=False))
+    records, status = run_journaled(args, journal, units, search, _failed, what="breaking points", unit="search",
+                                    write=lambda recs, wall, partial: _write(args, recs, units, wall, partial),
+                                    command="mjmanip bench breaking-points")
+    if status is not None:
+        return status
     print(f"\nwrote {args.out / 'breaking.json'}, breaking.md, breaking.png", file=sys.stderr)
     failed = [r for r in records if "failed" in r]
     for r in failed:

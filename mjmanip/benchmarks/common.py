@@ -1,15 +1,21 @@
 """What the long benchmarks share: the options a run was started with (``--resume DIR`` alone takes
-them), its journal, and the working directory on ``sys.path`` for module controllers."""
+them), its journal, its units run through the journal (:func:`run_journaled`), and the working
+directory on ``sys.path`` for module controllers."""
 from __future__ import annotations
 
 import argparse
 import os
 import sys
+import time
+from typing import Callable
 
 from mjmanip.util.jsonio import read_json
 from mjmanip.util.journal import RunJournal
+from mjmanip.util.parallel import executor_for, run_units
+from mjmanip.util.progress import advance, progress_bar
+from mjmanip.util.signals import interrupt_status, sigterm_as_interrupt
 
-__all__ = ["run_options", "parse_run", "resumed", "start_journal", "cwd_on_path", "check_scheduler"]
+__all__ = ["run_options", "parse_run", "resumed", "start_journal", "run_journaled", "cwd_on_path", "check_scheduler"]
 
 
 def run_options(argv) -> list[str]:
@@ -48,6 +54,41 @@ def start_journal(args: argparse.Namespace, config: dict, argv) -> RunJournal:
     if getattr(args, "resume", None) is None:
         return RunJournal.start(args.out, config | {"argv": run_options(argv)})
     return RunJournal.start(args.out, config | {"argv": args.recorded_argv}, resume=True)
+
+
+def run_journaled(args: argparse.Namespace, journal: RunJournal, units: list, fn: Callable, on_failure: Callable, *,
+                  what: str, unit: str, write: Callable[[list, float, bool], str],
+                  command: str) -> tuple[list, int | None]:
+    """Run ``units`` (``fn`` each, keys ``000``…) on ``args.workers`` / ``args.scheduler``, each result
+    recorded in ``journal`` as it finishes and the journal's finished ones not run again, with a
+    progress bar. ``write(records, wall_s, partial)`` writes the outputs and returns the table, printed.
+    Returns the records and None when every unit finished; after Ctrl-C or SIGTERM the partial outputs
+    are written, the resume ``command`` named, and the exit status returned (130 / 143)."""
+    keys = [f"{i:03d}" for i in range(len(units))]
+    finished = journal.finished()
+    done = {i: finished[k] for i, k in enumerate(keys) if k in finished}
+    bar = progress_bar(len(units), what, unit=unit, enabled=not args.no_progress)
+    advance(bar, len(done))
+    t0 = time.perf_counter()
+
+    def record(i: int, r) -> None:
+        journal.record(keys[i], r)
+        advance(bar, 1)
+
+    try:
+        with sigterm_as_interrupt(), executor_for(args.workers, args.scheduler) as executor:
+            records = run_units(fn, units, executor=executor, done=done, on_result=record, on_failure=on_failure)
+    except KeyboardInterrupt as exc:
+        bar.close()
+        finished = journal.finished()
+        records = [finished[k] for k in keys if k in finished]
+        print(write(records, time.perf_counter() - t0, True))
+        print(f"\n{what} interrupted: {len(records)} of {len(units)} {unit}s finished and kept in "
+              f"{journal.directory}; resume with: {command} --resume {args.out}", file=sys.stderr)
+        return records, interrupt_status(exc)
+    bar.close()
+    print(write(records, time.perf_counter() - t0, False))
+    return records, None
 
 
 def cwd_on_path() -> None:
