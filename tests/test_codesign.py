@@ -302,3 +302,19 @@ def test_ablation_arms_and_interval():
     summ = summarise(rows)
     assert summ["body_contribution_s"]["mean"] == pytest.approx(0.25)
     assert summ["cameras_contribution_s"]["mean"] == pytest.approx(0.65)
+
+
+def test_the_predicted_accuracy_is_the_band_through_the_cameras_projection():
+    """5 px / σ_min of ∂y/∂x at the worst waypoint, ∂y/∂x by central differences of the projection."""
+    import numpy as np
+
+    from mjmanip.codesign.evaluate import predicted_accuracy_mm
+    from mjmanip.plant.setup import TOLERANCE_PX, image_goals, prepare
+
+    s = prepare("a", "a", "a", SEED, WELD_LINE, measurement="closed-form", n_starts=4)
+    worst, h = 0.0, 1e-6
+    for w in s.waypoints[:, :3]:
+        J = np.column_stack([(image_goals(s.rig, w + h * e) - image_goals(s.rig, w - h * e))[0] / (2 * h)
+                             for e in np.eye(3)])
+        worst = max(worst, TOLERANCE_PX / np.linalg.svd(J, compute_uv=False)[-1])
+    assert predicted_accuracy_mm(s) == pytest.approx(1e3 * worst, rel=1e-6)

@@ -34,11 +34,11 @@ import numpy as np
 from ..kinematics.indices import INDICES
 from ..plant.gains import nested_gains, visibility_margin
 from ..plant.servo import servo_waypoints
-from ..plant.setup import RobotSetup, prepare
+from ..plant.setup import TOLERANCE_PX, RobotSetup, image_jacobian, prepare
 from ..util.checks import choice, number
 from .space import CoDesignSpace
 
-__all__ = ["CoDesignProblem", "ServoScore", "evaluate_candidate", "HORIZONS"]
+__all__ = ["CoDesignProblem", "ServoScore", "evaluate_candidate", "predicted_accuracy_mm", "HORIZONS"]
 
 HORIZONS = ("short", "full", "rendered")
 
@@ -113,6 +113,9 @@ class ServoScore:
     visibility_margin_px : the smallest distance, over the run and both cameras, from the marker's
         disc to an image border (negative: it left an image).
     worst_cartesian_mm : the tool point's distance to the waypoint when each step ended.
+    predicted_cartesian_mm : the whole task's accuracy without servoing it: over every waypoint, the
+        largest Cartesian displacement an image-point error of the switching band (5 px) can hide,
+        5 px / σ_min of the cameras' image Jacobian there (any horizon: the surrogate's too).
     stop_reason : the servo loop's safety stop, or None.
     indices : mean of each index of ``problem.indices`` over the task poses.
     camera : the fitted lens and camera positions.
@@ -133,6 +136,7 @@ class ServoScore:
     saturated: bool = False
     visibility_margin_px: float = math.nan
     worst_cartesian_mm: float = math.nan
+    predicted_cartesian_mm: float = math.nan
     mean_step_px: float = math.nan
     stop_reason: str | None = None
     indices: dict = field(default_factory=dict)
@@ -148,6 +152,16 @@ class ServoScore:
         d = dataclasses.asdict(self)
         d["all_reached"] = self.all_reached
         return d
+
+
+def predicted_accuracy_mm(s: RobotSetup) -> float:
+    """The largest Cartesian error (mm) an image-point error of the switching band can hide over the
+    task's waypoints: TOLERANCE_PX / σ_min(∂y/∂x) at each (:func:`mjmanip.plant.setup.image_jacobian`)."""
+    worst = 0.0
+    for w in np.asarray(s.waypoints)[:, :3]:
+        sigma = np.linalg.svd(image_jacobian(s.rig, w), compute_uv=False)
+        worst = max(worst, TOLERANCE_PX / float(sigma[-1]))
+    return 1e3 * worst
 
 
 def _truncate(s: RobotSetup, steps: int) -> RobotSetup:
@@ -195,6 +209,7 @@ def evaluate_candidate(problem: CoDesignProblem, x, horizon: str = "short") -> S
         worst_overshoot_px=max((max(w.overshoot_px) for w in ws), default=math.nan), peak_v=float(peak),
         saturated=bool(peak >= 0.999 * vmax), visibility_margin_px=visibility_margin(s, run.log["x"]),
         worst_cartesian_mm=1e3 * max((w.cartesian_error_m for w in ws), default=math.nan),
+        predicted_cartesian_mm=predicted_accuracy_mm(s),
         mean_step_px=float(np.mean([w.step_px for w in ws])) if ws else math.nan,
         stop_reason=run.summary["stop_reason"], indices=indices,
         camera={k: s.camera[k] for k in ("focal_length_mm", "positions_m", "lens_fraction", "clearance_m")},

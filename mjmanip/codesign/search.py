@@ -123,7 +123,8 @@ class CoDesignResult:
         rows = []
         for i, (s, f) in enumerate(zip(self.validated_short, self.validated_full)):
             row = {"short_time_s": s.time_per_waypoint_s, "full_time_s": f.time_per_waypoint_s,
-                   "full_all_reached": f.all_reached, "lens_fraction": s.camera.get("lens_fraction")}
+                   "full_all_reached": f.all_reached, "lens_fraction": s.camera.get("lens_fraction"),
+                   "full_worst_cartesian_mm": f.worst_cartesian_mm, "predicted_cartesian_mm": s.predicted_cartesian_mm}
             if i < len(self.validated_rendered):
                 r = self.validated_rendered[i]
                 row.update(rendered_time_s=r.time_per_waypoint_s, rendered_all_reached=r.all_reached,
