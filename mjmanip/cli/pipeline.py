@@ -122,7 +122,7 @@ def add_parser(sub) -> None:
                     help="continue the interrupted pipeline in DIR (the design from its last generation, the robots "
                          "not yet servoed); its options unless given again: those that change the results must match")
     pp.add_argument("--quick", action="store_true",
-                    help="small budgets: under five minutes on 2 cores (ten with --co-design)")
+                    help="small budgets: under five minutes on 2 cores (fifteen with --co-design)")
     add_pipeline_options(pp, task_default="weld-line")
     pp.add_argument("--co-design", action="store_true",
                     help="also co-design a robot with its servo loop and cameras in the fitness (position tasks)")

@@ -7,7 +7,10 @@
    optimiser is told the :class:`~mjmanip.codesign.fitness.CoDesignFitness`.
 2. The best ``finalists`` distinct candidates, and a sample of the archive spread over its fitness
    range, are re-run over the whole task (``horizon="full"``); the surrogate's Spearman rank
-   correlation with the full metric (time per waypoint) over that set is reported.
+   correlation with the full metric (time per waypoint) over that set is reported. The whole task
+   then ranks that set by the full fitness, and its best ``finalists`` are the finalists from here
+   on: the surrogate sees two steps, so a pick of its whose later steps are slow or inaccurate gives
+   way to a sampled candidate the whole task finds better.
 3. With ``render_finalists`` (the pipeline's rendered measurement) the finalists are run over the whole
    task once more with rendered, segmented camera frames (``horizon="rendered"``, set up as the
    pipeline's comparison sets them up), and the chosen design is the finalist with the best
@@ -69,8 +72,8 @@ class CoDesignResult:
     full : the chosen design's full-task :class:`ServoScore` (closed-form cameras).
     rendered : its rendered full-task score (None without ``render_finalists``).
     archive_x, archive_f, archive : every surrogate evaluation (in order), its fitness and score.
-    validated_x, validated_short, validated_full : the validation set (finalists first, then
-        the rank-correlation sample) with both scores.
+    validated_x, validated_short, validated_full : the validation set with both scores, ranked by
+        the full-task fitness (the first ``finalists`` are the finalists).
     validated_rendered : the finalists' rendered full-task scores (empty without ``render_finalists``).
     chosen_on : which runs the choice was made on, ``"rendered"`` or ``"closed-form"`` (no
         rendering, or no finalist reached every waypoint in its rendered run).
@@ -368,6 +371,12 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
         vfull = tuple(evaluate_many(problem, VX, "full", runner.get(), on_done=lambda k: advance(vbar, k),
                                     done=kept_full, on_result=journal.keep_run("full", VX)))
         vbar.close()
+        # the whole task re-ranks the validation set: the finalists (rendered next, and chosen among) are
+        # its best by the full-task fitness, which sees every step's accuracy — a surrogate pick whose
+        # later steps are slow or inaccurate gives way to a sampled candidate the whole task finds better
+        rank = sorted(range(len(VX)), key=lambda i: (fitness(vfull[i]), i))
+        VX, vshort, vfull = VX[rank], tuple(vshort[i] for i in rank), tuple(vfull[i] for i in rank)
+
         def times(scores):
             return [s.time_per_waypoint_s for s in scores]
 
