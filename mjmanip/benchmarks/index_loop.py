@@ -154,6 +154,7 @@ def plot_index_loop(records: list[dict], corr: dict, path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     names = [n for n in (*INDEX_NAMES, "weighted_fitness") if not n.endswith("_h") or n == "cn_h"]
     rs = [r for r in records if "indices" in r and _reaches(r, "nested")]
@@ -168,6 +169,7 @@ def plot_index_loop(records: list[dict], corr: dict, path) -> None:
         ax.scatter(v[feas], t[feas], s=8, color="C1", label="every constraint met")
         if name != "weighted_fitness" and np.all(v > 0):
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # decades only: the minor labels overlap
         ax.set_title(f"{name} ({_better(name)} better): ρ = {corr['rho'][name]['nested']:+.2f}", fontsize=8)
         ax.set_ylabel("s / waypoint (nested gains)", fontsize=7)
         ax.tick_params(labelsize=7)
