@@ -255,6 +255,9 @@ def test_pipeline_compares_a_co_designed_robot(tmp_path):
     report = run_pipeline(cfg, tmp_path, say=lambda s: None)
     assert report["co_design"]["motors"]["gear_factor"] and report["config"]["co_motors"] is True
     assert all("nested_gains" in r for r in report["robots"])  # with the co-design, every robot's own gains
+    # its motors are part of the design: its robot file carries them as simulated
+    saved = robots.resolve(str(tmp_path / "co_designed_robot.toml"))
+    assert [l.gear for l in saved.links] == pytest.approx(report["robots"][0]["motors"]["gear"])
     roles = [r["role"] for r in report["robots"]]
     assert roles[0] == "co-designed" and "designed" in roles
     for r in report["robots"]:

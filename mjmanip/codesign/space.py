@@ -77,7 +77,7 @@ class CoDesignSpace:
         g = np.log2(GEAR_FACTOR_RANGE)
         mot = [list(g)] * n + [list(MOTOR_SIZE_RANGE)] if motors else []
         self.camera_free = tuple(c[0] for c in cams)
-        self._cam_bounds = np.array([[c[1], c[2]] for c in cams] + mot).reshape(-1, 2)
+        self._extra_bounds = np.array([[c[1], c[2]] for c in cams] + mot).reshape(-1, 2)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -90,7 +90,7 @@ class CoDesignSpace:
     @property
     def bounds(self) -> np.ndarray:
         """(dim, 2) lower and upper bounds."""
-        return np.vstack([self.design.bounds.reshape(-1, 2), self._cam_bounds])
+        return np.vstack([self.design.bounds.reshape(-1, 2), self._extra_bounds])
 
     def bound(self, name: str) -> tuple[float, float]:
         """(lower, upper) of the decision variable ``name``."""
@@ -113,11 +113,11 @@ class CoDesignSpace:
         C = X[:, self.design.dim:]
         if not np.all(np.isfinite(C)):
             raise ValueError(f"{name} must be finite (no NaN or inf)")
-        bad = (C < self._cam_bounds[:, 0]) | (C > self._cam_bounds[:, 1])
+        bad = (C < self._extra_bounds[:, 0]) | (C > self._extra_bounds[:, 1])
         if np.any(bad):
             j = int(np.flatnonzero(bad.any(axis=0))[0])
             raise ValueError(f"{name}: parameter {self._extra[j]} = {C[bad[:, j], j][0]:.6g} is outside "
-                             f"its bounds [{self._cam_bounds[j, 0]:.6g}, {self._cam_bounds[j, 1]:.6g}]")
+                             f"its bounds [{self._extra_bounds[j, 0]:.6g}, {self._extra_bounds[j, 1]:.6g}]")
         return X[0] if np.ndim(x) == 1 else X
 
     def decode(self, x, name: str | None = None) -> Candidate:
@@ -137,7 +137,7 @@ class CoDesignSpace:
                clip: bool = True) -> np.ndarray:
         """Decision vector of a robot (clipped into the bounds by default), camera keywords
         (default: the placement rule's clearance and the longest lens, clipped too) and motors
-        (default: the rule's, γ = σ = 1)."""
+        (default: the rule's, γ = σ = 1; per-joint motor sizes give their mean, the space's one size)."""
         xr = self.design.encode(robot, clip=clip, strict=False)
         cams = dict(CAMERA_DEFAULTS)
         cams.update(cameras or {})
@@ -147,5 +147,5 @@ class CoDesignSpace:
             xc += np.log2(gamma).tolist() + [float(np.mean(sigma))]
         xc = np.array(xc, float)
         if clip:
-            xc = np.clip(xc, self._cam_bounds[:, 0], self._cam_bounds[:, 1])
+            xc = np.clip(xc, self._extra_bounds[:, 0], self._extra_bounds[:, 1])
         return np.concatenate([xr, xc])

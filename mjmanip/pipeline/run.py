@@ -266,8 +266,7 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     _warn_unreached(setups, len(task.waypoints))
     report["decisions"] = DECISIONS
     report["wall_time_s"] = time.perf_counter() - t0
-    figures = write_outputs(report, setups, runs, designed, out,
-                            co_designed=None if co is None else co.candidate.robot)
+    figures = write_outputs(report, setups, runs, designed, out, co_designed=_co_designed_robot(co, setups))
     if co is not None:
         from ..codesign.run import plot_tradeoff
 
@@ -279,6 +278,16 @@ def run_pipeline(config: PipelineConfig, out: str | Path, *, say: Callable[[str]
     write_json(out / "report.json", report)
     (out / "report.md").write_text(report_markdown(report) + "\n")
     return to_builtin(report)
+
+
+def _co_designed_robot(co, setups: list[RobotSetup]) -> DHRobot | None:
+    """The co-designed robot its files describe: with a motor choice its motors are part of the design,
+    so the robot as set up (its motors' masses, gears, armatures, damping); else the bare robot."""
+    if co is None:
+        return None
+    if co.candidate.motors is not None:
+        return next((s.robot_m for s in setups if s.role == "co-designed" and s.robot_m is not None), co.candidate.robot)
+    return co.candidate.robot
 
 
 def _design(config: PipelineConfig, spec, say, units: Path | None = None) -> tuple[DHRobot, dict]:
