@@ -110,7 +110,7 @@ class MotorChoice:
         """``robot`` carrying the extra mass of its larger motors (class docstring)."""
         _, sigma = self.per_joint(robot.n)
         links = list(robot.links)
-        for j in range(1, robot.n):  # joint j+1's motor (0-based j) rides on link j (0-based j - 1)
+        for j in range(1, robot.n):  # joint j + 1's motor (sigma[j]) rides on link j (links[j - 1]) at frame j
             links[j - 1] = links[j - 1].with_point_mass((sigma[j] - 1.0) * MOTOR_MASS_KG)
         return robot.replace(links=links)
 
