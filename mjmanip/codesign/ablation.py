@@ -137,7 +137,8 @@ def main(argv=None) -> dict:
     done = {(r["arm"], r["seed"]) for r in rows}
     settings = {"template": template.name, "task": "weld line", "pop": a.pop, "gens": a.gens, "inner": a.inner,
                 "final": a.final, "finalists": a.finalists, "sample": a.sample, "optimizer": "evonorm",
-                "measurement": "closed-form", "motors": "body and joint arms"}
+                "measurement": "closed-form", "motors": "body and joint arms",
+                "finalist_choice": "the validated set's best over the whole task"}
     if out.exists():
         before = from_jsonable(json.loads(out.read_text()))["settings"]
         if before != settings:
