@@ -13,7 +13,6 @@ it finishes. Writes ``DIR/breaking.json``, ``DIR/breaking.md`` (the table) and `
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from mjmanip.servobench.breaking import breaking_point, physical_end, value_at
@@ -213,17 +212,11 @@ def main(argv=None) -> int:
         journal = start_journal(args, {"units": units}, argv)
     except ValueError as exc:
         ap.error(str(exc))
-    records, status = run_journaled(args, journal, units, search, _failed, what="breaking points", unit="search",
-                                    write=lambda recs, wall, partial: _write(args, recs, units, wall, partial),
-                                    command="mjmanip bench breaking-points")
-    if status is not None:
-        return status
-    print(f"\nwrote {args.out / 'breaking.json'}, breaking.md, breaking.png", file=sys.stderr)
-    failed = [r for r in records if "failed" in r]
-    for r in failed:
-        print(f"search failed: {r['controller']} in {r['family']}: {r['failed']}", file=sys.stderr)
-    return 1 if failed else 0
-
+    return run_journaled(args, journal, units, search, _failed, what="breaking points", unit="search",
+                         write=lambda recs, wall, partial: _write(args, recs, units, wall, partial),
+                         command="mjmanip bench breaking-points",
+                         wrote=f"{args.out / 'breaking.json'}, breaking.md, breaking.png",
+                         failure=lambda r: f"search failed: {r['controller']} in {r['family']}: {r['failed']}")
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -57,13 +57,14 @@ def start_journal(args: argparse.Namespace, config: dict, argv) -> RunJournal:
 
 
 def run_journaled(args: argparse.Namespace, journal: RunJournal, units: list, fn: Callable, on_failure: Callable, *,
-                  what: str, unit: str, write: Callable[[list, float, bool], str],
-                  command: str) -> tuple[list, int | None]:
+                  what: str, unit: str, write: Callable[[list, float, bool], str], command: str, wrote: str,
+                  failure: Callable[[dict], str]) -> int:
     """Run ``units`` (``fn`` each, keys ``000``…) on ``args.workers`` / ``args.scheduler``, each result
     recorded in ``journal`` as it finishes and the journal's finished ones not run again, with a
-    progress bar. ``write(records, wall_s, partial)`` writes the outputs and returns the table, printed.
-    Returns the records and None when every unit finished; after Ctrl-C or SIGTERM the partial outputs
-    are written, the resume ``command`` named, and the exit status returned (130 / 143)."""
+    progress bar. ``write(records, wall_s, partial)`` writes the outputs and returns the table, printed;
+    then ``wrote`` (what was written) and ``failure(record)`` for each unit recorded as failed.
+    Returns the exit status: 0, 1 when a unit failed, and after Ctrl-C or SIGTERM — the partial outputs
+    written and the resume ``command`` named — 130 / 143."""
     keys = [f"{i:03d}" for i in range(len(units))]
     finished = journal.finished()
     done = {i: finished[k] for i, k in enumerate(keys) if k in finished}
@@ -85,10 +86,14 @@ def run_journaled(args: argparse.Namespace, journal: RunJournal, units: list, fn
         print(write(records, time.perf_counter() - t0, True))
         print(f"\n{what} interrupted: {len(records)} of {len(units)} {unit}s finished and kept in "
               f"{journal.directory}; resume with: {command} --resume {args.out}", file=sys.stderr)
-        return records, interrupt_status(exc)
+        return interrupt_status(exc)
     bar.close()
     print(write(records, time.perf_counter() - t0, False))
-    return records, None
+    print(f"\nwrote {wrote}", file=sys.stderr)
+    failed = [r for r in records if "failed" in r]
+    for r in failed:
+        print(failure(r), file=sys.stderr)
+    return 1 if failed else 0
 
 
 def cwd_on_path() -> None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +68,9 @@ def draw_designs(n: int, seed: int, *, max_draws: int | None = None) -> tuple[li
     return out, draws
 
 
+@lru_cache(maxsize=1)
 def _reference_fitness() -> WeightedSumFitness:
+    """The weighted index fitness referenced to angular3 (once per process)."""
     return WeightedSumFitness.from_evaluation(evaluate_robot(robots.angular3(), WELD_LINE, branch="best",
                                                              n_starts=N_STARTS))
 
@@ -234,17 +236,11 @@ def main(argv=None) -> int:
         journal = start_journal(args, {"designs": n, "budget": budget, "seed": args.seed, "draws": draws}, argv)
     except ValueError as exc:
         ap.error(str(exc))
-    records, status = run_journaled(args, journal, units, study, _failed, what="index-loop", unit="design",
-                                    write=lambda recs, wall, partial: _write(args, recs, units, draws, wall, partial),
-                                    command="mjmanip bench index-loop")
-    if status is not None:
-        return status
-    print(f"\nwrote {args.out / 'index_loop.json'}, index_loop.md, index_loop.png", file=sys.stderr)
-    failed = [r for r in records if "failed" in r]
-    for r in failed:
-        print(f"design {r['k']} failed: {r['failed']}", file=sys.stderr)
-    return 1 if failed else 0
-
+    return run_journaled(args, journal, units, study, _failed, what="index-loop", unit="design",
+                         write=lambda recs, wall, partial: _write(args, recs, units, draws, wall, partial),
+                         command="mjmanip bench index-loop",
+                         wrote=f"{args.out / 'index_loop.json'}, index_loop.md, index_loop.png",
+                         failure=lambda r: f"design {r['k']} failed: {r['failed']}")
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -317,6 +317,19 @@ def _validation_set(AX: np.ndarray, AF: np.ndarray, finalists: int, sample: int)
     return picked, n_fin
 
 
+def _validate(problem: CoDesignProblem, X: np.ndarray, horizon: str, runner, journal, label: str,
+              progress: bool) -> tuple[ServoScore, ...]:
+    """The candidates ``X`` over ``horizon`` ("full" or "rendered"), each run kept in the journal as it
+    finishes and those it kept not run again, with a progress bar."""
+    bar = progress_bar(len(X), label, unit="run", enabled=progress)
+    kept = journal.runs(horizon, X)
+    advance(bar, len(kept))
+    out = tuple(evaluate_many(problem, X, horizon, runner.get(), on_done=lambda k: advance(bar, k), done=kept,
+                              on_result=journal.keep_run(horizon, X)))
+    bar.close()
+    return out
+
+
 def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: str = "evonorm",
               pop_size: int = 16, generations: int = 8, seed: int = 0, x0=None, finalists: int = 8,
               sample: int = 8, pareto_index: str | None = None, executor: Executor | None = None,
@@ -365,12 +378,7 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
                              f"e.g. {next((s.reason for s in arch_s if s.reason), 'unknown')})")
         VX = AX[picked]
         vshort = tuple(arch_s[i] for i in picked)
-        vbar = progress_bar(len(VX), f"{label} validation", unit="run", enabled=progress)
-        kept_full = journal.runs("full", VX)
-        advance(vbar, len(kept_full))
-        vfull = tuple(evaluate_many(problem, VX, "full", runner.get(), on_done=lambda k: advance(vbar, k),
-                                    done=kept_full, on_result=journal.keep_run("full", VX)))
-        vbar.close()
+        vfull = _validate(problem, VX, "full", runner, journal, f"{label} validation", progress)
         # the whole task re-ranks the validation set: the finalists (rendered next, and chosen among) are
         # its best by the full-task fitness, which sees every step's accuracy — a surrogate pick whose
         # later steps are slow or inaccurate gives way to a sampled candidate the whole task finds better
@@ -385,13 +393,8 @@ def co_design(problem: CoDesignProblem, fitness: CoDesignFitness, *, optimizer: 
         fin = list(range(n_fin))
         vrend: tuple[ServoScore, ...] = ()
         if render_finalists:
-            rbar = progress_bar(n_fin, f"{label} rendered validation", unit="run", enabled=progress)
-            kept_rend = journal.runs("rendered", VX[:n_fin])
-            advance(rbar, len(kept_rend))
-            vrend = tuple(evaluate_many(problem, VX[:n_fin], "rendered", runner.get(),
-                                        on_done=lambda k: advance(rbar, k), done=kept_rend,
-                                        on_result=journal.keep_run("rendered", VX[:n_fin])))
-            rbar.close()
+            vrend = _validate(problem, VX[:n_fin], "rendered", runner, journal, f"{label} rendered validation",
+                              progress)
             rho.update(rho_rendered=spearman(times(vshort[:n_fin]), times(vrend)),
                        n_rendered=_pairs(vshort[:n_fin], vrend),
                        rho_closed_form_rendered=spearman(times(vfull[:n_fin]), times(vrend)))
